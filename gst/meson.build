@@ -1,0 +1,1 @@
+gst_plugin_built = false

@@ -1,0 +1,50 @@
+#include "backend.h"
+
+#include <memory>
+#include <stdexcept>
+
+#include "matcher.h"
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+#include "aeromosaic_cuda.h"
+#endif
+
+namespace aeromosaic {
+
+const char* to_string(Backend backend) {
+  switch (backend) {
+    case Backend::Auto: return "auto";
+    case Backend::Cpu: return "cpu";
+    case Backend::Cuda: return "cuda";
+  }
+  return "?";
+}
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+
+bool cuda_available() { return cuda::device_count() > 0; }
+
+std::string cuda_unavailable_reason() {
+  if (cuda_available()) return "";
+  return "no usable CUDA device: " + cuda::device_error();
+}
+
+std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind, const MatcherOptions&) {
+  throw std::runtime_error("no CUDA matcher in this version: use the CPU backend");
+}
+
+#else
+
+bool cuda_available() { return false; }
+
+std::string cuda_unavailable_reason() {
+  return "this build has no CUDA backends (configure with -Dcuda=enabled where nvcc is installed)";
+}
+
+std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind, const MatcherOptions&) {
+  throw std::runtime_error("CUDA matcher unavailable: " + cuda_unavailable_reason());
+}
+
+#endif
+
+}  // namespace aeromosaic

@@ -1,0 +1,79 @@
+// Robust estimation of the frame-to-reference transform: RANSAC with minimal
+// solvers, degenerate-sample rejection, an adaptive iteration count and a
+// least-squares refit on the inliers.
+#pragma once
+
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace aeromosaic {
+
+enum class Model {
+  Rigid,       // rotation + translation (3 dof), the seed paper's model
+  Similarity,  // rotation, uniform scale, translation (4 dof)
+  Affine,      // 6 dof
+  Homography,  // 8 dof, planar scene under any camera tilt
+};
+
+const char* to_string(Model model);
+// Parses "rigid", "similarity", "affine" or "homography"; throws std::invalid_argument.
+Model model_from_string(const char* name);
+// Correspondences a minimal sample needs: 2, 2, 3, 4.
+int minimal_sample_size(Model model);
+
+struct RansacOptions {
+  Model model = Model::Similarity;
+  double threshold = 3.0;     // inlier reprojection distance, pixels (0, 100]
+  int max_iterations = 2000;  // hard cap on hypotheses, [1, 1e6]
+  double confidence = 0.999;  // of having drawn one all-inlier sample, (0, 1)
+  std::uint64_t seed = 0x5eedULL;  // the same seed and input give the same answer
+  int refine_passes = 2;      // least-squares refits on the inliers, [0, 10]
+};
+
+void validate(const RansacOptions& options);
+
+struct RansacResult {
+  bool ok = false;
+  Eigen::Matrix3d H = Eigen::Matrix3d::Identity();  // maps src points onto dst points
+  std::vector<std::uint8_t> inliers;                // 1 per inlier correspondence
+  int n_inliers = 0;
+  double score = 0.0;     // truncated squared error (MSAC), lower is better
+  double rms = 0.0;       // RMS reprojection error of the inliers, pixels
+  int iterations = 0;     // hypotheses drawn
+};
+
+class RansacEstimator {
+ public:
+  explicit RansacEstimator(const RansacOptions& options = {});
+  const RansacOptions& options() const { return options_; }
+
+  // Estimates the model mapping src[i] to dst[i]. Returns false (result.ok =
+  // false) when there are too few correspondences or no hypothesis is valid.
+  // The random generator is reseeded per call: results depend only on input.
+  bool estimate(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+                RansacResult& result);
+
+ private:
+  RansacOptions options_;
+  std::mt19937_64 rng_;
+  std::vector<int> sample_;
+  std::vector<Eigen::Vector2d> in_src_, in_dst_;
+  std::vector<std::uint8_t> mask_;
+};
+
+// Solves the model exactly from a minimal sample or, with more points, in the
+// least-squares sense. Returns false for a degenerate configuration.
+bool fit_model(Model model, const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n,
+               Eigen::Matrix3d& H);
+
+// Maps p by H (homogeneous division).
+inline Eigen::Vector2d apply(const Eigen::Matrix3d& H, const Eigen::Vector2d& p) {
+  const Eigen::Vector3d q = H * p.homogeneous();
+  return q.hnormalized();
+}
+
+}  // namespace aeromosaic

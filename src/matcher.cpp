@@ -1,0 +1,148 @@
+#include "matcher.h"
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "nearest.h"
+
+namespace aeromosaic {
+
+void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out) {
+  out.assign(query.count, Nearest2{});
+  for (std::size_t q = 0; q < query.count; ++q) {
+    const std::uint64_t* a = query[q];
+    Nearest2 best;
+    for (std::size_t t = 0; t < train.count; ++t) best.offer(static_cast<int>(t), hamming256(a, train[t]));
+    out[q] = best;
+  }
+}
+
+void hash_search(const HashTables& tables, DescriptorView train, DescriptorView query,
+                 std::vector<Nearest2>& out) {
+  out.assign(query.count, Nearest2{});
+  const int m = tables.n_tables();
+  for (std::size_t q = 0; q < query.count; ++q) {
+    const std::uint64_t* a = query[q];
+    Nearest2 best;
+    for (int t = 0; t < m; ++t) {
+      const int k = HashTables::key(a, t);
+      const std::uint32_t* offsets = tables.offsets(t);
+      const std::uint32_t* idx = tables.indices(t);
+      for (std::uint32_t e = offsets[k], end = offsets[k + 1]; e < end; ++e) {
+        const std::uint32_t i = idx[e];
+        best.offer(static_cast<int>(i), hamming256(a, train[i]));
+      }
+    }
+    out[q] = best;
+  }
+}
+
+void select_matches(const std::vector<Nearest2>& forward, const std::vector<Nearest2>* reverse,
+                    const MatcherOptions& o, std::vector<Match>& out) {
+  out.clear();
+  for (std::size_t q = 0; q < forward.size(); ++q) {
+    const Nearest2& n = forward[q];
+    if (n.index1 < 0 || n.distance1 > o.max_distance) continue;
+    if (o.ratio > 0.f && n.index2 >= 0 &&
+        !(static_cast<float>(n.distance1) < o.ratio * static_cast<float>(n.distance2)))
+      continue;
+    if (reverse && (*reverse)[static_cast<std::size_t>(n.index1)].index1 != static_cast<int>(q)) continue;
+    out.push_back(Match{static_cast<std::int32_t>(q), n.index1, n.distance1});
+  }
+}
+
+void validate(const MatcherOptions& o) {
+  if (o.n_tables < 1 || o.n_tables > HashTables::kMaxTables)
+    throw std::invalid_argument("n-tables = " + std::to_string(o.n_tables) + " is outside [1, 32]");
+  if (o.max_distance < 0 || o.max_distance > 256)
+    throw std::invalid_argument("max-distance = " + std::to_string(o.max_distance) +
+                                " is outside [0, 256]");
+  if (!(o.ratio >= 0.f && o.ratio <= 1.f))
+    throw std::invalid_argument("ratio = " + std::to_string(o.ratio) + " is outside [0, 1]");
+}
+
+namespace {
+
+// Owns a copy of the train descriptors; subclasses add their index.
+class CpuMatcher : public Matcher {
+ public:
+  explicit CpuMatcher(const MatcherOptions& o) : options_(o) {}
+  void train(DescriptorView train) override {
+    train_.assign(train.words, train.words + train.count * kDescriptorWords);
+    index();
+  }
+  std::size_t train_size() const override { return train_.size() / kDescriptorWords; }
+  Backend backend() const override { return Backend::Cpu; }
+  void match(DescriptorView query, std::vector<Match>& out) override {
+    search(query, forward_);
+    if (options_.mutual) {
+      reverse_search(query, reverse_);
+      select_matches(forward_, &reverse_, options_, out);
+    } else {
+      select_matches(forward_, nullptr, options_, out);
+    }
+  }
+
+ protected:
+  DescriptorView train_view() const { return {train_.data(), train_size()}; }
+  virtual void index() = 0;
+  virtual void search(DescriptorView query, std::vector<Nearest2>& out) = 0;
+  // Nearest query for every train descriptor.
+  virtual void reverse_search(DescriptorView query, std::vector<Nearest2>& out) = 0;
+
+  MatcherOptions options_;
+  std::vector<std::uint64_t> train_;
+  std::vector<Nearest2> forward_, reverse_;
+};
+
+class BruteForceMatcher final : public CpuMatcher {
+ public:
+  using CpuMatcher::CpuMatcher;
+  MatcherKind kind() const override { return MatcherKind::BruteForce; }
+
+ private:
+  void index() override {}
+  void search(DescriptorView query, std::vector<Nearest2>& out) override {
+    brute_force_search(query, train_view(), out);
+  }
+  void reverse_search(DescriptorView query, std::vector<Nearest2>& out) override {
+    brute_force_search(train_view(), query, out);
+  }
+};
+
+class HashTableMatcher final : public CpuMatcher {
+ public:
+  using CpuMatcher::CpuMatcher;
+  MatcherKind kind() const override { return MatcherKind::HashTables; }
+
+ private:
+  void index() override { tables_.build(train_view(), options_.n_tables); }
+  void search(DescriptorView query, std::vector<Nearest2>& out) override {
+    hash_search(tables_, train_view(), query, out);
+  }
+  void reverse_search(DescriptorView query, std::vector<Nearest2>& out) override {
+    query_tables_.build(query, options_.n_tables);
+    hash_search(query_tables_, query, train_view(), out);
+  }
+
+  HashTables tables_, query_tables_;
+};
+
+}  // namespace
+
+std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind kind, const MatcherOptions& options);
+
+std::unique_ptr<Matcher> make_matcher(MatcherKind kind, const MatcherOptions& options, Backend backend) {
+  validate(options);
+  if (backend == Backend::Cuda || (backend == Backend::Auto && cuda_available()))
+    return make_cuda_matcher(kind, options);
+  if (kind == MatcherKind::BruteForce) return std::make_unique<BruteForceMatcher>(options);
+  return std::make_unique<HashTableMatcher>(options);
+}
+
+const char* to_string(MatcherKind kind) {
+  return kind == MatcherKind::BruteForce ? "brute-force" : "hash-tables";
+}
+
+}  // namespace aeromosaic

@@ -1,0 +1,27 @@
+// Nearest-neighbour search kernels shared by the CPU matchers, and the one
+// place where candidates become accepted matches (threshold, ratio, mutual).
+// Internal to the engine; the CUDA matcher reuses select_matches().
+#pragma once
+
+#include <vector>
+
+#include "hamming.h"
+#include "hash_tables.h"
+#include "matcher.h"
+
+namespace aeromosaic {
+
+// For every query: the two nearest train descriptors over all of `train`.
+void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out);
+
+// For every query: the two nearest train descriptors among those that share
+// its key in at least one table (the best per table, then the best over tables).
+void hash_search(const HashTables& tables, DescriptorView train, DescriptorView query,
+                 std::vector<Nearest2>& out);
+
+// Applies max_distance and the ratio test to `forward` and, when `reverse`
+// is given, the mutual check (reverse[train].index1 must be the query).
+void select_matches(const std::vector<Nearest2>& forward, const std::vector<Nearest2>* reverse,
+                    const MatcherOptions& options, std::vector<Match>& out);
+
+}  // namespace aeromosaic

@@ -1,0 +1,73 @@
+// ORB features: options, the flat output type and the extractor interface.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "backend.h"
+#include "image.h"
+
+namespace aeromosaic {
+
+// One keypoint. The layout (6 x 4 bytes) is the one the features meta carries.
+struct Keypoint {
+  float x = 0.f;         // column, in pixels of the full-resolution frame
+  float y = 0.f;         // row, in pixels
+  float size = 0.f;      // diameter of the described patch, in pixels
+  float angle = 0.f;     // orientation in degrees [0, 360), intensity centroid
+  float response = 0.f;  // corner score (Harris), higher is stronger
+  std::int32_t octave = 0;  // pyramid level the keypoint was found on
+};
+static_assert(sizeof(Keypoint) == 24, "Keypoint must stay 6 packed 32-bit fields");
+
+// The features of one frame: a flat keypoint array and one contiguous block of
+// N x 32-byte descriptors (stored as 64-bit words, so aligned for 64-bit loads).
+struct Features {
+  int width = 0;   // frame size the features were computed at
+  int height = 0;
+  std::vector<Keypoint> keypoints;
+  std::vector<std::uint64_t> descriptor_words;  // 4 words per keypoint
+
+  std::size_t size() const { return keypoints.size(); }
+  DescriptorView descriptors() const { return {descriptor_words.data(), keypoints.size()}; }
+  void resize(std::size_t n) {
+    keypoints.resize(n);
+    descriptor_words.resize(n * kDescriptorWords);
+  }
+};
+
+struct OrbOptions {
+  int max_features = 2000;     // keypoints kept per frame, [16, 100000]
+  float scale_factor = 1.2f;   // pyramid decimation ratio, (1, 2]
+  int n_levels = 8;            // pyramid levels, [1, 16]
+  int fast_threshold = 20;     // FAST intensity threshold, [1, 255]
+  int edge_threshold = 31;     // border without features, pixels, [1, 255]
+  // Grid distribution: the frame is cut into grid_cols x grid_rows cells with
+  // an equal quota each; cells left short are searched again with
+  // min_fast_threshold, and quota a cell cannot use goes to the strongest
+  // keypoints elsewhere. Off: the strongest max_features over the whole frame.
+  bool grid = true;
+  int grid_cols = 8;           // [1, 64]
+  int grid_rows = 6;           // [1, 64]
+  int min_fast_threshold = 7;  // FAST threshold of the retry in short cells
+};
+
+// Throws std::invalid_argument with a readable message when an option is out of range.
+void validate(const OrbOptions& options);
+
+class FeatureExtractor {
+ public:
+  virtual ~FeatureExtractor() = default;
+  // Detects and describes keypoints in `image`; `out` is overwritten (its
+  // storage is reused from frame to frame).
+  virtual void extract(const GrayView& image, Features& out) = 0;
+  virtual Backend backend() const = 0;
+};
+
+// Throws std::invalid_argument for bad options and std::runtime_error when
+// the requested backend is not available.
+std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options,
+                                                         Backend backend = Backend::Auto);
+
+}  // namespace aeromosaic

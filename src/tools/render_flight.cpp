@@ -1,0 +1,94 @@
+// aeromosaic-render-flight: renders a synthetic flight over a procedural
+// terrain (or a given map image) with its exact ground truth.
+//
+//   aeromosaic-render-flight --out DIR [--frames N] [--size WxH] [--path line|lawnmower|circle]
+//       [--map IMAGE] [--map-size WxH] [--scale S] [--step F] [--seed N] [--format jpg|png]
+//
+// Writes DIR/frame_00000.jpg ..., DIR/truth.csv (H frame px -> map px) and
+// DIR/map.jpg (the terrain, for comparison with the mosaic).
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <sys/stat.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "canvas.h"
+#include "flight.h"
+
+using namespace aeromosaic;
+
+namespace {
+
+void usage() {
+  std::fprintf(stderr,
+               "usage: aeromosaic-render-flight --out DIR [--frames N] [--size WxH]\n"
+               "         [--path line|lawnmower|circle] [--map IMAGE] [--map-size WxH]\n"
+               "         [--scale S] [--step F] [--yaw-jitter DEG] [--altitude-swing F]\n"
+               "         [--seed N] [--format jpg|png]\n");
+}
+
+bool parse_size(const char* s, int& w, int& h) { return std::sscanf(s, "%dx%d", &w, &h) == 2 && w > 0 && h > 0; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string out, map_path, format = "jpg";
+  FlightOptions f;
+  TerrainOptions t;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto next = [&]() -> const char* {
+        if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "--out") out = next();
+      else if (a == "--frames") f.frames = std::atoi(next());
+      else if (a == "--size") { if (!parse_size(next(), f.width, f.height)) throw std::invalid_argument("bad --size"); }
+      else if (a == "--map-size") { if (!parse_size(next(), t.width, t.height)) throw std::invalid_argument("bad --map-size"); }
+      else if (a == "--path") f.path = flight_path_from_string(next());
+      else if (a == "--map") map_path = next();
+      else if (a == "--scale") f.ground_scale = std::atof(next());
+      else if (a == "--step") f.step = std::atof(next());
+      else if (a == "--yaw-jitter") f.yaw_jitter_deg = std::atof(next());
+      else if (a == "--altitude-swing") f.altitude_swing = std::atof(next());
+      else if (a == "--seed") f.seed = t.seed = std::strtoull(next(), nullptr, 10);
+      else if (a == "--format") format = next();
+      else if (a == "-h" || a == "--help") { usage(); return 0; }
+      else throw std::invalid_argument("unknown argument " + a);
+    }
+    if (out.empty()) throw std::invalid_argument("--out is required");
+    if (format != "jpg" && format != "png") throw std::invalid_argument("--format must be jpg or png");
+    ::mkdir(out.c_str(), 0755);
+    cv::Mat map;
+    if (!map_path.empty()) {
+      map = cv::imread(map_path, cv::IMREAD_COLOR);
+      if (map.empty()) throw std::runtime_error("cannot read map image " + map_path);
+    } else {
+      map = make_terrain(t);
+    }
+    const auto truth = plan_flight(f, map.cols, map.rows);
+    cv::Mat frame;
+    char name[64];
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      render_frame(map, truth[i], f.width, f.height, frame);
+      std::snprintf(name, sizeof name, "/frame_%05zu.%s", i, format.c_str());
+      write_image_atomic(out + name, frame);
+      if ((i + 1) % 25 == 0 || i + 1 == truth.size())
+        std::fprintf(stderr, "\rrendered %zu/%zu frames", i + 1, truth.size());
+    }
+    std::fprintf(stderr, "\n");
+    write_truth_csv(out + "/truth.csv", truth);
+    write_image_atomic(out + "/map.jpg", map);
+    std::printf("%s/frame_%%05d.%s: %d frames of %dx%d, path %s; truth in %s/truth.csv\n", out.c_str(),
+                format.c_str(), f.frames, f.width, f.height, to_string(f.path), out.c_str());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "aeromosaic-render-flight: %s\n", e.what());
+    usage();
+    return 2;
+  }
+}

@@ -1,0 +1,97 @@
+// Keyframe tracking: registers each frame to the reference keyframe and
+// composes its place in the segment's world frame.
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "estimate.h"
+#include "orb.h"
+#include "matcher.h"
+
+namespace aeromosaic {
+
+enum class FrameStatus {
+  Ok,          // registered to a keyframe of the current segment
+  Lost,        // not registered; H_ref and H_world are not valid
+  NewSegment,  // first keyframe of a new segment (its world frame)
+};
+
+const char* to_string(FrameStatus status);
+
+struct TrackerOptions {
+  MatcherKind matcher_kind = MatcherKind::HashTables;
+  MatcherOptions matcher;
+  Backend backend = Backend::Auto;
+  RansacOptions ransac;
+  int min_inliers = 20;          // fewer inliers: the frame is not registered, [3, 10000]
+  // ... and so is a fit whose inliers are a smaller share of the matches than
+  // this: repeated texture (crop rows, roofs) can line up a few dozen false
+  // matches, a real overlap gives far more, [0, 1].
+  double min_inlier_ratio = 0.1;
+  // A registered frame becomes the new keyframe when the fraction of the
+  // reference keyframe it still covers falls below this, [0, 1].
+  double keyframe_overlap = 0.6;
+  // ... or when its inliers fall below this (tracking is getting thin).
+  int keyframe_min_inliers = 60;
+  int recent_keyframes = 4;      // keyframes kept for retries after a failure, [1, 64]
+  int max_lost_frames = 5;       // consecutive failures before a new segment, [0, 1000]
+};
+
+void validate(const TrackerOptions& options);
+
+struct FrameResult {
+  std::int64_t frame = -1;       // the caller's frame index
+  FrameStatus status = FrameStatus::Lost;
+  bool keyframe = false;         // this frame became a keyframe
+  int segment = -1;              // segment id, -1 before the first segment starts
+  std::int64_t ref = -1;         // frame index of the keyframe it was registered to
+  int features = 0;
+  int matches = 0;
+  int inliers = 0;
+  double overlap = 0.0;          // fraction of the reference covered by the frame
+  double rms = 0.0;              // inlier RMS reprojection error, pixels
+  Eigen::Matrix3d H_ref = Eigen::Matrix3d::Identity();    // frame px -> ref keyframe px
+  Eigen::Matrix3d H_world = Eigen::Matrix3d::Identity();  // frame px -> segment's first keyframe px
+};
+
+class Tracker {
+ public:
+  explicit Tracker(const TrackerOptions& options = {});
+  ~Tracker();
+  const TrackerOptions& options() const { return options_; }
+
+  // Registers one frame. Never throws on a featureless or unregistrable frame:
+  // it reports Lost. `frame` is the caller's index, reported back as is.
+  const FrameResult& process(std::int64_t frame, const Features& features);
+  // Forgets all keyframes: the next frame starts a new segment.
+  void reset();
+  int segments() const { return segment_ + 1; }
+  std::size_t keyframes_kept() const { return keyframes_.size(); }
+
+ private:
+  struct Keyframe;
+  bool register_to(const Keyframe& kf, const Features& f);
+  void make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
+
+  TrackerOptions options_;
+  std::deque<std::unique_ptr<Keyframe>> keyframes_;  // most recent at the back
+  std::vector<std::unique_ptr<Keyframe>> spare_;     // recycled keyframe storage
+  RansacEstimator ransac_;
+  RansacResult fit_;
+  std::vector<Match> matches_;
+  std::vector<Eigen::Vector2d> src_, dst_;
+  FrameResult result_;
+  int segment_ = -1;
+  int lost_ = 0;
+};
+
+// Fraction of the `ref_w` x `ref_h` reference covered by a `w` x `h` frame
+// mapped into it by H (convex polygon intersection), in [0, 1].
+double overlap_fraction(const Eigen::Matrix3d& H, int w, int h, int ref_w, int ref_h);
+
+}  // namespace aeromosaic

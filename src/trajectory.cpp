@@ -1,0 +1,201 @@
+#include "trajectory.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <stdexcept>
+
+#include "json.h"
+
+namespace aeromosaic {
+
+std::array<double, 9> to_row_major(const Eigen::Matrix3d& m) {
+  std::array<double, 9> a{};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) a[static_cast<std::size_t>(r * 3 + c)] = m(r, c);
+  return a;
+}
+
+Eigen::Matrix3d from_row_major(const std::array<double, 9>& a) {
+  Eigen::Matrix3d m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) m(r, c) = a[static_cast<std::size_t>(r * 3 + c)];
+  return m;
+}
+
+TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> pts, Model model) {
+  TrajectoryRecord t;
+  t.frame = r.frame;
+  t.pts = pts;
+  t.status = r.status;
+  t.keyframe = r.keyframe;
+  t.segment = r.segment;
+  t.ref = r.ref;
+  t.features = r.features;
+  t.matches = r.matches;
+  t.inliers = r.inliers;
+  t.model = to_string(model);
+  if (r.status != FrameStatus::Lost) {
+    t.H_ref = to_row_major(r.H_ref);
+    t.H_world = to_row_major(r.H_world);
+  }
+  return t;
+}
+
+std::string to_json_line(const TrajectoryRecord& r) {
+  JsonWriter j;
+  j.begin_object();
+  j.key("frame").value(r.frame);
+  j.key("pts");
+  if (r.pts) j.value(*r.pts);
+  else j.null();
+  j.key("status").value(to_string(r.status));
+  j.key("keyframe").value(r.keyframe);
+  j.key("segment").value(r.segment);
+  j.key("ref").value(r.ref);
+  j.key("features").value(r.features);
+  j.key("matches").value(r.matches);
+  j.key("inliers").value(r.inliers);
+  j.key("model").value(r.model);
+  for (const auto& [name, h] : {std::pair<const char*, const std::optional<std::array<double, 9>>*>{"H_ref", &r.H_ref},
+                                {"H_world", &r.H_world}}) {
+    j.key(name);
+    if (*h) {
+      j.begin_array();
+      for (double v : **h) j.value(v);
+      j.end_array();
+    } else {
+      j.null();
+    }
+  }
+  j.end_object();
+  return j.str();
+}
+
+namespace {
+
+bool get_int(const JsonValue& o, const char* k, std::int64_t& out, std::string& err) {
+  const JsonValue* v = o.find(k);
+  if (!v || v->type != JsonValue::Type::Number || !std::isfinite(v->number) ||
+      v->number != std::floor(v->number) || std::abs(v->number) > 9.0e15) {
+    err = std::string("missing or non-integer \"") + k + "\"";
+    return false;
+  }
+  out = static_cast<std::int64_t>(v->number);
+  return true;
+}
+
+bool get_matrix(const JsonValue& o, const char* k, std::optional<std::array<double, 9>>& out, std::string& err) {
+  const JsonValue* v = o.find(k);
+  if (!v) {
+    err = std::string("missing \"") + k + "\"";
+    return false;
+  }
+  if (v->is_null()) {
+    out.reset();
+    return true;
+  }
+  if (v->type != JsonValue::Type::Array || v->array.size() != 9) {
+    err = std::string("\"") + k + "\" is not an array of 9 numbers";
+    return false;
+  }
+  std::array<double, 9> a{};
+  for (std::size_t i = 0; i < 9; ++i) {
+    if (v->array[i].type != JsonValue::Type::Number || !std::isfinite(v->array[i].number)) {
+      err = std::string("\"") + k + "\" holds a non-number";
+      return false;
+    }
+    a[i] = v->array[i].number;
+  }
+  out = a;
+  return true;
+}
+
+}  // namespace
+
+bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::string* error) {
+  std::string err;
+  JsonValue v;
+  auto fail = [&](const std::string& e) {
+    if (error) *error = e;
+    return false;
+  };
+  if (!parse_json(line, v, &err)) return fail("not JSON: " + err);
+  if (v.type != JsonValue::Type::Object) return fail("not a JSON object");
+  TrajectoryRecord r;
+  std::int64_t i = 0;
+  if (!get_int(v, "frame", r.frame, err)) return fail(err);
+  const JsonValue* pts = v.find("pts");
+  if (!pts) return fail("missing \"pts\"");
+  if (!pts->is_null()) {
+    if (!get_int(v, "pts", i, err)) return fail(err);
+    r.pts = i;
+  }
+  const JsonValue* status = v.find("status");
+  if (!status || status->type != JsonValue::Type::String) return fail("missing \"status\"");
+  if (status->string == "ok") r.status = FrameStatus::Ok;
+  else if (status->string == "lost") r.status = FrameStatus::Lost;
+  else if (status->string == "new-segment") r.status = FrameStatus::NewSegment;
+  else return fail("unknown status \"" + status->string + "\"");
+  const JsonValue* kf = v.find("keyframe");
+  if (!kf || kf->type != JsonValue::Type::Bool) return fail("missing \"keyframe\"");
+  r.keyframe = kf->boolean;
+  if (!get_int(v, "segment", i, err)) return fail(err);
+  r.segment = static_cast<int>(i);
+  if (!get_int(v, "ref", r.ref, err)) return fail(err);
+  if (!get_int(v, "matches", i, err)) return fail(err);
+  r.matches = static_cast<int>(i);
+  if (!get_int(v, "inliers", i, err)) return fail(err);
+  r.inliers = static_cast<int>(i);
+  if (v.find("features")) {
+    if (!get_int(v, "features", i, err)) return fail(err);
+    r.features = static_cast<int>(i);
+  }
+  if (const JsonValue* m = v.find("model"); m && m->type == JsonValue::Type::String) r.model = m->string;
+  if (!get_matrix(v, "H_ref", r.H_ref, err) || !get_matrix(v, "H_world", r.H_world, err)) return fail(err);
+  if (r.status != FrameStatus::Lost && (!r.H_ref || !r.H_world)) return fail("registered frame without H");
+  out = r;
+  return true;
+}
+
+std::vector<TrajectoryRecord> read_trajectory(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open trajectory " + path);
+  std::vector<TrajectoryRecord> out;
+  std::string line, err;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.empty()) continue;
+    TrajectoryRecord r;
+    if (!parse_trajectory_line(line, r, &err))
+      throw std::runtime_error(path + ":" + std::to_string(n) + ": " + err);
+    out.push_back(r);
+  }
+  return out;
+}
+
+TrajectoryWriter::~TrajectoryWriter() { close(); }
+
+void TrajectoryWriter::open(const std::string& path) {
+  close();
+  file_ = std::fopen(path.c_str(), "w");
+  if (!file_) throw std::runtime_error("cannot create trajectory file " + path + ": " + std::strerror(errno));
+  path_ = path;
+}
+
+void TrajectoryWriter::write(const TrajectoryRecord& r) {
+  if (!file_) throw std::runtime_error("trajectory file is not open");
+  line_ = to_json_line(r);
+  line_ += '\n';
+  if (std::fwrite(line_.data(), 1, line_.size(), file_) != line_.size() || std::fflush(file_) != 0)
+    throw std::runtime_error("cannot write trajectory file " + path_ + ": " + std::strerror(errno));
+}
+
+void TrajectoryWriter::close() {
+  if (file_) {
+    std::fclose(file_);
+    file_ = nullptr;
+  }
+}
+
+}  // namespace aeromosaic

@@ -1,0 +1,118 @@
+#include "tracker.h"
+
+#include <gtest/gtest.h>
+
+#include "flight.h"
+#include "test_util.h"
+
+namespace aeromosaic {
+namespace {
+
+struct Flight {
+  std::vector<Eigen::Matrix3d> truth;
+  std::vector<Features> features;
+};
+
+Flight fly(FlightPath path, int frames, int w, int h, double step) {
+  FlightOptions fo;
+  fo.path = path;
+  fo.frames = frames;
+  fo.width = w;
+  fo.height = h;
+  fo.step = step;
+  Flight f;
+  f.truth = plan_flight(fo, testing::terrain().cols, testing::terrain().rows);
+  OrbOptions oo;
+  oo.max_features = 1500;
+  auto ex = make_feature_extractor(oo, Backend::Cpu);
+  cv::Mat frame;
+  for (const auto& H : f.truth) {
+    render_frame(testing::terrain(), H, w, h, frame);
+    const cv::Mat g = testing::to_gray(frame);
+    f.features.emplace_back();
+    ex->extract(testing::gray_view(g), f.features.back());
+  }
+  return f;
+}
+
+TEST(Tracker, RegistersARenderedFlightAgainstKeyframes) {
+  const int w = 640, h = 360;
+  const Flight f = fly(FlightPath::Lawnmower, 60, w, h, 0.08);
+  Tracker tracker;
+  int keyframes = 0;
+  double worst_local = 0;
+  for (std::size_t i = 0; i < f.features.size(); ++i) {
+    const FrameResult& r = tracker.process(static_cast<std::int64_t>(i), f.features[i]);
+    ASSERT_EQ(r.frame, static_cast<std::int64_t>(i));
+    if (i == 0) {
+      EXPECT_EQ(r.status, FrameStatus::NewSegment);
+      EXPECT_TRUE(r.keyframe);
+    } else {
+      ASSERT_EQ(r.status, FrameStatus::Ok) << "frame " << i;
+    }
+    EXPECT_EQ(r.segment, 0);
+    keyframes += r.keyframe;
+    // H_ref against the truth: frame i -> its reference keyframe.
+    const Eigen::Matrix3d truth_ref = f.truth[static_cast<std::size_t>(r.ref)].inverse() * f.truth[i];
+    worst_local = std::max(worst_local, corner_error(r.H_ref, truth_ref, w, h));
+    // H_world against the truth: frame i -> frame 0.
+    const Eigen::Matrix3d truth_world = f.truth[0].inverse() * f.truth[i];
+    EXPECT_LT(corner_error(r.H_world, truth_world, w, h), 6.0) << "frame " << i;
+  }
+  EXPECT_LT(worst_local, 1.5);
+  EXPECT_GT(keyframes, 3);
+  EXPECT_LT(keyframes, 30) << "non-keyframes register to the reference";
+}
+
+TEST(Tracker, FeaturelessFramesAreLostThenTrackingResumes) {
+  const Flight f = fly(FlightPath::Line, 12, 640, 360, 0.05);
+  TrackerOptions o;
+  o.max_lost_frames = 5;
+  Tracker tracker(o);
+  Features empty;
+  empty.width = 640;
+  empty.height = 360;
+  std::int64_t n = 0;
+  EXPECT_EQ(tracker.process(n++, empty).status, FrameStatus::Lost) << "nothing to start a segment with";
+  EXPECT_EQ(tracker.process(n++, f.features[0]).status, FrameStatus::NewSegment);
+  EXPECT_EQ(tracker.process(n++, f.features[1]).status, FrameStatus::Ok);
+  for (int i = 0; i < 3; ++i) {
+    const FrameResult& r = tracker.process(n++, empty);
+    EXPECT_EQ(r.status, FrameStatus::Lost);
+    EXPECT_EQ(r.ref, 1) << "reference stays the segment's keyframe";
+  }
+  const FrameResult& back = tracker.process(n++, f.features[2]);
+  EXPECT_EQ(back.status, FrameStatus::Ok);
+  EXPECT_EQ(back.segment, 0);
+}
+
+// Regression: a frame from elsewhere on the map once registered with 26 of
+// 539 matches lined up by repeated crop rows; the inlier-ratio floor stops it.
+TEST(Tracker, ATeleportStartsANewSegmentAfterRetries) {
+  const Flight a = fly(FlightPath::Line, 4, 640, 360, 0.05);
+  const Flight b = fly(FlightPath::Circle, 8, 640, 360, 0.05);  // elsewhere on the map
+  TrackerOptions o;
+  o.max_lost_frames = 3;
+  Tracker tracker(o);
+  std::int64_t n = 0;
+  for (const Features& f : a.features) tracker.process(n++, f);
+  std::vector<FrameStatus> st;
+  for (const Features& f : b.features) st.push_back(tracker.process(n++, f).status);
+  EXPECT_EQ(st[0], FrameStatus::Lost);
+  EXPECT_EQ(st[2], FrameStatus::Lost);
+  EXPECT_EQ(st[3], FrameStatus::NewSegment) << "after max_lost_frames retries";
+  EXPECT_EQ(st[4], FrameStatus::Ok);
+  EXPECT_EQ(tracker.segments(), 2);
+}
+
+TEST(Tracker, OverlapFraction) {
+  Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
+  EXPECT_NEAR(overlap_fraction(H, 100, 100, 100, 100), 1.0, 1e-6);
+  H(0, 2) = 50;
+  EXPECT_NEAR(overlap_fraction(H, 100, 100, 100, 100), 0.5, 1e-6);
+  H(0, 2) = 150;
+  EXPECT_NEAR(overlap_fraction(H, 100, 100, 100, 100), 0.0, 1e-6);
+}
+
+}  // namespace
+}  // namespace aeromosaic
