@@ -1,0 +1,54 @@
+#include "aeroenums.h"
+
+#include "meta/aeromosaicmeta.h"
+
+namespace {
+
+GType register_enum(const char* name, const GEnumValue* values) {
+  return g_enum_register_static(name, values);
+}
+
+}  // namespace
+
+GType gst_aero_backend_get_type(void) {
+  static GType type = 0;
+  static const GEnumValue values[] = {
+      {GST_AERO_BACKEND_AUTO, "CUDA when a device is present, else CPU", "auto"},
+      {GST_AERO_BACKEND_CPU, "CPU", "cpu"},
+      {GST_AERO_BACKEND_CUDA, "CUDA (an error at start when unavailable)", "cuda"},
+      {0, nullptr, nullptr}};
+  if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroBackend", values));
+  return type;
+}
+
+GType gst_aero_model_get_type(void) {
+  static GType type = 0;
+  static const GEnumValue values[] = {
+      {GST_AERO_MODEL_RIGID, "Rotation + translation (3 dof)", "rigid"},
+      {GST_AERO_MODEL_SIMILARITY, "Rotation, uniform scale, translation (4 dof): nadir flight", "similarity"},
+      {GST_AERO_MODEL_AFFINE, "Affine (6 dof)", "affine"},
+      {GST_AERO_MODEL_HOMOGRAPHY, "Homography (8 dof): tilted camera over flat ground", "homography"},
+      {0, nullptr, nullptr}};
+  if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroModel", values));
+  return type;
+}
+
+GType gst_aero_blend_get_type(void) {
+  static GType type = 0;
+  static const GEnumValue values[] = {
+      {GST_AERO_BLEND_OVERWRITE, "Newest frame wins", "overwrite"},
+      {GST_AERO_BLEND_FEATHER, "Average weighted by distance to the frame edge", "feather"},
+      {0, nullptr, nullptr}};
+  if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroBlend", values));
+  return type;
+}
+
+GType gst_aero_stitch_mode_get_type(void) {
+  static GType type = 0;
+  static const GEnumValue values[] = {
+      {GST_AERO_STITCH_KEYFRAMES, "Stitch keyframes only", "keyframes"},
+      {GST_AERO_STITCH_ALL, "Stitch every registered frame", "all"},
+      {0, nullptr, nullptr}};
+  if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroStitchMode", values));
+  return type;
+}

@@ -1,0 +1,36 @@
+/* Converts mapped video frames of any raw format into the one format an
+ * engine stage needs (GRAY8 for features, BGR for the canvas), with the
+ * frame's real strides, through GstVideoConverter. */
+#pragma once
+
+#include <gst/video/video.h>
+#include <opencv2/core.hpp>
+
+namespace aeromosaic::gst {
+
+class FrameConverter {
+ public:
+  FrameConverter() = default;
+  FrameConverter(const FrameConverter&) = delete;
+  FrameConverter& operator=(const FrameConverter&) = delete;
+  ~FrameConverter() { reset(); }
+
+  // A view of `frame` as `format` (GST_VIDEO_FORMAT_GRAY8 or _BGR). The view
+  // borrows the frame itself when no conversion is needed (GRAY8 from the luma
+  // plane of planar YUV), else an internal buffer valid until the next call.
+  // Throws std::runtime_error when the conversion cannot be set up.
+  cv::Mat view(const GstVideoFrame* frame, GstVideoFormat format);
+  void reset();
+
+ private:
+  GstVideoConverter* converter_ = nullptr;
+  GstVideoInfo in_{}, out_{};
+  GstBuffer* buffer_ = nullptr;
+  GstVideoFrame out_frame_{};
+  bool mapped_ = false;
+};
+
+// Whether the format's first plane is an 8-bit luma plane usable as GRAY8.
+bool has_luma_plane(GstVideoFormat format);
+
+}  // namespace aeromosaic::gst

@@ -1,0 +1,375 @@
+/**
+ * SECTION:element-hashmatch
+ * @title: hashmatch
+ *
+ * Registers every frame to the current reference keyframe: its ORB
+ * descriptors (from orbextract upstream) are matched against the keyframe's
+ * hash tables (the seed paper's M tables over 8-bit descriptor slices), a
+ * model is fitted by RANSAC, and the frame's place in the mosaic is attached
+ * as a #GstAeroTransformMeta. A frame becomes the new keyframe when it covers
+ * less than `keyframe-overlap` of the reference or its inliers run low. After
+ * a failure the next frames are retried against earlier keyframes; after
+ * several failures a new segment starts.
+ *
+ * Reads: #GstAeroFeaturesMeta (required: a buffer without it is an error).
+ * Writes: #GstAeroTransformMeta; with `trajectory-location`, one JSON line per
+ * frame, flushed as it passes; with `post-messages`, an element message
+ * "aeromosaic-transform" per frame.
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 multifilesrc location=flight/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec ! videoconvert ! orbextract ! hashmatch trajectory-location=t.jsonl ! fakesink
+ * ]|
+ */
+#include "gsthashmatch.h"
+
+#include <cstring>
+#include <exception>
+#include <memory>
+#include <string>
+
+#include <gst/video/video.h>
+
+#include "common/aeroenums.h"
+#include "meta/aeromosaicmeta.h"
+#include "tracker.h"
+#include "trajectory.h"
+
+GST_DEBUG_CATEGORY_STATIC(gst_hash_match_debug);
+#define GST_CAT_DEFAULT gst_hash_match_debug
+
+namespace {
+
+const aeromosaic::TrackerOptions kDefaults{};
+constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
+constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
+
+enum {
+  PROP_0,
+  PROP_N_TABLES,
+  PROP_MAX_DISTANCE,
+  PROP_RATIO,
+  PROP_MODEL,
+  PROP_RANSAC_THRESHOLD,
+  PROP_MIN_INLIERS,
+  PROP_KEYFRAME_OVERLAP,
+  PROP_BACKEND,
+  PROP_POST_MESSAGES,
+  PROP_TRAJECTORY_LOCATION,
+};
+
+struct State {
+  // Properties, under the object lock.
+  aeromosaic::TrackerOptions options;
+  GstAeroBackend backend = DEFAULT_PROP_BACKEND;
+  bool post_messages = DEFAULT_PROP_POST_MESSAGES;
+  std::string trajectory_location;
+  bool need_update = true;
+  // Streaming state.
+  std::unique_ptr<aeromosaic::Tracker> tracker;
+  aeromosaic::TrajectoryWriter trajectory;
+  aeromosaic::Features features;
+  std::int64_t frame = 0;
+};
+
+aeromosaic::Backend to_engine(GstAeroBackend b) {
+  switch (b) {
+    case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
+    case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
+    default: return aeromosaic::Backend::Auto;
+  }
+}
+
+GstAeroTransformModel to_meta(aeromosaic::Model m) { return static_cast<GstAeroTransformModel>(static_cast<int>(m)); }
+
+GstAeroTransformStatus to_meta(aeromosaic::FrameStatus s) {
+  switch (s) {
+    case aeromosaic::FrameStatus::Ok: return GST_AERO_TRANSFORM_OK;
+    case aeromosaic::FrameStatus::NewSegment: return GST_AERO_TRANSFORM_NEW_SEGMENT;
+    default: return GST_AERO_TRANSFORM_LOST;
+  }
+}
+
+void set_matrix_field(GstStructure* s, const char* name, const aeromosaic::FrameResult& r, const Eigen::Matrix3d& H) {
+  GValue array = G_VALUE_INIT;
+  gst_value_array_init(&array, 9);
+  if (r.status != aeromosaic::FrameStatus::Lost) {
+    for (int i = 0; i < 9; ++i) {
+      GValue v = G_VALUE_INIT;
+      g_value_init(&v, G_TYPE_DOUBLE);
+      g_value_set_double(&v, H(i / 3, i % 3));
+      gst_value_array_append_and_take_value(&array, &v);
+    }
+  }
+  gst_structure_take_value(s, name, &array);
+}
+
+}  // namespace
+
+struct _GstHashMatch {
+  GstBaseTransform parent;
+  State* state;
+};
+
+G_DEFINE_TYPE_WITH_CODE(GstHashMatch, gst_hash_match, GST_TYPE_BASE_TRANSFORM,
+                        GST_DEBUG_CATEGORY_INIT(gst_hash_match_debug, "hashmatch", 0,
+                                                "hash-table matching and registration"));
+GST_ELEMENT_REGISTER_DEFINE(hashmatch, "hashmatch", GST_RANK_NONE, GST_TYPE_HASH_MATCH);
+
+static void gst_hash_match_set_property(GObject* object, guint prop_id, const GValue* value, GParamSpec* pspec) {
+  GstHashMatch* self = GST_HASH_MATCH(object);
+  GST_OBJECT_LOCK(self);
+  aeromosaic::TrackerOptions& o = self->state->options;
+  switch (prop_id) {
+    case PROP_N_TABLES: o.matcher.n_tables = g_value_get_int(value); break;
+    case PROP_MAX_DISTANCE: o.matcher.max_distance = g_value_get_int(value); break;
+    case PROP_RATIO: o.matcher.ratio = static_cast<float>(g_value_get_double(value)); break;
+    case PROP_MODEL: o.ransac.model = static_cast<aeromosaic::Model>(g_value_get_enum(value)); break;
+    case PROP_RANSAC_THRESHOLD: o.ransac.threshold = g_value_get_double(value); break;
+    case PROP_MIN_INLIERS: o.min_inliers = g_value_get_int(value); break;
+    case PROP_KEYFRAME_OVERLAP: o.keyframe_overlap = g_value_get_double(value); break;
+    case PROP_BACKEND: self->state->backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
+    case PROP_POST_MESSAGES: self->state->post_messages = g_value_get_boolean(value); break;
+    case PROP_TRAJECTORY_LOCATION: {
+      const char* s = g_value_get_string(value);
+      self->state->trajectory_location = s ? s : "";
+      break;
+    }
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
+      GST_OBJECT_UNLOCK(self);
+      return;
+  }
+  self->state->need_update = true;
+  GST_OBJECT_UNLOCK(self);
+}
+
+static void gst_hash_match_get_property(GObject* object, guint prop_id, GValue* value, GParamSpec* pspec) {
+  GstHashMatch* self = GST_HASH_MATCH(object);
+  GST_OBJECT_LOCK(self);
+  const aeromosaic::TrackerOptions& o = self->state->options;
+  switch (prop_id) {
+    case PROP_N_TABLES: g_value_set_int(value, o.matcher.n_tables); break;
+    case PROP_MAX_DISTANCE: g_value_set_int(value, o.matcher.max_distance); break;
+    case PROP_RATIO: g_value_set_double(value, o.matcher.ratio); break;
+    case PROP_MODEL: g_value_set_enum(value, static_cast<int>(o.ransac.model)); break;
+    case PROP_RANSAC_THRESHOLD: g_value_set_double(value, o.ransac.threshold); break;
+    case PROP_MIN_INLIERS: g_value_set_int(value, o.min_inliers); break;
+    case PROP_KEYFRAME_OVERLAP: g_value_set_double(value, o.keyframe_overlap); break;
+    case PROP_BACKEND: g_value_set_enum(value, self->state->backend); break;
+    case PROP_POST_MESSAGES: g_value_set_boolean(value, self->state->post_messages); break;
+    case PROP_TRAJECTORY_LOCATION:
+      g_value_set_string(value, self->state->trajectory_location.empty() ? nullptr
+                                                                          : self->state->trajectory_location.c_str());
+      break;
+    default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
+  }
+  GST_OBJECT_UNLOCK(self);
+}
+
+static gboolean gst_hash_match_start(GstBaseTransform* trans) {
+  GstHashMatch* self = GST_HASH_MATCH(trans);
+  State& st = *self->state;
+  GST_OBJECT_LOCK(self);
+  aeromosaic::TrackerOptions options = st.options;
+  options.backend = to_engine(st.backend);
+  const std::string location = st.trajectory_location;
+  st.need_update = false;
+  GST_OBJECT_UNLOCK(self);
+  st.frame = 0;
+  try {
+    st.tracker = std::make_unique<aeromosaic::Tracker>(options);
+  } catch (const std::invalid_argument& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid hashmatch settings: %s", e.what()), (nullptr));
+    return FALSE;
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, INIT, ("Cannot set up matching: %s", e.what()), (nullptr));
+    return FALSE;
+  }
+  if (!location.empty()) {
+    try {
+      st.trajectory.open(location);
+    } catch (const std::exception& e) {
+      GST_ELEMENT_ERROR(self, RESOURCE, OPEN_WRITE, ("Cannot write the trajectory file \"%s\"", location.c_str()),
+                        ("%s", e.what()));
+      st.tracker.reset();
+      return FALSE;
+    }
+  }
+  GST_INFO_OBJECT(self, "matching with %d tables, max distance %d, model %s", options.matcher.n_tables,
+                  options.matcher.max_distance, aeromosaic::to_string(options.ransac.model));
+  return TRUE;
+}
+
+static gboolean gst_hash_match_stop(GstBaseTransform* trans) {
+  GstHashMatch* self = GST_HASH_MATCH(trans);
+  self->state->trajectory.close();
+  self->state->tracker.reset();
+  return TRUE;
+}
+
+static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
+  GstHashMatch* self = GST_HASH_MATCH(trans);
+  State& st = *self->state;
+  GstAeroFeaturesMeta* fm = gst_buffer_get_aero_features_meta(buf);
+  if (!fm) {
+    GST_ELEMENT_ERROR(self, STREAM, FORMAT,
+                      ("hashmatch received a frame without ORB features: put orbextract upstream of hashmatch"),
+                      ("buffer %" GST_PTR_FORMAT " has no GstAeroFeaturesMeta", buf));
+    return GST_FLOW_ERROR;
+  }
+  GST_OBJECT_LOCK(self);
+  if (st.need_update) {
+    GST_OBJECT_UNLOCK(self);
+    GST_ELEMENT_WARNING(self, LIBRARY, SETTINGS, ("hashmatch settings changed while running: they apply from the next start"),
+                        (nullptr));
+    GST_OBJECT_LOCK(self);
+    st.need_update = false;
+  }
+  const bool post = st.post_messages;
+  const aeromosaic::Model model = st.options.ransac.model;
+  GST_OBJECT_UNLOCK(self);
+
+  // The meta's arrays into the engine's features (reused storage).
+  aeromosaic::Features& f = st.features;
+  f.width = static_cast<int>(fm->width);
+  f.height = static_cast<int>(fm->height);
+  f.resize(fm->n_features);
+  if (fm->n_features) {
+    std::memcpy(static_cast<void*>(f.keypoints.data()), fm->keypoints, sizeof(GstAeroKeypoint) * fm->n_features);
+    std::memcpy(f.descriptor_words.data(), fm->descriptors, GST_AERO_DESCRIPTOR_BYTES * fm->n_features);
+  }
+  const aeromosaic::FrameResult* r = nullptr;
+  try {
+    r = &st.tracker->process(st.frame, f);
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Registration failed: %s", e.what()), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+
+  GstAeroTransformMeta* tm = gst_buffer_add_aero_transform_meta(buf);
+  tm->frame_id = static_cast<guint64>(r->frame);
+  tm->ref_frame_id = r->ref < 0 ? 0 : static_cast<guint64>(r->ref);
+  tm->segment_id = r->segment;
+  tm->is_keyframe = r->keyframe;
+  tm->status = to_meta(r->status);
+  tm->model = to_meta(model);
+  tm->width = fm->width;
+  tm->height = fm->height;
+  tm->n_matches = static_cast<guint>(r->matches);
+  tm->n_inliers = static_cast<guint>(r->inliers);
+  for (int i = 0; i < 9; ++i) {
+    tm->H_ref[i] = r->H_ref(i / 3, i % 3);
+    tm->H_world[i] = r->H_world(i / 3, i % 3);
+  }
+
+  const GstClockTime pts = GST_BUFFER_PTS(buf);
+  if (st.trajectory.is_open()) {
+    try {
+      st.trajectory.write(aeromosaic::make_record(
+          *r, GST_CLOCK_TIME_IS_VALID(pts) ? std::optional<std::int64_t>(static_cast<std::int64_t>(pts)) : std::nullopt,
+          model));
+    } catch (const std::exception& e) {
+      GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the trajectory file"), ("%s", e.what()));
+      return GST_FLOW_ERROR;
+    }
+  }
+  if (r->status == aeromosaic::FrameStatus::Lost) {
+    GST_DEBUG_OBJECT(self, "frame %" G_GINT64_FORMAT " lost (%d matches, %d inliers)", r->frame, r->matches, r->inliers);
+  } else if (r->status == aeromosaic::FrameStatus::NewSegment && r->segment > 0) {
+    GST_ELEMENT_WARNING(self, STREAM, FAILED, ("Tracking was lost: frame %" G_GINT64_FORMAT " starts segment %d", r->frame, r->segment),
+                        ("after consecutive frames that could not be registered"));
+  }
+  if (post) {
+    GstStructure* s = gst_structure_new("aeromosaic-transform", "frame", G_TYPE_UINT64, tm->frame_id,
+                                        "pts", G_TYPE_UINT64, static_cast<guint64>(pts),
+                                        "status", G_TYPE_STRING, aeromosaic::to_string(r->status),
+                                        "keyframe", G_TYPE_BOOLEAN, r->keyframe, "segment", G_TYPE_INT, r->segment,
+                                        "ref", G_TYPE_INT64, static_cast<gint64>(r->ref),
+                                        "matches", G_TYPE_INT, r->matches, "inliers", G_TYPE_INT, r->inliers, nullptr);
+    set_matrix_field(s, "H_ref", *r, r->H_ref);
+    set_matrix_field(s, "H_world", *r, r->H_world);
+    gst_element_post_message(GST_ELEMENT(self), gst_message_new_element(GST_OBJECT(self), s));
+  }
+  GST_LOG_OBJECT(self, "frame %" G_GINT64_FORMAT ": %s, ref %" G_GINT64_FORMAT ", %d matches, %d inliers%s", r->frame,
+                 aeromosaic::to_string(r->status), r->ref, r->matches, r->inliers, r->keyframe ? ", keyframe" : "");
+  ++st.frame;
+  return GST_FLOW_OK;
+}
+
+static void gst_hash_match_finalize(GObject* object) {
+  GstHashMatch* self = GST_HASH_MATCH(object);
+  delete self->state;
+  self->state = nullptr;
+  G_OBJECT_CLASS(gst_hash_match_parent_class)->finalize(object);
+}
+
+static void gst_hash_match_class_init(GstHashMatchClass* klass) {
+  GObjectClass* gobject_class = G_OBJECT_CLASS(klass);
+  GstElementClass* element_class = GST_ELEMENT_CLASS(klass);
+  GstBaseTransformClass* trans_class = GST_BASE_TRANSFORM_CLASS(klass);
+  gobject_class->set_property = gst_hash_match_set_property;
+  gobject_class->get_property = gst_hash_match_get_property;
+  gobject_class->finalize = gst_hash_match_finalize;
+  const auto flags = static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY);
+
+  g_object_class_install_property(gobject_class, PROP_N_TABLES,
+      g_param_spec_int("n-tables", "Hash tables",
+                       "Hash tables M: table t is keyed by the t-th byte of the 256-bit descriptor "
+                       "(more tables: higher recall, more time)", 1, 32, kDefaults.matcher.n_tables, flags));
+  g_object_class_install_property(gobject_class, PROP_MAX_DISTANCE,
+      g_param_spec_int("max-distance", "Maximum distance",
+                       "Largest Hamming distance (bits of 256) of an accepted match", 0, 256,
+                       kDefaults.matcher.max_distance, flags));
+  g_object_class_install_property(gobject_class, PROP_RATIO,
+      g_param_spec_double("ratio", "Ratio test",
+                          "Accept a match only when its distance is below ratio x the second best (0 = off)",
+                          0.0, 1.0, kDefaults.matcher.ratio, flags));
+  g_object_class_install_property(gobject_class, PROP_MODEL,
+      g_param_spec_enum("model", "Model", "Transform fitted between a frame and its keyframe",
+                        GST_TYPE_AERO_MODEL, static_cast<int>(kDefaults.ransac.model), flags));
+  g_object_class_install_property(gobject_class, PROP_RANSAC_THRESHOLD,
+      g_param_spec_double("ransac-threshold", "RANSAC threshold",
+                          "Reprojection distance in pixels under which a match is an inlier", 0.1, 100.0,
+                          kDefaults.ransac.threshold, flags));
+  g_object_class_install_property(gobject_class, PROP_MIN_INLIERS,
+      g_param_spec_int("min-inliers", "Minimum inliers",
+                       "Inliers a frame needs to count as registered", 3, 10000, kDefaults.min_inliers, flags));
+  g_object_class_install_property(gobject_class, PROP_KEYFRAME_OVERLAP,
+      g_param_spec_double("keyframe-overlap", "Keyframe overlap",
+                          "A frame becomes the new keyframe when it covers less than this fraction of the "
+                          "reference keyframe", 0.0, 1.0, kDefaults.keyframe_overlap, flags));
+  g_object_class_install_property(gobject_class, PROP_BACKEND,
+      g_param_spec_enum("backend", "Backend",
+                        "Where matching runs: auto picks CUDA when this build has it and a device is present",
+                        GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
+  g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
+      g_param_spec_boolean("post-messages", "Post messages",
+                           "Post an element message \"aeromosaic-transform\" per frame (frame, pts, status, "
+                           "keyframe, segment, ref, matches, inliers, H_ref, H_world)",
+                           DEFAULT_PROP_POST_MESSAGES,
+                           static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
+  g_object_class_install_property(gobject_class, PROP_TRAJECTORY_LOCATION,
+      g_param_spec_string("trajectory-location", "Trajectory location",
+                          "JSON Lines file with one object per frame, flushed as frames pass (none when unset)",
+                          nullptr, flags));
+
+  GstCaps* caps = gst_caps_from_string("video/x-raw(ANY)");
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("sink", GST_PAD_SINK, GST_PAD_ALWAYS, caps));
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("src", GST_PAD_SRC, GST_PAD_ALWAYS, caps));
+  gst_caps_unref(caps);
+  gst_element_class_set_static_metadata(element_class, "Hash-table frame registration", "Filter/Analyzer/Video",
+      "Matches ORB features against the reference keyframe with hash tables, fits the frame transform by "
+      "RANSAC and attaches GstAeroTransformMeta",
+      "gst-aeromosaic");
+  trans_class->start = GST_DEBUG_FUNCPTR(gst_hash_match_start);
+  trans_class->stop = GST_DEBUG_FUNCPTR(gst_hash_match_stop);
+  trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_hash_match_transform_ip);
+  trans_class->passthrough_on_same_caps = FALSE;
+  gst_type_mark_as_plugin_api(GST_TYPE_AERO_MODEL, static_cast<GstPluginAPIFlags>(0));
+}
+
+static void gst_hash_match_init(GstHashMatch* self) {
+  self->state = new State();
+  gst_base_transform_set_in_place(GST_BASE_TRANSFORM(self), TRUE);
+}

@@ -1,0 +1,269 @@
+/* gst-aeromosaic buffer metas. */
+#include "aeromosaicmeta.h"
+
+#include <string.h>
+
+#include <gst/video/video.h>
+
+static const gchar *meta_tags[] = { GST_META_TAG_VIDEO_STR,
+  GST_META_TAG_VIDEO_SIZE_STR, GST_META_TAG_VIDEO_ORIENTATION_STR, NULL
+};
+
+/* ---- features meta ---- */
+
+GType
+gst_aero_features_meta_api_get_type (void)
+{
+  static GType type = 0;
+  if (g_once_init_enter (&type)) {
+    GType t = gst_meta_api_type_register ("GstAeroFeaturesMetaAPI", meta_tags);
+    g_once_init_leave (&type, t);
+  }
+  return type;
+}
+
+static gboolean
+features_init (GstMeta * meta, gpointer params, GstBuffer * buffer)
+{
+  GstAeroFeaturesMeta *m = (GstAeroFeaturesMeta *) meta;
+  (void) params;
+  (void) buffer;
+  m->frame_id = 0;
+  m->width = m->height = 0;
+  m->n_features = 0;
+  m->keypoints = NULL;
+  m->descriptors = NULL;
+  m->memory_type = GST_AERO_MEMORY_SYSTEM;
+  m->device_descriptors = NULL;
+  m->_storage = NULL;
+  memset (m->_reserved, 0, sizeof (m->_reserved));
+  return TRUE;
+}
+
+static void
+features_free (GstMeta * meta, GstBuffer * buffer)
+{
+  GstAeroFeaturesMeta *m = (GstAeroFeaturesMeta *) meta;
+  (void) buffer;
+  g_free (m->_storage);
+  m->_storage = NULL;
+}
+
+/* One block: keypoints, then descriptors at a 64-byte boundary. */
+static void
+features_allocate (GstAeroFeaturesMeta * m, guint n)
+{
+  gsize kp_bytes = (gsize) n * sizeof (GstAeroKeypoint);
+  gsize desc_off = (kp_bytes + 63) & ~(gsize) 63;
+  guint8 *block = g_malloc0 (desc_off + (gsize) n * GST_AERO_DESCRIPTOR_BYTES + 64);
+  guint8 *aligned = (guint8 *) (((guintptr) block + 63) & ~(guintptr) 63);
+  m->_storage = block;
+  m->n_features = n;
+  m->keypoints = (GstAeroKeypoint *) aligned;
+  m->descriptors = aligned + desc_off;
+}
+
+static gboolean
+features_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
+    GQuark type, gpointer data)
+{
+  GstAeroFeaturesMeta *src = (GstAeroFeaturesMeta *) meta;
+  GstAeroFeaturesMeta *dst;
+  (void) buffer;
+
+  if (GST_META_TRANSFORM_IS_COPY (type)) {
+    GstMetaTransformCopy *copy = data;
+    if (copy->region)
+      return FALSE;             /* a part of the buffer: features may not apply */
+    dst = gst_buffer_add_aero_features_meta (dest, src->frame_id, src->width,
+        src->height, src->n_features, src->keypoints, src->descriptors);
+    return dst != NULL;
+  }
+  if (GST_VIDEO_META_TRANSFORM_IS_SCALE (type)) {
+    GstVideoMetaTransform *t = data;
+    gdouble sx, sy;
+    guint i;
+    if (src->width == 0 || src->height == 0)
+      return FALSE;
+    sx = (gdouble) GST_VIDEO_INFO_WIDTH (t->out_info) / src->width;
+    sy = (gdouble) GST_VIDEO_INFO_HEIGHT (t->out_info) / src->height;
+    dst = gst_buffer_add_aero_features_meta (dest, src->frame_id,
+        GST_VIDEO_INFO_WIDTH (t->out_info), GST_VIDEO_INFO_HEIGHT (t->out_info),
+        src->n_features, src->keypoints, src->descriptors);
+    for (i = 0; i < dst->n_features; i++) {
+      dst->keypoints[i].x = (gfloat) (src->keypoints[i].x * sx);
+      dst->keypoints[i].y = (gfloat) (src->keypoints[i].y * sy);
+      dst->keypoints[i].size = (gfloat) (src->keypoints[i].size * (sx + sy) / 2);
+    }
+    return TRUE;
+  }
+  return FALSE;
+}
+
+const GstMetaInfo *
+gst_aero_features_meta_get_info (void)
+{
+  static const GstMetaInfo *info = NULL;
+  if (g_once_init_enter (&info)) {
+    const GstMetaInfo *i = gst_meta_register (GST_AERO_FEATURES_META_API_TYPE,
+        "GstAeroFeaturesMeta", sizeof (GstAeroFeaturesMeta),
+        features_init, features_free, features_transform);
+    g_once_init_leave (&info, i);
+  }
+  return info;
+}
+
+GstAeroFeaturesMeta *
+gst_buffer_add_aero_features_meta (GstBuffer * buffer, guint64 frame_id,
+    guint width, guint height, guint n_features,
+    const GstAeroKeypoint * keypoints, const guint8 * descriptors)
+{
+  GstAeroFeaturesMeta *m;
+  g_return_val_if_fail (GST_IS_BUFFER (buffer), NULL);
+  g_return_val_if_fail (gst_buffer_is_writable (buffer), NULL);
+  m = (GstAeroFeaturesMeta *) gst_buffer_add_meta (buffer,
+      GST_AERO_FEATURES_META_INFO, NULL);
+  m->frame_id = frame_id;
+  m->width = width;
+  m->height = height;
+  features_allocate (m, n_features);
+  if (keypoints && n_features)
+    memcpy (m->keypoints, keypoints, (gsize) n_features * sizeof (GstAeroKeypoint));
+  if (descriptors && n_features)
+    memcpy (m->descriptors, descriptors, (gsize) n_features * GST_AERO_DESCRIPTOR_BYTES);
+  return m;
+}
+
+/* ---- transform meta ---- */
+
+GType
+gst_aero_transform_meta_api_get_type (void)
+{
+  static GType type = 0;
+  if (g_once_init_enter (&type)) {
+    GType t = gst_meta_api_type_register ("GstAeroTransformMetaAPI", meta_tags);
+    g_once_init_leave (&type, t);
+  }
+  return type;
+}
+
+static void
+set_identity (gdouble * h)
+{
+  memset (h, 0, 9 * sizeof (gdouble));
+  h[0] = h[4] = h[8] = 1.0;
+}
+
+static gboolean
+transform_init (GstMeta * meta, gpointer params, GstBuffer * buffer)
+{
+  GstAeroTransformMeta *m = (GstAeroTransformMeta *) meta;
+  (void) params;
+  (void) buffer;
+  m->frame_id = m->ref_frame_id = 0;
+  m->segment_id = -1;
+  m->is_keyframe = FALSE;
+  m->status = GST_AERO_TRANSFORM_LOST;
+  m->model = GST_AERO_MODEL_SIMILARITY;
+  m->width = m->height = 0;
+  m->n_matches = m->n_inliers = 0;
+  set_identity (m->H_ref);
+  set_identity (m->H_world);
+  memset (m->_reserved, 0, sizeof (m->_reserved));
+  return TRUE;
+}
+
+/* H' = S H S^-1 for S = diag(sx, sy, 1): the same mapping in scaled pixels. */
+static void
+scale_homography (gdouble * h, gdouble sx, gdouble sy)
+{
+  h[1] *= sx / sy;
+  h[2] *= sx;
+  h[3] *= sy / sx;
+  h[5] *= sy;
+  h[6] /= sx;
+  h[7] /= sy;
+}
+
+static gboolean
+transform_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
+    GQuark type, gpointer data)
+{
+  GstAeroTransformMeta *src = (GstAeroTransformMeta *) meta;
+  GstAeroTransformMeta *dst;
+  (void) buffer;
+
+  if (GST_META_TRANSFORM_IS_COPY (type)) {
+    GstMetaTransformCopy *copy = data;
+    if (copy->region)
+      return FALSE;
+  } else if (!GST_VIDEO_META_TRANSFORM_IS_SCALE (type) || src->width == 0
+      || src->height == 0) {
+    return FALSE;
+  }
+  dst = gst_buffer_add_aero_transform_meta (dest);
+  memcpy (((guint8 *) dst) + sizeof (GstMeta), ((guint8 *) src) + sizeof (GstMeta),
+      sizeof (GstAeroTransformMeta) - sizeof (GstMeta));
+  if (GST_VIDEO_META_TRANSFORM_IS_SCALE (type)) {
+    GstVideoMetaTransform *t = data;
+    gdouble sx = (gdouble) GST_VIDEO_INFO_WIDTH (t->out_info) / src->width;
+    gdouble sy = (gdouble) GST_VIDEO_INFO_HEIGHT (t->out_info) / src->height;
+    dst->width = GST_VIDEO_INFO_WIDTH (t->out_info);
+    dst->height = GST_VIDEO_INFO_HEIGHT (t->out_info);
+    scale_homography (dst->H_ref, sx, sy);
+    scale_homography (dst->H_world, sx, sy);
+  }
+  return TRUE;
+}
+
+const GstMetaInfo *
+gst_aero_transform_meta_get_info (void)
+{
+  static const GstMetaInfo *info = NULL;
+  if (g_once_init_enter (&info)) {
+    const GstMetaInfo *i = gst_meta_register (GST_AERO_TRANSFORM_META_API_TYPE,
+        "GstAeroTransformMeta", sizeof (GstAeroTransformMeta),
+        transform_init, NULL, transform_transform);
+    g_once_init_leave (&info, i);
+  }
+  return info;
+}
+
+GstAeroTransformMeta *
+gst_buffer_add_aero_transform_meta (GstBuffer * buffer)
+{
+  g_return_val_if_fail (GST_IS_BUFFER (buffer), NULL);
+  g_return_val_if_fail (gst_buffer_is_writable (buffer), NULL);
+  return (GstAeroTransformMeta *) gst_buffer_add_meta (buffer,
+      GST_AERO_TRANSFORM_META_INFO, NULL);
+}
+
+const gchar *
+gst_aero_transform_status_to_string (GstAeroTransformStatus status)
+{
+  switch (status) {
+    case GST_AERO_TRANSFORM_OK:
+      return "ok";
+    case GST_AERO_TRANSFORM_LOST:
+      return "lost";
+    case GST_AERO_TRANSFORM_NEW_SEGMENT:
+      return "new-segment";
+  }
+  return "unknown";
+}
+
+const gchar *
+gst_aero_transform_model_to_string (GstAeroTransformModel model)
+{
+  switch (model) {
+    case GST_AERO_MODEL_RIGID:
+      return "rigid";
+    case GST_AERO_MODEL_SIMILARITY:
+      return "similarity";
+    case GST_AERO_MODEL_AFFINE:
+      return "affine";
+    case GST_AERO_MODEL_HOMOGRAPHY:
+      return "homography";
+  }
+  return "unknown";
+}

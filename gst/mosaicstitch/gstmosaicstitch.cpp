@@ -1,0 +1,428 @@
+/**
+ * SECTION:element-mosaicstitch
+ * @title: mosaicstitch
+ *
+ * Composites frames into the mosaic by the transform that hashmatch attached,
+ * keyframes only by default (`stitch-mode=all` for every registered frame).
+ * The mosaic lives in fixed-size tiles allocated where frames land, so memory
+ * follows the area covered. Each segment (tracking lost and restarted) is
+ * placed right of everything stitched before it, never on top.
+ *
+ * The source pad is a live preview: the whole mosaic fitted into the
+ * negotiated size (1280x720 unless downstream asks otherwise), one buffer per
+ * stitched frame, with the frame's timestamps.
+ *
+ * At EOS the full-resolution mosaic is written to `location` (PNG with alpha;
+ * TIFF or JPEG by extension) with `location`.json beside it, both atomically
+ * (temporary file, then rename). `gst-launch-1.0 -e` turns Ctrl-C into EOS, so
+ * an interrupted flight still writes its mosaic. A location that cannot be
+ * written is an error at start, not at the end of the flight.
+ *
+ * Past `memory-limit` no new tiles are made: a warning is posted once, the
+ * tiles already made keep blending, and frames falling outside them are left
+ * out of the mosaic (the trajectory still has them).
+ *
+ * Reads: #GstAeroTransformMeta (required: a buffer without it is an error).
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 -e multifilesrc location=flight/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec ! videoconvert ! orbextract ! hashmatch ! mosaicstitch location=mosaic.png ! videoconvert ! autovideosink
+ * ]|
+ */
+#include "gstmosaicstitch.h"
+
+#include <exception>
+#include <memory>
+#include <string>
+
+#include <gst/video/video.h>
+#include <opencv2/imgproc.hpp>
+
+#include "common/aeroenums.h"
+#include "common/frameconvert.h"
+#include "meta/aeromosaicmeta.h"
+#include "mosaic.h"
+
+GST_DEBUG_CATEGORY_STATIC(gst_mosaic_stitch_debug);
+#define GST_CAT_DEFAULT gst_mosaic_stitch_debug
+
+namespace {
+
+const aeromosaic::CanvasOptions kDefaults{};
+constexpr GstAeroStitchMode DEFAULT_PROP_STITCH_MODE = GST_AERO_STITCH_KEYFRAMES;
+constexpr GstAeroBlend DEFAULT_PROP_BLEND = GST_AERO_BLEND_FEATHER;
+const guint64 DEFAULT_PROP_MEMORY_LIMIT = kDefaults.memory_limit >> 20;  // MiB
+constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
+constexpr int DEFAULT_PREVIEW_WIDTH = 1280;
+constexpr int DEFAULT_PREVIEW_HEIGHT = 720;
+
+enum {
+  PROP_0,
+  PROP_LOCATION,
+  PROP_STITCH_MODE,
+  PROP_BLEND,
+  PROP_MEMORY_LIMIT,
+  PROP_TILE_SIZE,
+  PROP_POST_MESSAGES,
+};
+
+struct State {
+  // Properties, under the object lock.
+  std::string location;
+  GstAeroStitchMode mode = DEFAULT_PROP_STITCH_MODE;
+  GstAeroBlend blend = DEFAULT_PROP_BLEND;
+  guint64 memory_limit_mib = DEFAULT_PROP_MEMORY_LIMIT;
+  int tile_size = kDefaults.tile_size;
+  bool post_messages = DEFAULT_PROP_POST_MESSAGES;
+  // Streaming state.
+  std::unique_ptr<aeromosaic::Mosaic> mosaic;
+  std::string out_location;
+  aeromosaic::gst::FrameConverter converter;
+  GstVideoInfo in_info{}, out_info{};
+  bool warned_limit = false;
+  bool written = false;
+};
+
+}  // namespace
+
+struct _GstMosaicStitch {
+  GstBaseTransform parent;
+  State* state;
+};
+
+#define SINK_FORMATS "{ BGR, RGB, BGRx, RGBx, BGRA, RGBA, xRGB, xBGR, ARGB, ABGR, GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, YUY2, UYVY }"
+#define SRC_FORMATS "{ BGRx, RGBx, BGRA, RGBA, BGR, RGB }"
+
+G_DEFINE_TYPE_WITH_CODE(GstMosaicStitch, gst_mosaic_stitch, GST_TYPE_BASE_TRANSFORM,
+                        GST_DEBUG_CATEGORY_INIT(gst_mosaic_stitch_debug, "mosaicstitch", 0, "mosaic compositing"));
+GST_ELEMENT_REGISTER_DEFINE(mosaicstitch, "mosaicstitch", GST_RANK_NONE, GST_TYPE_MOSAIC_STITCH);
+
+static void gst_mosaic_stitch_set_property(GObject* object, guint prop_id, const GValue* value, GParamSpec* pspec) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(object);
+  State& st = *self->state;
+  GST_OBJECT_LOCK(self);
+  switch (prop_id) {
+    case PROP_LOCATION: {
+      const char* s = g_value_get_string(value);
+      st.location = s ? s : "";
+      break;
+    }
+    case PROP_STITCH_MODE: st.mode = static_cast<GstAeroStitchMode>(g_value_get_enum(value)); break;
+    case PROP_BLEND: st.blend = static_cast<GstAeroBlend>(g_value_get_enum(value)); break;
+    case PROP_MEMORY_LIMIT: st.memory_limit_mib = g_value_get_uint64(value); break;
+    case PROP_TILE_SIZE: st.tile_size = g_value_get_int(value); break;
+    case PROP_POST_MESSAGES: st.post_messages = g_value_get_boolean(value); break;
+    default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
+  }
+  GST_OBJECT_UNLOCK(self);
+}
+
+static void gst_mosaic_stitch_get_property(GObject* object, guint prop_id, GValue* value, GParamSpec* pspec) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(object);
+  const State& st = *self->state;
+  GST_OBJECT_LOCK(self);
+  switch (prop_id) {
+    case PROP_LOCATION: g_value_set_string(value, st.location.empty() ? nullptr : st.location.c_str()); break;
+    case PROP_STITCH_MODE: g_value_set_enum(value, st.mode); break;
+    case PROP_BLEND: g_value_set_enum(value, st.blend); break;
+    case PROP_MEMORY_LIMIT: g_value_set_uint64(value, st.memory_limit_mib); break;
+    case PROP_TILE_SIZE: g_value_set_int(value, st.tile_size); break;
+    case PROP_POST_MESSAGES: g_value_set_boolean(value, st.post_messages); break;
+    default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
+  }
+  GST_OBJECT_UNLOCK(self);
+}
+
+static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  State& st = *self->state;
+  aeromosaic::CanvasOptions o;
+  GST_OBJECT_LOCK(self);
+  o.tile_size = st.tile_size;
+  o.memory_limit = static_cast<std::size_t>(st.memory_limit_mib) << 20;
+  o.blend = st.blend == GST_AERO_BLEND_OVERWRITE ? aeromosaic::BlendMode::Overwrite : aeromosaic::BlendMode::Feather;
+  st.out_location = st.location;
+  GST_OBJECT_UNLOCK(self);
+  st.warned_limit = false;
+  st.written = false;
+  if (!st.out_location.empty()) {
+    try {
+      aeromosaic::check_writable(st.out_location);
+    } catch (const std::exception& e) {
+      GST_ELEMENT_ERROR(self, RESOURCE, OPEN_WRITE, ("Cannot write the mosaic to \"%s\"", st.out_location.c_str()),
+                        ("%s", e.what()));
+      return FALSE;
+    }
+  }
+  try {
+    st.mosaic = std::make_unique<aeromosaic::Mosaic>(o);
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid mosaicstitch settings: %s", e.what()), (nullptr));
+    return FALSE;
+  }
+  return TRUE;
+}
+
+// Writes the mosaic once (at EOS, or at stop when no EOS came).
+static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self) {
+  State& st = *self->state;
+  if (st.written || !st.mosaic || st.out_location.empty()) return TRUE;
+  st.written = true;
+  try {
+    if (!st.mosaic->export_to(st.out_location)) {
+      GST_ELEMENT_WARNING(self, STREAM, FAILED, ("No frame was stitched: no mosaic written to \"%s\"", st.out_location.c_str()),
+                          ("no registered frames reached mosaicstitch"));
+      return TRUE;
+    }
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the mosaic to \"%s\"", st.out_location.c_str()),
+                      ("%s", e.what()));
+    return FALSE;
+  }
+  const aeromosaic::WorldRect b = st.mosaic->canvas().bounds();
+  GST_INFO_OBJECT(self, "wrote %s: %" G_GINT64_FORMAT "x%" G_GINT64_FORMAT ", %" G_GINT64_FORMAT " frames",
+                  st.out_location.c_str(), static_cast<gint64>(b.width()), static_cast<gint64>(b.height()),
+                  static_cast<gint64>(st.mosaic->frames()));
+  return TRUE;
+}
+
+static gboolean gst_mosaic_stitch_stop(GstBaseTransform* trans) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  self->state->mosaic.reset();
+  self->state->converter.reset();
+  return TRUE;
+}
+
+static gboolean gst_mosaic_stitch_sink_event(GstBaseTransform* trans, GstEvent* event) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  if (GST_EVENT_TYPE(event) == GST_EVENT_EOS && !gst_mosaic_stitch_write(self)) {
+    gst_event_unref(event);
+    return FALSE;
+  }
+  return GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->sink_event(trans, event);
+}
+
+static GstCaps* gst_mosaic_stitch_transform_caps(GstBaseTransform* trans, GstPadDirection direction, GstCaps* caps,
+                                                 GstCaps* filter) {
+  (void)trans;
+  GstCaps* templ = gst_caps_from_string(direction == GST_PAD_SINK ? GST_VIDEO_CAPS_MAKE(SRC_FORMATS)
+                                                                  : GST_VIDEO_CAPS_MAKE(SINK_FORMATS));
+  // Keep the frame rate, free everything else: the preview has its own size.
+  GstCaps* out = gst_caps_new_empty();
+  for (guint i = 0; i < gst_caps_get_size(caps); ++i) {
+    const GValue* fr = gst_structure_get_value(gst_caps_get_structure(caps, i), "framerate");
+    GstCaps* t = gst_caps_copy(templ);
+    if (fr)
+      for (guint j = 0; j < gst_caps_get_size(t); ++j) gst_structure_set_value(gst_caps_get_structure(t, j), "framerate", fr);
+    out = gst_caps_merge(out, t);
+  }
+  gst_caps_unref(templ);
+  if (filter) {
+    GstCaps* f = gst_caps_intersect_full(filter, out, GST_CAPS_INTERSECT_FIRST);
+    gst_caps_unref(out);
+    out = f;
+  }
+  return out;
+}
+
+static GstCaps* gst_mosaic_stitch_fixate_caps(GstBaseTransform* trans, GstPadDirection direction, GstCaps* caps,
+                                              GstCaps* othercaps) {
+  (void)trans;
+  (void)caps;
+  othercaps = gst_caps_truncate(gst_caps_make_writable(othercaps));
+  GstStructure* s = gst_caps_get_structure(othercaps, 0);
+  if (direction == GST_PAD_SINK) {
+    gst_structure_fixate_field_nearest_int(s, "width", DEFAULT_PREVIEW_WIDTH);
+    gst_structure_fixate_field_nearest_int(s, "height", DEFAULT_PREVIEW_HEIGHT);
+    if (gst_structure_has_field(s, "pixel-aspect-ratio"))
+      gst_structure_fixate_field_nearest_fraction(s, "pixel-aspect-ratio", 1, 1);
+    else
+      gst_structure_set(s, "pixel-aspect-ratio", GST_TYPE_FRACTION, 1, 1, nullptr);
+  }
+  return gst_caps_fixate(othercaps);
+}
+
+static gboolean gst_mosaic_stitch_set_caps(GstBaseTransform* trans, GstCaps* incaps, GstCaps* outcaps) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  if (!gst_video_info_from_caps(&self->state->in_info, incaps) ||
+      !gst_video_info_from_caps(&self->state->out_info, outcaps)) {
+    GST_ELEMENT_ERROR(self, CORE, NEGOTIATION, ("Unusable caps"), ("in %" GST_PTR_FORMAT ", out %" GST_PTR_FORMAT, incaps, outcaps));
+    return FALSE;
+  }
+  GST_INFO_OBJECT(self, "preview %dx%d %s", GST_VIDEO_INFO_WIDTH(&self->state->out_info),
+                  GST_VIDEO_INFO_HEIGHT(&self->state->out_info),
+                  gst_video_format_to_string(GST_VIDEO_INFO_FORMAT(&self->state->out_info)));
+  return TRUE;
+}
+
+static gboolean gst_mosaic_stitch_get_unit_size(GstBaseTransform* trans, GstCaps* caps, gsize* size) {
+  (void)trans;
+  GstVideoInfo info;
+  if (!gst_video_info_from_caps(&info, caps)) return FALSE;
+  *size = GST_VIDEO_INFO_SIZE(&info);
+  return TRUE;
+}
+
+static void render_preview(const aeromosaic::Canvas& canvas, GstVideoFrame* out) {
+  const GstVideoFormat f = GST_VIDEO_FRAME_FORMAT(out);
+  const int channels = (f == GST_VIDEO_FORMAT_BGR || f == GST_VIDEO_FORMAT_RGB) ? 3 : 4;
+  cv::Mat m(GST_VIDEO_FRAME_HEIGHT(out), GST_VIDEO_FRAME_WIDTH(out), channels == 3 ? CV_8UC3 : CV_8UC4,
+            GST_VIDEO_FRAME_PLANE_DATA(out, 0), static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(out, 0)));
+  canvas.render_preview(m);  // BGR order
+  if (channels == 4) {
+    // Opaque alpha where the format has it; x formats ignore it.
+    std::vector<cv::Mat> planes;
+    cv::split(m, planes);
+    planes[3].setTo(255);
+    if (f == GST_VIDEO_FORMAT_RGBx || f == GST_VIDEO_FORMAT_RGBA) std::swap(planes[0], planes[2]);
+    cv::merge(planes, m);
+  } else if (f == GST_VIDEO_FORMAT_RGB) {
+    cv::cvtColor(m, m, cv::COLOR_BGR2RGB);
+  }
+}
+
+static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuffer* inbuf, GstBuffer* outbuf) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  State& st = *self->state;
+  const GstAeroTransformMeta* tm = gst_buffer_get_aero_transform_meta(inbuf);
+  if (!tm) {
+    GST_ELEMENT_ERROR(self, STREAM, FORMAT,
+                      ("mosaicstitch received a frame without a transform: put orbextract ! hashmatch upstream"),
+                      ("buffer %" GST_PTR_FORMAT " has no GstAeroTransformMeta", inbuf));
+    return GST_FLOW_ERROR;
+  }
+  GST_OBJECT_LOCK(self);
+  const bool all = st.mode == GST_AERO_STITCH_ALL;
+  const bool post = st.post_messages;
+  GST_OBJECT_UNLOCK(self);
+  if (tm->status == GST_AERO_TRANSFORM_LOST || !(all || tm->is_keyframe)) return GST_BASE_TRANSFORM_FLOW_DROPPED;
+
+  Eigen::Matrix3d H;
+  for (int i = 0; i < 9; ++i) H(i / 3, i % 3) = tm->H_world[i];
+  GstVideoFrame in;
+  if (!gst_video_frame_map(&in, &st.in_info, inbuf, GST_MAP_READ)) {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  aeromosaic::WarpStats stats;
+  try {
+    const cv::Mat bgr = st.converter.view(&in, GST_VIDEO_FORMAT_BGR);
+    if (tm->width && (static_cast<int>(tm->width) != bgr.cols || static_cast<int>(tm->height) != bgr.rows)) {
+      // The transform refers to another frame size (a scaler between): map it.
+      Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
+      S(0, 0) = double(tm->width) / bgr.cols;
+      S(1, 1) = double(tm->height) / bgr.rows;
+      H = H * S;
+    }
+    stats = st.mosaic->add(bgr, tm->segment_id, H);
+  } catch (const std::exception& e) {
+    gst_video_frame_unmap(&in);
+    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  gst_video_frame_unmap(&in);
+  const aeromosaic::Canvas& canvas = st.mosaic->canvas();
+  if (stats.tiles_refused > 0 && !st.warned_limit) {
+    st.warned_limit = true;
+    GST_ELEMENT_WARNING(self, RESOURCE, NO_SPACE_LEFT,
+                        ("Mosaic memory limit reached (%zu MiB): new areas are left out of the mosaic",
+                         canvas.options().memory_limit >> 20),
+                        ("%zu tiles of %d px; raise memory-limit to cover more", canvas.tiles(), canvas.options().tile_size));
+  }
+
+  GstVideoFrame out;
+  if (!gst_video_frame_map(&out, &st.out_info, outbuf, GST_MAP_WRITE)) {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot map the preview buffer"), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  try {
+    render_preview(canvas, &out);
+  } catch (const std::exception& e) {
+    gst_video_frame_unmap(&out);
+    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Preview rendering failed: %s", e.what()), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  gst_video_frame_unmap(&out);
+  const aeromosaic::WorldRect b = canvas.bounds();
+  GST_DEBUG_OBJECT(self, "stitched frame %" G_GUINT64_FORMAT ": %" G_GINT64_FORMAT " frames, %zu tiles, %zu MiB",
+                   tm->frame_id, static_cast<gint64>(st.mosaic->frames()), canvas.tiles(), canvas.memory_bytes() >> 20);
+  if (post) {
+    gst_element_post_message(
+        GST_ELEMENT(self),
+        gst_message_new_element(GST_OBJECT(self),
+                                gst_structure_new("aeromosaic-stitch", "frame", G_TYPE_UINT64, tm->frame_id,
+                                                  "frames-stitched", G_TYPE_INT64, static_cast<gint64>(st.mosaic->frames()),
+                                                  "width", G_TYPE_INT64, static_cast<gint64>(b.width()),
+                                                  "height", G_TYPE_INT64, static_cast<gint64>(b.height()),
+                                                  "tiles", G_TYPE_UINT64, static_cast<guint64>(canvas.tiles()),
+                                                  "memory-bytes", G_TYPE_UINT64, static_cast<guint64>(canvas.memory_bytes()),
+                                                  nullptr)));
+  }
+  return GST_FLOW_OK;
+}
+
+static void gst_mosaic_stitch_finalize(GObject* object) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(object);
+  delete self->state;
+  self->state = nullptr;
+  G_OBJECT_CLASS(gst_mosaic_stitch_parent_class)->finalize(object);
+}
+
+static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
+  GObjectClass* gobject_class = G_OBJECT_CLASS(klass);
+  GstElementClass* element_class = GST_ELEMENT_CLASS(klass);
+  GstBaseTransformClass* trans_class = GST_BASE_TRANSFORM_CLASS(klass);
+  gobject_class->set_property = gst_mosaic_stitch_set_property;
+  gobject_class->get_property = gst_mosaic_stitch_get_property;
+  gobject_class->finalize = gst_mosaic_stitch_finalize;
+  const auto flags = static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_READY);
+
+  g_object_class_install_property(gobject_class, PROP_LOCATION,
+      g_param_spec_string("location", "Location",
+                          "File for the full-resolution mosaic written at EOS: .png (with alpha), .tif/.tiff or "
+                          ".jpg, plus <location>.json with the canvas origin and segments (none when unset)",
+                          nullptr, flags));
+  g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
+      g_param_spec_enum("stitch-mode", "Stitch mode", "Which registered frames go into the mosaic",
+                        GST_TYPE_AERO_STITCH_MODE, DEFAULT_PROP_STITCH_MODE,
+                        static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
+  g_object_class_install_property(gobject_class, PROP_BLEND,
+      g_param_spec_enum("blend", "Blend mode", "How overlapping frames combine", GST_TYPE_AERO_BLEND, DEFAULT_PROP_BLEND,
+                        flags));
+  g_object_class_install_property(gobject_class, PROP_MEMORY_LIMIT,
+      g_param_spec_uint64("memory-limit", "Memory limit",
+                          "MiB of mosaic tiles at most; past it new areas are left out with a warning", 1,
+                          G_MAXUINT64 >> 20, DEFAULT_PROP_MEMORY_LIMIT, flags));
+  g_object_class_install_property(gobject_class, PROP_TILE_SIZE,
+      g_param_spec_int("tile-size", "Tile size", "Side of one mosaic tile, pixels (7 bytes per pixel)", 16, 4096,
+                       kDefaults.tile_size, flags));
+  g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
+      g_param_spec_boolean("post-messages", "Post messages",
+                           "Post an element message \"aeromosaic-stitch\" per stitched frame (frame, frames-stitched, "
+                           "width, height, tiles, memory-bytes): progress for applications",
+                           DEFAULT_PROP_POST_MESSAGES,
+                           static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
+
+  GstCaps* sink = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SINK_FORMATS));
+  GstCaps* src = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SRC_FORMATS));
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("sink", GST_PAD_SINK, GST_PAD_ALWAYS, sink));
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("src", GST_PAD_SRC, GST_PAD_ALWAYS, src));
+  gst_caps_unref(sink);
+  gst_caps_unref(src);
+  gst_element_class_set_static_metadata(element_class, "Mosaic stitcher", "Filter/Editor/Video",
+      "Composites registered frames into a tiled mosaic, outputs a live preview and writes the full mosaic at EOS",
+      "gst-aeromosaic");
+  trans_class->start = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_start);
+  trans_class->stop = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_stop);
+  trans_class->sink_event = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_sink_event);
+  trans_class->transform_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform_caps);
+  trans_class->fixate_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_fixate_caps);
+  trans_class->set_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_set_caps);
+  trans_class->get_unit_size = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_get_unit_size);
+  trans_class->transform = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform);
+  trans_class->passthrough_on_same_caps = FALSE;
+  gst_type_mark_as_plugin_api(GST_TYPE_AERO_BLEND, static_cast<GstPluginAPIFlags>(0));
+  gst_type_mark_as_plugin_api(GST_TYPE_AERO_STITCH_MODE, static_cast<GstPluginAPIFlags>(0));
+}
+
+static void gst_mosaic_stitch_init(GstMosaicStitch* self) { self->state = new State(); }

@@ -1,0 +1,273 @@
+/**
+ * SECTION:element-orbextract
+ * @title: orbextract
+ *
+ * Detects ORB features (oriented FAST corners, rotated BRIEF 256-bit
+ * descriptors) in every frame and attaches them as a #GstAeroFeaturesMeta.
+ * Video passes through unchanged (in place, memory is only read).
+ *
+ * Grayscale and planar or semi-planar YUV input is used as is (the luma plane,
+ * with its stride); RGB input is converted to gray internally.
+ *
+ * With `grid` on (the default), the frame is cut into `grid-cols` x
+ * `grid-rows` cells with an equal share of `max-features` each, and cells left
+ * short are searched again with `min-fast-threshold`: aerial frames have wide
+ * textureless areas (water, fields, roofs) and registration needs spread.
+ *
+ * Reads: nothing. Writes: #GstAeroFeaturesMeta (frame id = 0-based count of
+ * frames this element has seen since it started).
+ *
+ * ## Example launch line
+ * |[
+ * gst-launch-1.0 videotestsrc num-buffers=30 pattern=ball ! orbextract max-features=1000 ! fakesink
+ * ]|
+ */
+#include "gstorbextract.h"
+
+#include <cstring>
+#include <exception>
+#include <memory>
+
+#include "common/aeroenums.h"
+#include "common/frameconvert.h"
+#include "meta/aeromosaicmeta.h"
+#include "orb.h"
+
+GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
+#define GST_CAT_DEFAULT gst_orb_extract_debug
+
+static_assert(sizeof(GstAeroKeypoint) == sizeof(aeromosaic::Keypoint), "keypoint layouts must agree");
+
+namespace {
+
+const aeromosaic::OrbOptions kDefaults{};
+constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
+
+enum {
+  PROP_0,
+  PROP_MAX_FEATURES,
+  PROP_SCALE_FACTOR,
+  PROP_N_LEVELS,
+  PROP_FAST_THRESHOLD,
+  PROP_EDGE_THRESHOLD,
+  PROP_GRID,
+  PROP_GRID_COLS,
+  PROP_GRID_ROWS,
+  PROP_MIN_FAST_THRESHOLD,
+  PROP_BACKEND,
+};
+
+struct State {
+  aeromosaic::OrbOptions options;            // under the object lock
+  GstAeroBackend backend = DEFAULT_PROP_BACKEND;
+  bool need_update = true;                   // options changed since the extractor was made
+  std::unique_ptr<aeromosaic::FeatureExtractor> extractor;  // streaming thread only
+  aeromosaic::Features features;
+  aeromosaic::gst::FrameConverter converter;
+  guint64 frame_id = 0;
+};
+
+aeromosaic::Backend to_engine(GstAeroBackend b) {
+  switch (b) {
+    case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
+    case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
+    default: return aeromosaic::Backend::Cpu;  // no CUDA extractor yet: auto means CPU
+  }
+}
+
+}  // namespace
+
+struct _GstOrbExtract {
+  GstVideoFilter parent;
+  State* state;
+};
+
+#define VIDEO_FORMATS "{ GRAY8, NV12, NV21, I420, YV12, Y42B, Y444, RGB, BGR, RGBx, BGRx, RGBA, BGRA }"
+
+G_DEFINE_TYPE_WITH_CODE(GstOrbExtract, gst_orb_extract, GST_TYPE_VIDEO_FILTER,
+                        GST_DEBUG_CATEGORY_INIT(gst_orb_extract_debug, "orbextract", 0,
+                                                "ORB feature extraction"));
+GST_ELEMENT_REGISTER_DEFINE(orbextract, "orbextract", GST_RANK_NONE, GST_TYPE_ORB_EXTRACT);
+
+static void gst_orb_extract_set_property(GObject* object, guint prop_id, const GValue* value, GParamSpec* pspec) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(object);
+  GST_OBJECT_LOCK(self);
+  aeromosaic::OrbOptions& o = self->state->options;
+  switch (prop_id) {
+    case PROP_MAX_FEATURES: o.max_features = g_value_get_int(value); break;
+    case PROP_SCALE_FACTOR: o.scale_factor = static_cast<float>(g_value_get_double(value)); break;
+    case PROP_N_LEVELS: o.n_levels = g_value_get_int(value); break;
+    case PROP_FAST_THRESHOLD: o.fast_threshold = g_value_get_int(value); break;
+    case PROP_EDGE_THRESHOLD: o.edge_threshold = g_value_get_int(value); break;
+    case PROP_GRID: o.grid = g_value_get_boolean(value); break;
+    case PROP_GRID_COLS: o.grid_cols = g_value_get_int(value); break;
+    case PROP_GRID_ROWS: o.grid_rows = g_value_get_int(value); break;
+    case PROP_MIN_FAST_THRESHOLD: o.min_fast_threshold = g_value_get_int(value); break;
+    case PROP_BACKEND: self->state->backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
+    default:
+      G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
+      GST_OBJECT_UNLOCK(self);
+      return;
+  }
+  self->state->need_update = true;
+  GST_OBJECT_UNLOCK(self);
+}
+
+static void gst_orb_extract_get_property(GObject* object, guint prop_id, GValue* value, GParamSpec* pspec) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(object);
+  GST_OBJECT_LOCK(self);
+  const aeromosaic::OrbOptions& o = self->state->options;
+  switch (prop_id) {
+    case PROP_MAX_FEATURES: g_value_set_int(value, o.max_features); break;
+    case PROP_SCALE_FACTOR: g_value_set_double(value, o.scale_factor); break;
+    case PROP_N_LEVELS: g_value_set_int(value, o.n_levels); break;
+    case PROP_FAST_THRESHOLD: g_value_set_int(value, o.fast_threshold); break;
+    case PROP_EDGE_THRESHOLD: g_value_set_int(value, o.edge_threshold); break;
+    case PROP_GRID: g_value_set_boolean(value, o.grid); break;
+    case PROP_GRID_COLS: g_value_set_int(value, o.grid_cols); break;
+    case PROP_GRID_ROWS: g_value_set_int(value, o.grid_rows); break;
+    case PROP_MIN_FAST_THRESHOLD: g_value_set_int(value, o.min_fast_threshold); break;
+    case PROP_BACKEND: g_value_set_enum(value, self->state->backend); break;
+    default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
+  }
+  GST_OBJECT_UNLOCK(self);
+}
+
+// (Re)creates the extractor when the options changed. Posts the error and
+// returns FALSE when they are refused.
+static gboolean gst_orb_extract_update(GstOrbExtract* self) {
+  GST_OBJECT_LOCK(self);
+  const bool need = self->state->need_update;
+  const aeromosaic::OrbOptions options = self->state->options;
+  const GstAeroBackend backend = self->state->backend;
+  self->state->need_update = false;
+  GST_OBJECT_UNLOCK(self);
+  if (!need && self->state->extractor) return TRUE;
+  try {
+    self->state->extractor = aeromosaic::make_feature_extractor(options, to_engine(backend));
+    GST_INFO_OBJECT(self, "ORB: %d features, %d levels x %.2f, FAST %d, grid %s", options.max_features,
+                    options.n_levels, options.scale_factor, options.fast_threshold, options.grid ? "on" : "off");
+    return TRUE;
+  } catch (const std::invalid_argument& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid orbextract settings: %s", e.what()), (nullptr));
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, INIT, ("Cannot set up the ORB extractor: %s", e.what()), (nullptr));
+  }
+  return FALSE;
+}
+
+static gboolean gst_orb_extract_start(GstBaseTransform* trans) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
+  self->state->frame_id = 0;
+  GST_OBJECT_LOCK(self);
+  self->state->need_update = true;
+  GST_OBJECT_UNLOCK(self);
+  return gst_orb_extract_update(self);
+}
+
+static gboolean gst_orb_extract_stop(GstBaseTransform* trans) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
+  self->state->extractor.reset();
+  self->state->converter.reset();
+  return TRUE;
+}
+
+static GstFlowReturn gst_orb_extract_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
+  GstVideoFilter* filter = GST_VIDEO_FILTER(trans);
+  if (!gst_orb_extract_update(self)) return GST_FLOW_ERROR;
+  GstVideoFrame frame;
+  if (!gst_video_frame_map(&frame, &filter->in_info, buf, GST_MAP_READ)) {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), ("gst_video_frame_map failed"));
+    return GST_FLOW_ERROR;
+  }
+  try {
+    const cv::Mat gray = self->state->converter.view(&frame, GST_VIDEO_FORMAT_GRAY8);
+    self->state->extractor->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, self->state->features);
+  } catch (const std::exception& e) {
+    gst_video_frame_unmap(&frame);
+    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("ORB extraction failed: %s", e.what()), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  gst_video_frame_unmap(&frame);
+  const aeromosaic::Features& f = self->state->features;
+  gst_buffer_add_aero_features_meta(buf, self->state->frame_id, static_cast<guint>(f.width),
+                                    static_cast<guint>(f.height), static_cast<guint>(f.size()),
+                                    reinterpret_cast<const GstAeroKeypoint*>(f.keypoints.data()),
+                                    reinterpret_cast<const guint8*>(f.descriptor_words.data()));
+  GST_LOG_OBJECT(self, "frame %" G_GUINT64_FORMAT ": %zu features", self->state->frame_id, f.size());
+  ++self->state->frame_id;
+  return GST_FLOW_OK;
+}
+
+static void gst_orb_extract_finalize(GObject* object) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(object);
+  delete self->state;
+  self->state = nullptr;
+  G_OBJECT_CLASS(gst_orb_extract_parent_class)->finalize(object);
+}
+
+static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
+  GObjectClass* gobject_class = G_OBJECT_CLASS(klass);
+  GstElementClass* element_class = GST_ELEMENT_CLASS(klass);
+  GstBaseTransformClass* trans_class = GST_BASE_TRANSFORM_CLASS(klass);
+  gobject_class->set_property = gst_orb_extract_set_property;
+  gobject_class->get_property = gst_orb_extract_get_property;
+  gobject_class->finalize = gst_orb_extract_finalize;
+  const auto flags = static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING);
+
+  g_object_class_install_property(gobject_class, PROP_MAX_FEATURES,
+      g_param_spec_int("max-features", "Maximum features",
+                       "Keypoints kept per frame (strongest first, spread by the grid)", 16, 100000,
+                       kDefaults.max_features, flags));
+  g_object_class_install_property(gobject_class, PROP_SCALE_FACTOR,
+      g_param_spec_double("scale-factor", "Scale factor",
+                          "Pyramid decimation ratio between levels (1.2 halves the size every ~4 levels)",
+                          1.0001, 2.0, kDefaults.scale_factor, flags));
+  g_object_class_install_property(gobject_class, PROP_N_LEVELS,
+      g_param_spec_int("n-levels", "Pyramid levels", "Number of pyramid levels", 1, 16, kDefaults.n_levels, flags));
+  g_object_class_install_property(gobject_class, PROP_FAST_THRESHOLD,
+      g_param_spec_int("fast-threshold", "FAST threshold",
+                       "Intensity difference (0-255) a FAST corner needs against its circle", 1, 255,
+                       kDefaults.fast_threshold, flags));
+  g_object_class_install_property(gobject_class, PROP_EDGE_THRESHOLD,
+      g_param_spec_int("edge-threshold", "Edge threshold",
+                       "Border in pixels where no features are detected (also the descriptor patch size)",
+                       1, 255, kDefaults.edge_threshold, flags));
+  g_object_class_install_property(gobject_class, PROP_GRID,
+      g_param_spec_boolean("grid", "Grid distribution",
+                           "Spread keypoints over the frame: equal quota per grid cell, short cells retried "
+                           "with min-fast-threshold", kDefaults.grid, flags));
+  g_object_class_install_property(gobject_class, PROP_GRID_COLS,
+      g_param_spec_int("grid-cols", "Grid columns", "Grid cells across the frame", 1, 64, kDefaults.grid_cols, flags));
+  g_object_class_install_property(gobject_class, PROP_GRID_ROWS,
+      g_param_spec_int("grid-rows", "Grid rows", "Grid cells down the frame", 1, 64, kDefaults.grid_rows, flags));
+  g_object_class_install_property(gobject_class, PROP_MIN_FAST_THRESHOLD,
+      g_param_spec_int("min-fast-threshold", "Minimum FAST threshold",
+                       "FAST threshold (0-255) of the retry in grid cells left short", 1, 255,
+                       kDefaults.min_fast_threshold, flags));
+  g_object_class_install_property(gobject_class, PROP_BACKEND,
+      g_param_spec_enum("backend", "Backend",
+                        "Where extraction runs (this version extracts on the CPU; cuda is an error at start)",
+                        GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
+
+  GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(VIDEO_FORMATS));
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("sink", GST_PAD_SINK, GST_PAD_ALWAYS, caps));
+  gst_element_class_add_pad_template(element_class, gst_pad_template_new("src", GST_PAD_SRC, GST_PAD_ALWAYS, caps));
+  gst_caps_unref(caps);
+  gst_element_class_set_static_metadata(element_class, "ORB feature extractor", "Filter/Analyzer/Video",
+      "Detects ORB keypoints and 256-bit descriptors per frame and attaches them as GstAeroFeaturesMeta",
+      "gst-aeromosaic");
+
+  trans_class->start = GST_DEBUG_FUNCPTR(gst_orb_extract_start);
+  trans_class->stop = GST_DEBUG_FUNCPTR(gst_orb_extract_stop);
+  trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_orb_extract_transform_ip);
+  trans_class->passthrough_on_same_caps = FALSE;
+  trans_class->transform_ip_on_passthrough = FALSE;
+  gst_type_mark_as_plugin_api(GST_TYPE_AERO_BACKEND, static_cast<GstPluginAPIFlags>(0));
+}
+
+static void gst_orb_extract_init(GstOrbExtract* self) {
+  self->state = new State();
+  gst_base_transform_set_in_place(GST_BASE_TRANSFORM(self), TRUE);
+}
