@@ -1,1 +1,1 @@
-
+# The scripts in this folder run from the source tree; nothing to build.

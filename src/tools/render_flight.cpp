@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -73,14 +74,16 @@ int main(int argc, char** argv) {
     const auto truth = plan_flight(f, map.cols, map.rows);
     cv::Mat frame;
     char name[64];
+    const bool tty = ::isatty(2);
     for (std::size_t i = 0; i < truth.size(); ++i) {
       render_frame(map, truth[i], f.width, f.height, frame);
       std::snprintf(name, sizeof name, "/frame_%05zu.%s", i, format.c_str());
       write_image_atomic(out + name, frame);
-      if ((i + 1) % 25 == 0 || i + 1 == truth.size())
-        std::fprintf(stderr, "\rrendered %zu/%zu frames", i + 1, truth.size());
+      if ((i + 1) % 50 == 0 || i + 1 == truth.size())
+        std::fprintf(stderr, "%s%zu/%zu frames rendered", tty ? "\r" : "", i + 1, truth.size());
+      if (!tty && ((i + 1) % 50 == 0 || i + 1 == truth.size())) std::fprintf(stderr, "\n");
     }
-    std::fprintf(stderr, "\n");
+    if (tty) std::fprintf(stderr, "\n");
     write_truth_csv(out + "/truth.csv", truth);
     write_image_atomic(out + "/map.jpg", map);
     std::printf("%s/frame_%%05d.%s: %d frames of %dx%d, path %s; truth in %s/truth.csv\n", out.c_str(),

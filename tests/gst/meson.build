@@ -1,1 +1,19 @@
+gst_check_dep = dependency('gstreamer-check-1.0', version: '>= 1.22', required: get_option('tests'))
+if not gst_check_dep.found()
+  subdir_done()
+endif
+gtest_nomain_dep = dependency('gtest', main: false)
 
+element_tests = executable('element-tests', 'elements_test.cpp',
+  dependencies: [aeromosaic_dep, meta_dep, gst_check_dep, gtest_nomain_dep],
+  link_language: 'cpp')
+
+# Hermetic plugin loading: only the system's own plugin folder and this
+# build's plugin, and a registry of this test's own.
+gst_plugins_dir = gst_dep.get_variable(pkgconfig: 'pluginsdir')
+gst_env = environment()
+gst_env.set('GST_PLUGIN_SYSTEM_PATH_1_0', gst_plugins_dir)
+gst_env.set('GST_PLUGIN_PATH_1_0', plugin_dir)
+gst_env.set('GST_REGISTRY_1_0', meson.current_build_dir() / 'registry-elements.bin')
+gst_env.set('GST_DEBUG', '*:1')
+test('elements', element_tests, env: gst_env, timeout: 600, protocol: 'gtest', depends: gst_plugin)

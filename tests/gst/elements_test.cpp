@@ -1,0 +1,370 @@
+// GstHarness and pipeline tests of orbextract, hashmatch and mosaicstitch.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gst/check/gstharness.h>
+#include <gst/gst.h>
+#include <gst/video/video.h>
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "flight.h"
+#include "meta/aeromosaicmeta.h"
+#include "orb.h"
+#include "trajectory.h"
+
+namespace aeromosaic {
+namespace {
+
+const cv::Mat& terrain() {
+  static const cv::Mat map = make_terrain(TerrainOptions{2048, 2048, 3});
+  return map;
+}
+
+// A textured GRAY8 or BGR image of the given size, from the terrain.
+cv::Mat texture(int w, int h, int x = 100, int y = 100) { return terrain()(cv::Rect(x, y, w, h)).clone(); }
+
+// A buffer holding `img` laid out as `info` says (strides padded as GStreamer pads them).
+GstBuffer* buffer_from(const cv::Mat& bgr, const GstVideoInfo* info) {
+  GstBuffer* buf = gst_buffer_new_allocate(nullptr, GST_VIDEO_INFO_SIZE(info), nullptr);
+  GstVideoFrame f;
+  EXPECT_TRUE(gst_video_frame_map(&f, info, buf, GST_MAP_WRITE));
+  const GstVideoFormat fmt = GST_VIDEO_INFO_FORMAT(info);
+  if (fmt == GST_VIDEO_FORMAT_GRAY8 || fmt == GST_VIDEO_FORMAT_I420) {
+    cv::Mat g;
+    cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+    cv::Mat y(bgr.rows, bgr.cols, CV_8UC1, GST_VIDEO_FRAME_PLANE_DATA(&f, 0), GST_VIDEO_FRAME_PLANE_STRIDE(&f, 0));
+    g.copyTo(y);
+    for (guint p = 1; p < GST_VIDEO_FRAME_N_PLANES(&f); ++p)
+      std::memset(GST_VIDEO_FRAME_PLANE_DATA(&f, p), 128,
+                  GST_VIDEO_FRAME_PLANE_STRIDE(&f, p) * GST_VIDEO_FRAME_COMP_HEIGHT(&f, p));
+  } else {
+    cv::Mat out(bgr.rows, bgr.cols, CV_8UC3, GST_VIDEO_FRAME_PLANE_DATA(&f, 0), GST_VIDEO_FRAME_PLANE_STRIDE(&f, 0));
+    if (fmt == GST_VIDEO_FORMAT_RGB) cv::cvtColor(bgr, out, cv::COLOR_BGR2RGB);
+    else bgr.copyTo(out);
+  }
+  gst_video_frame_unmap(&f);
+  GST_BUFFER_PTS(buf) = 0;
+  return buf;
+}
+
+std::string caps_string(const char* format, int w, int h) {
+  return "video/x-raw,format=" + std::string(format) + ",width=" + std::to_string(w) + ",height=" + std::to_string(h) +
+         ",framerate=30/1";
+}
+
+GstBuffer* push_pull(GstHarness* h, const cv::Mat& img, const char* format) {
+  GstVideoInfo info;
+  gst_video_info_from_caps(&info, gst_caps_from_string(caps_string(format, img.cols, img.rows).c_str()));
+  EXPECT_EQ(gst_harness_push(h, buffer_from(img, &info)), GST_FLOW_OK);
+  return gst_harness_pull(h);
+}
+
+std::string temp_dir(const std::string& name) {
+  const std::string d = ::testing::TempDir() + "aeromosaic-gst-" + std::to_string(::getpid()) + "-" + name;
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+// The text of the first error (or warning) message on a harness's bus-less element.
+std::string pop_error(GstElement* element, GstMessageType type = GST_MESSAGE_ERROR) {
+  GstBus* bus = gst_element_get_bus(element);
+  std::string text;
+  if (bus) {
+    GstMessage* m = gst_bus_pop_filtered(bus, type);
+    if (m) {
+      GError* err = nullptr;
+      gchar* dbg = nullptr;
+      if (type == GST_MESSAGE_ERROR) gst_message_parse_error(m, &err, &dbg);
+      else gst_message_parse_warning(m, &err, &dbg);
+      text = err ? err->message : "";
+      g_clear_error(&err);
+      g_free(dbg);
+      gst_message_unref(m);
+    }
+    gst_object_unref(bus);
+  }
+  return text;
+}
+
+// Harness with a bus so element errors can be read back.
+GstHarness* harness_with_bus(const char* launch) {
+  GstHarness* h = gst_harness_new_parse(launch);
+  GstBus* bus = gst_bus_new();
+  gst_element_set_bus(h->element, bus);
+  gst_object_unref(bus);
+  return h;
+}
+
+TEST(OrbExtract, AttachesFeaturesAndPassesVideoUnchanged) {
+  GstHarness* h = gst_harness_new("orbextract");
+  const cv::Mat img = texture(640, 480);
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  GstBuffer* in = buffer_from(img, &info);
+  GstMapInfo before;
+  gst_buffer_map(in, &before, GST_MAP_READ);
+  std::vector<guint8> copy(before.data, before.data + before.size);
+  gst_buffer_unmap(in, &before);
+  ASSERT_EQ(gst_harness_push(h, in), GST_FLOW_OK);
+  GstBuffer* out = gst_harness_pull(h);
+  ASSERT_NE(out, nullptr);
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  EXPECT_EQ(m->frame_id, 0u);
+  EXPECT_EQ(m->width, 640u);
+  EXPECT_EQ(m->height, 480u);
+  EXPECT_GT(m->n_features, 500u);
+  EXPECT_LE(m->n_features, 2000u);
+  EXPECT_EQ(reinterpret_cast<guintptr>(m->descriptors) % 64, 0u);
+  EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_SYSTEM);
+  for (guint i = 0; i < m->n_features; ++i) {
+    ASSERT_LT(m->keypoints[i].x, 640.f);
+    ASSERT_LT(m->keypoints[i].y, 480.f);
+  }
+  GstMapInfo after;
+  gst_buffer_map(out, &after, GST_MAP_READ);
+  EXPECT_EQ(0, std::memcmp(after.data, copy.data(), copy.size())) << "video passes through unchanged";
+  gst_buffer_unmap(out, &after);
+  gst_buffer_unref(out);
+  // The frame id counts frames.
+  out = push_pull(h, img, "BGR");
+  EXPECT_EQ(gst_buffer_get_aero_features_meta(out)->frame_id, 1u);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+// Width 637 (not a multiple of 4): I420's luma stride is padded to 640. The
+// features must be those of the packed image.
+TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
+  const cv::Mat img = texture(637, 401);
+  GstHarness* h = gst_harness_new("orbextract");
+  gst_harness_set_src_caps_str(h, caps_string("I420", 637, 401).c_str());
+  GstBuffer* out = push_pull(h, img, "I420");
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  cv::Mat gray;
+  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+  Features ref;
+  make_feature_extractor(OrbOptions{}, Backend::Cpu)->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+  ASSERT_EQ(m->n_features, ref.size());
+  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+TEST(OrbExtract, RefusesUnsupportedCaps) {
+  GstHarness* h = gst_harness_new("orbextract");
+  gst_harness_set_src_caps_str(h, "video/x-raw,format=GRAY16_LE,width=64,height=64,framerate=30/1");
+  GstBuffer* buf = gst_buffer_new_allocate(nullptr, 64 * 64 * 2, nullptr);
+  EXPECT_EQ(gst_harness_push(h, buf), GST_FLOW_NOT_NEGOTIATED);
+  gst_harness_teardown(h);
+}
+
+TEST(OrbExtract, CudaBackendIsAClearErrorAtStart) {
+  GstElement* e = gst_element_factory_make("orbextract", nullptr);
+  ASSERT_NE(e, nullptr);
+  g_object_set(e, "backend", 2, nullptr);
+  GstBus* bus = gst_bus_new();
+  gst_element_set_bus(e, bus);
+  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  EXPECT_NE(pop_error(e).find("CUDA"), std::string::npos);
+  gst_element_set_state(e, GST_STATE_NULL);
+  gst_object_unref(bus);
+  gst_object_unref(e);
+}
+
+TEST(Metas, SurviveQueueAndTee) {
+  GstHarness* h = gst_harness_new_parse("orbextract ! queue ! tee ! queue ! hashmatch");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  GstBuffer* out = push_pull(h, texture(640, 480), "BGR");
+  ASSERT_NE(out, nullptr);
+  EXPECT_NE(gst_buffer_get_aero_features_meta(out), nullptr);
+  GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(t->status, GST_AERO_TRANSFORM_NEW_SEGMENT);
+  EXPECT_TRUE(t->is_keyframe);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+TEST(Metas, VideoScaleRescalesKeypointsAndTransforms) {
+  GstHarness* h = gst_harness_new_parse("orbextract ! hashmatch ! videoscale ! capsfilter caps=video/x-raw,width=320,height=240");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  const cv::Mat a = texture(640, 480), b = texture(640, 480, 130, 110);
+  GstBuffer* first = push_pull(h, a, "BGR");
+  gst_buffer_unref(first);
+  GstBuffer* out = push_pull(h, b, "BGR");
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr) << "size-tagged metas are rescaled, not dropped, by videoscale";
+  EXPECT_EQ(m->width, 320u);
+  EXPECT_EQ(m->height, 240u);
+  for (guint i = 0; i < m->n_features; ++i) ASSERT_LT(m->keypoints[i].x, 320.f);
+  GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+  ASSERT_NE(t, nullptr);
+  ASSERT_EQ(t->status, GST_AERO_TRANSFORM_OK);
+  // b is a shifted by (30, 10) px: in half-size pixels the shift halves.
+  EXPECT_NEAR(t->H_world[2], 15.0, 0.5);
+  EXPECT_NEAR(t->H_world[5], 5.0, 0.5);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+TEST(HashMatch, FrameWithoutFeaturesIsAnErrorNamingOrbextract) {
+  GstHarness* h = harness_with_bus("hashmatch");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 64, 64).c_str());
+  EXPECT_EQ(gst_harness_push(h, gst_buffer_new_allocate(nullptr, 64 * 64 * 3, nullptr)), GST_FLOW_ERROR);
+  EXPECT_NE(pop_error(h->element).find("orbextract"), std::string::npos);
+  gst_harness_teardown(h);
+}
+
+TEST(HashMatch, UnwritableTrajectoryIsAnErrorAtStart) {
+  GstElement* e = gst_element_factory_make("hashmatch", nullptr);
+  g_object_set(e, "trajectory-location", "/nonexistent-dir/t.jsonl", nullptr);
+  GstBus* bus = gst_bus_new();
+  gst_element_set_bus(e, bus);
+  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  EXPECT_NE(pop_error(e).find("trajectory"), std::string::npos);
+  gst_element_set_state(e, GST_STATE_NULL);
+  gst_object_unref(bus);
+  gst_object_unref(e);
+}
+
+TEST(HashMatch, PostsOneMessagePerFrame) {
+  GstHarness* h = harness_with_bus("orbextract ! hashmatch post-messages=true");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  gst_buffer_unref(push_pull(h, texture(640, 480), "BGR"));
+  gst_buffer_unref(push_pull(h, texture(640, 480, 120, 100), "BGR"));
+  GstBus* bus = gst_element_get_bus(h->element);
+  int n = 0;
+  while (GstMessage* m = gst_bus_pop_filtered(bus, GST_MESSAGE_ELEMENT)) {
+    const GstStructure* s = gst_message_get_structure(m);
+    if (gst_structure_has_name(s, "aeromosaic-transform")) {
+      ++n;
+      const GValue* H = gst_structure_get_value(s, "H_world");
+      ASSERT_NE(H, nullptr);
+      EXPECT_EQ(gst_value_array_get_size(H), 9u);
+      if (n == 2) {
+        EXPECT_STREQ(gst_structure_get_string(s, "status"), "ok");
+        EXPECT_NEAR(g_value_get_double(gst_value_array_get_value(H, 2)), 20.0, 0.5);
+      }
+    }
+    gst_message_unref(m);
+  }
+  gst_object_unref(bus);
+  EXPECT_EQ(n, 2);
+  gst_harness_teardown(h);
+}
+
+TEST(MosaicStitch, FrameWithoutTransformIsAnError) {
+  GstHarness* h = harness_with_bus("mosaicstitch");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 64, 64).c_str());
+  EXPECT_EQ(gst_harness_push(h, gst_buffer_new_allocate(nullptr, 64 * 64 * 3, nullptr)), GST_FLOW_ERROR);
+  EXPECT_NE(pop_error(h->element).find("hashmatch"), std::string::npos);
+  gst_harness_teardown(h);
+}
+
+TEST(MosaicStitch, UnwritableLocationIsAnErrorAtStart) {
+  GstElement* e = gst_element_factory_make("mosaicstitch", nullptr);
+  g_object_set(e, "location", "/nonexistent-dir/m.png", nullptr);
+  GstBus* bus = gst_bus_new();
+  gst_element_set_bus(e, bus);
+  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  EXPECT_NE(pop_error(e).find("m.png"), std::string::npos);
+  gst_element_set_state(e, GST_STATE_NULL);
+  gst_object_unref(bus);
+  gst_object_unref(e);
+}
+
+TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
+  const std::string dir = temp_dir("eos");
+  const std::string loc = dir + "/m.png";
+  const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + loc;
+  GstHarness* h = gst_harness_new_parse(launch.c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  // Frame 0 is a keyframe: one preview. Frame 1 overlaps it heavily: no preview.
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
+  EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480, 104, 100), &info)), GST_FLOW_OK);
+  EXPECT_EQ(gst_harness_buffers_received(h), 1u);
+  GstBuffer* preview = gst_harness_pull(h);
+  EXPECT_EQ(gst_buffer_get_size(preview), 320u * 200u * 4u);
+  gst_buffer_unref(preview);
+  EXPECT_FALSE(std::filesystem::exists(loc)) << "written at EOS, not before";
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  const cv::Mat m = cv::imread(loc, cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(m.empty());
+  EXPECT_EQ(m.cols, 640);
+  EXPECT_EQ(m.rows, 480);
+  EXPECT_TRUE(std::filesystem::exists(loc + ".json"));
+  gst_harness_teardown(h);
+  std::filesystem::remove_all(dir);
+}
+
+// The whole product: a rendered flight through the launch line, the
+// trajectory checked against the ground truth.
+TEST(Pipeline, RenderedFlightFromJpegSequenceMatchesTruth) {
+  const std::string dir = temp_dir("flight");
+  FlightOptions fo;
+  fo.path = FlightPath::Lawnmower;
+  fo.frames = 48;
+  fo.width = 800;
+  fo.height = 450;
+  fo.step = 0.06;
+  const auto truth = plan_flight(fo, terrain().cols, terrain().rows);
+  cv::Mat frame;
+  char name[64];
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    render_frame(terrain(), truth[i], fo.width, fo.height, frame);
+    std::snprintf(name, sizeof name, "/frame_%05zu.jpg", i);
+    cv::imwrite(dir + name, frame, {cv::IMWRITE_JPEG_QUALITY, 92});
+  }
+  const std::string launch = "multifilesrc location=" + dir +
+                             "/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec ! videoconvert ! orbextract ! "
+                             "hashmatch trajectory-location=" + dir + "/t.jsonl ! mosaicstitch location=" + dir +
+                             "/m.png ! fakesink";
+  GError* err = nullptr;
+  GstElement* p = gst_parse_launch(launch.c_str(), &err);
+  ASSERT_NE(p, nullptr) << (err ? err->message : "");
+  ASSERT_NE(gst_element_set_state(p, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
+  GstBus* bus = gst_element_get_bus(p);
+  GstMessage* msg = gst_bus_timed_pop_filtered(bus, 120 * GST_SECOND,
+                                               static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
+  ASSERT_NE(msg, nullptr) << "timed out";
+  EXPECT_EQ(GST_MESSAGE_TYPE(msg), GST_MESSAGE_EOS) << pop_error(p);
+  gst_message_unref(msg);
+  gst_object_unref(bus);
+  gst_element_set_state(p, GST_STATE_NULL);
+  gst_object_unref(p);
+
+  const auto records = read_trajectory(dir + "/t.jsonl");
+  ASSERT_EQ(records.size(), truth.size());
+  double worst = 0;
+  for (const TrajectoryRecord& r : records) {
+    ASSERT_NE(r.status, FrameStatus::Lost) << "frame " << r.frame;
+    ASSERT_EQ(r.segment, 0);
+    const Eigen::Matrix3d t = truth[0].inverse() * truth[static_cast<std::size_t>(r.frame)];
+    worst = std::max(worst, corner_error(from_row_major(*r.H_world), t, fo.width, fo.height));
+  }
+  EXPECT_LT(worst, 8.0) << "worst corner error of H_world against truth, px";
+  const cv::Mat m = cv::imread(dir + "/m.png", cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(m.empty());
+  EXPECT_GT(m.cols, fo.width);
+  EXPECT_LT(m.cols * double(m.rows), 40.0 * fo.width * fo.height) << "a sane size";
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace aeromosaic
+
+int main(int argc, char** argv) {
+  gst_init(&argc, &argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
