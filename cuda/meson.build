@@ -8,7 +8,7 @@ endif
 nvcc_args = get_option('cuda-arch').split() + ['-std=c++17', '--expt-relaxed-constexpr',
   '-Xcompiler=-fPIC']
 aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
-  files('device.cu'),
+  files('device.cu', 'hash_matcher.cu'),
   cuda_args: nvcc_args,
   include_directories: include_directories('../src'),
   pic: true)

@@ -29,10 +29,6 @@ std::string cuda_unavailable_reason() {
   return "no usable CUDA device: " + cuda::device_error();
 }
 
-std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind, const MatcherOptions&) {
-  throw std::runtime_error("no CUDA matcher in this version: use the CPU backend");
-}
-
 #else
 
 bool cuda_available() { return false; }

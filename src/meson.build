@@ -24,6 +24,7 @@ engine_deps = [opencv_dep, eigen_dep, threads_dep]
 engine_link = []
 if cuda_enabled
   engine_args += '-DAEROMOSAIC_HAVE_CUDA'
+  engine_sources += files('cuda_matcher.cpp')
   engine_link += aeromosaic_cuda_lib
   engine_deps += cuda_rt_dep
 endif
@@ -37,7 +38,7 @@ aeromosaic_lib = static_library('aeromosaic', engine_sources,
 
 aeromosaic_dep = declare_dependency(
   link_with: aeromosaic_lib,
-  include_directories: include_directories('.'),
+  include_directories: [include_directories('.'), cuda_inc],
   dependencies: engine_deps,
   compile_args: engine_args)
 
@@ -45,3 +46,9 @@ render_flight = executable('aeromosaic-render-flight', 'tools/render_flight.cpp'
   dependencies: aeromosaic_dep,
   link_language: 'cpp',
   install: true)
+
+if not get_option('benchmarks').disabled()
+  executable('aeromosaic-bench-matcher', 'tools/bench_matcher.cpp',
+    dependencies: aeromosaic_dep,
+    link_language: 'cpp')
+endif

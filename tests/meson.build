@@ -16,6 +16,7 @@ engine_tests = executable('engine-tests',
   'engine/tracker_test.cpp',
   'engine/canvas_test.cpp',
   'engine/json_test.cpp',
+  'engine/cuda_matcher_test.cpp',
   dependencies: [aeromosaic_dep, gtest_dep],
   link_language: 'cpp')
 test('engine', engine_tests, env: test_env, timeout: 600, protocol: 'gtest')

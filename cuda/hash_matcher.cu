@@ -1,0 +1,379 @@
+// FillHashTables and SearchHashingMatching (seed paper, section 4.2), and a
+// brute-force search, bit-identical to the CPU matchers.
+#include <cuda_runtime.h>
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+#include "aeromosaic_cuda.h"
+
+namespace aeromosaic::cuda {
+
+namespace {
+
+constexpr int kKeys = 256;
+constexpr int kOffsets = 257;
+constexpr int kMaxTables = 32;
+constexpr int kInf = 1 << 30;
+
+void check(cudaError_t e, const char* what) {
+  if (e != cudaSuccess) throw std::runtime_error(std::string("CUDA ") + what + ": " + cudaGetErrorString(e));
+}
+
+struct Best2 {
+  int i1, d1, i2, d2;
+  __device__ void init() { i1 = i2 = -1; d1 = d2 = kInf; }
+  // The CPU's Nearest2::offer, candidate by candidate.
+  __device__ void offer(int idx, int d) {
+    if (idx == i1) return;
+    if (d < d1 || (d == d1 && idx < i1)) {
+      i2 = i1;
+      d2 = d1;
+      i1 = idx;
+      d1 = d;
+    } else if (idx != i2 && (d < d2 || (d == d2 && idx < i2))) {
+      i2 = idx;
+      d2 = d;
+    }
+  }
+};
+
+__device__ __forceinline__ int key_of(const ulonglong2 lo, const ulonglong2 hi, int t) {
+  const unsigned long long w = t < 8 ? lo.x : t < 16 ? lo.y : t < 24 ? hi.x : hi.y;
+  return static_cast<int>((w >> ((t & 7) * 8)) & 0xffu);
+}
+
+__device__ __forceinline__ int hamming(const unsigned long long* a, const ulonglong2 lo, const ulonglong2 hi) {
+  return __popcll(a[0] ^ lo.x) + __popcll(a[1] ^ lo.y) + __popcll(a[2] ^ hi.x) + __popcll(a[3] ^ hi.y);
+}
+
+// Per-table key histograms: a shared-memory histogram per block, then global atomics.
+__global__ void histogram_kernel(const ulonglong2* __restrict__ desc, int n, int m, unsigned* __restrict__ hist) {
+  extern __shared__ unsigned local[];
+  for (int i = threadIdx.x; i < m * kKeys; i += blockDim.x) local[i] = 0;
+  __syncthreads();
+  for (int i = blockIdx.x * blockDim.x + threadIdx.x; i < n; i += gridDim.x * blockDim.x) {
+    const ulonglong2 lo = desc[2 * i], hi = desc[2 * i + 1];
+    for (int t = 0; t < m; ++t) atomicAdd(&local[t * kKeys + key_of(lo, hi, t)], 1u);
+  }
+  __syncthreads();
+  for (int i = threadIdx.x; i < m * kKeys; i += blockDim.x)
+    if (local[i]) atomicAdd(&hist[i], local[i]);
+}
+
+// Exclusive prefix sum of each table's histogram: one block of 256 threads per table.
+__global__ void prefix_kernel(const unsigned* __restrict__ hist, unsigned* __restrict__ offsets,
+                              unsigned* __restrict__ cursor) {
+  __shared__ unsigned s[kKeys];
+  const int t = blockIdx.x, k = threadIdx.x;
+  const unsigned v = hist[t * kKeys + k];
+  s[k] = v;
+  __syncthreads();
+  for (int step = 1; step < kKeys; step <<= 1) {  // Hillis-Steele inclusive scan
+    const unsigned add = k >= step ? s[k - step] : 0u;
+    __syncthreads();
+    s[k] += add;
+    __syncthreads();
+  }
+  const unsigned exclusive = s[k] - v;
+  offsets[t * kOffsets + k] = exclusive;
+  cursor[t * kKeys + k] = exclusive;
+  if (k == kKeys - 1) offsets[t * kOffsets + kKeys] = s[k];
+}
+
+// Scatter every descriptor index into its bucket of every table.
+__global__ void scatter_kernel(const ulonglong2* __restrict__ desc, int n, int m, unsigned* __restrict__ cursor,
+                               unsigned* __restrict__ indices) {
+  const int i = blockIdx.x * blockDim.x + threadIdx.x;
+  if (i >= n) return;
+  const ulonglong2 lo = desc[2 * i], hi = desc[2 * i + 1];
+  for (int t = 0; t < m; ++t) {
+    const unsigned slot = atomicAdd(&cursor[t * kKeys + key_of(lo, hi, t)], 1u);
+    indices[static_cast<size_t>(t) * n + slot] = static_cast<unsigned>(i);
+  }
+}
+
+// Bucket indices are filled by atomics in arbitrary order; sorting each
+// bucket restores ascending index order, the CPU layout exactly. One warp
+// per (table, key) bucket; buckets are short (N / 256 on average).
+__global__ void sort_buckets_kernel(const unsigned* __restrict__ offsets, int n, int m, unsigned* __restrict__ indices) {
+  const int bucket = blockIdx.x * (blockDim.x / 32) + threadIdx.x / 32;
+  if (bucket >= m * kKeys) return;
+  const int lane = threadIdx.x & 31;
+  const int t = bucket / kKeys, k = bucket % kKeys;
+  unsigned* b = indices + static_cast<size_t>(t) * n + offsets[t * kOffsets + k];
+  const int len = static_cast<int>(offsets[t * kOffsets + k + 1] - offsets[t * kOffsets + k]);
+  // Odd-even transposition sort, the warp's lanes comparing pairs in parallel.
+  for (int phase = 0; phase < len; ++phase) {
+    for (int j = 2 * lane + (phase & 1); j + 1 < len; j += 64) {
+      const unsigned a = b[j], c = b[j + 1];
+      if (a > c) {
+        b[j] = c;
+        b[j + 1] = a;
+      }
+    }
+    __syncwarp();
+  }
+}
+
+// SearchHashingMatching: blockDim = (Q queries, M tables). Thread (q, t)
+// scans query q's bucket in table t; then thread (q, 0) merges the M partial
+// results of its query. Query descriptors are staged in shared memory.
+__global__ void search_hash_kernel(const ulonglong2* __restrict__ train, int n_train, const unsigned* __restrict__ offsets,
+                                   const unsigned* __restrict__ indices, int m, const ulonglong2* __restrict__ query,
+                                   int n_query, int4* __restrict__ out) {
+  extern __shared__ unsigned long long smem[];
+  const int Q = blockDim.x;
+  unsigned long long* qd = smem;                              // Q x 4 words
+  int4* partial = reinterpret_cast<int4*>(smem + 4 * Q);       // Q x M
+  const int lq = threadIdx.x, t = threadIdx.y;
+  const int q = blockIdx.x * Q + lq;
+  const int tid = threadIdx.y * Q + threadIdx.x;
+  for (int i = tid; i < Q * 2; i += Q * m) {
+    const int qq = blockIdx.x * Q + i / 2;
+    const ulonglong2 v = qq < n_query ? query[2 * qq + (i & 1)] : make_ulonglong2(0, 0);
+    qd[2 * i] = v.x;
+    qd[2 * i + 1] = v.y;
+  }
+  __syncthreads();
+  Best2 best;
+  best.init();
+  if (q < n_query) {
+    const unsigned long long* a = qd + 4 * lq;
+    const unsigned long long w = a[t >> 3];
+    const int k = static_cast<int>((w >> ((t & 7) * 8)) & 0xffu);
+    const unsigned begin = offsets[t * kOffsets + k], end = offsets[t * kOffsets + k + 1];
+    const unsigned* idx = indices + static_cast<size_t>(t) * n_train;
+    for (unsigned e = begin; e < end; ++e) {
+      const int i = static_cast<int>(__ldg(idx + e));
+      const ulonglong2 lo = __ldg(train + 2 * i), hi = __ldg(train + 2 * i + 1);
+      best.offer(i, hamming(a, lo, hi));
+    }
+  }
+  partial[lq * m + t] = make_int4(best.i1, best.d1, best.i2, best.d2);
+  __syncthreads();
+  if (t == 0 && q < n_query) {
+    Best2 r;
+    r.init();
+    for (int j = 0; j < m; ++j) {
+      const int4 p = partial[lq * m + j];
+      if (p.x >= 0) r.offer(p.x, p.y);
+      if (p.z >= 0) r.offer(p.z, p.w);
+    }
+    out[q] = make_int4(r.i1, r.d1, r.i2, r.d2);
+  }
+}
+
+// Brute force: one thread per query, train descriptors streamed through
+// shared memory in tiles.
+constexpr int kTile = 256;
+__global__ void search_bf_kernel(const ulonglong2* __restrict__ train, int n_train, const ulonglong2* __restrict__ query,
+                                 int n_query, int4* __restrict__ out) {
+  __shared__ ulonglong2 tile[2 * kTile];
+  const int q = blockIdx.x * blockDim.x + threadIdx.x;
+  unsigned long long a[4] = {0, 0, 0, 0};
+  if (q < n_query) {
+    const ulonglong2 lo = query[2 * q], hi = query[2 * q + 1];
+    a[0] = lo.x;
+    a[1] = lo.y;
+    a[2] = hi.x;
+    a[3] = hi.y;
+  }
+  Best2 best;
+  best.init();
+  for (int base = 0; base < n_train; base += kTile) {
+    const int count = min(kTile, n_train - base);
+    __syncthreads();
+    for (int i = threadIdx.x; i < 2 * count; i += blockDim.x) tile[i] = train[2 * base + i];
+    __syncthreads();
+    if (q < n_query)
+      for (int j = 0; j < count; ++j) best.offer(base + j, hamming(a, tile[2 * j], tile[2 * j + 1]));
+  }
+  if (q < n_query) out[q] = make_int4(best.i1, best.d1, best.i2, best.d2);
+}
+
+template <typename T>
+struct DeviceBuffer {
+  T* ptr = nullptr;
+  std::size_t cap = 0;
+  void reserve(std::size_t n) {
+    if (n <= cap) return;
+    if (ptr) cudaFree(ptr);
+    ptr = nullptr;
+    check(cudaMalloc(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMalloc");
+    cap = n;
+  }
+  ~DeviceBuffer() {
+    if (ptr) cudaFree(ptr);
+  }
+};
+
+template <typename T>
+struct PinnedBuffer {
+  T* ptr = nullptr;
+  std::size_t cap = 0;
+  void reserve(std::size_t n) {
+    if (n <= cap) return;
+    if (ptr) cudaFreeHost(ptr);
+    ptr = nullptr;
+    check(cudaMallocHost(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMallocHost");
+    cap = n;
+  }
+  ~PinnedBuffer() {
+    if (ptr) cudaFreeHost(ptr);
+  }
+};
+
+}  // namespace
+
+struct DeviceMatcher::Impl {
+  cudaStream_t stream = nullptr;
+  cudaEvent_t ev[5] = {};
+  int n_tables = 0;
+  std::size_t n_train = 0;
+  DeviceBuffer<unsigned long long> train, query;
+  DeviceBuffer<unsigned> hist, offsets, cursor, indices;
+  DeviceBuffer<int4> result;
+  PinnedBuffer<unsigned long long> staging;
+  PinnedBuffer<int4> result_host;
+
+  Impl() {
+    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
+    for (auto& e : ev) check(cudaEventCreate(&e), "event");
+  }
+  ~Impl() {
+    for (auto& e : ev)
+      if (e) cudaEventDestroy(e);
+    if (stream) cudaStreamDestroy(stream);
+  }
+  float elapsed(int a, int b) const {
+    float ms = 0;
+    cudaEventElapsedTime(&ms, ev[a], ev[b]);
+    return ms;
+  }
+  void upload_query(const std::uint64_t* q, std::size_t n) {
+    staging.reserve(n * 4);
+    std::copy(q, q + n * 4, staging.ptr);
+    query.reserve(n * 4);
+    check(cudaMemcpyAsync(query.ptr, staging.ptr, n * 32, cudaMemcpyHostToDevice, stream), "upload");
+  }
+  void download(std::size_t n) {
+    result_host.reserve(n);
+    check(cudaMemcpyAsync(result_host.ptr, result.ptr, n * sizeof(int4), cudaMemcpyDeviceToHost, stream), "download");
+  }
+  void finish(std::size_t n, std::vector<Nearest>& out) {
+    check(cudaEventSynchronize(ev[4]), "synchronize");
+    check(cudaGetLastError(), "kernel");
+    out.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const int4 r = result_host.ptr[i];
+      out[i] = Nearest{r.x, r.y, r.z, r.w};
+    }
+  }
+};
+
+DeviceMatcher::DeviceMatcher() : impl_(std::make_unique<Impl>()) {}
+DeviceMatcher::~DeviceMatcher() = default;
+std::size_t DeviceMatcher::train_size() const { return impl_->n_train; }
+
+void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m) {
+  Impl& d = *impl_;
+  if (m < 0 || m > kMaxTables) throw std::invalid_argument("n_tables must be in [0, 32]");
+  d.n_train = n;
+  d.n_tables = m;
+  d.staging.reserve(n * 4);
+  std::copy(words, words + n * 4, d.staging.ptr);
+  d.train.reserve(n * 4);
+  cudaEventRecord(d.ev[0], d.stream);
+  if (n) check(cudaMemcpyAsync(d.train.ptr, d.staging.ptr, n * 32, cudaMemcpyHostToDevice, d.stream), "upload");
+  cudaEventRecord(d.ev[1], d.stream);
+  if (m > 0) {
+    d.hist.reserve(m * kKeys);
+    d.cursor.reserve(m * kKeys);
+    d.offsets.reserve(m * kOffsets);
+    d.indices.reserve(std::max<std::size_t>(1, n * m));
+    check(cudaMemsetAsync(d.hist.ptr, 0, m * kKeys * sizeof(unsigned), d.stream), "memset");
+    const int ni = static_cast<int>(n);
+    const auto* desc = reinterpret_cast<const ulonglong2*>(d.train.ptr);
+    if (n) {
+      const int blocks = std::min<int>(64, static_cast<int>((n + 255) / 256));
+      histogram_kernel<<<blocks, 256, m * kKeys * sizeof(unsigned), d.stream>>>(desc, ni, m, d.hist.ptr);
+    }
+    prefix_kernel<<<m, kKeys, 0, d.stream>>>(d.hist.ptr, d.offsets.ptr, d.cursor.ptr);
+    if (n) {
+      scatter_kernel<<<static_cast<int>((n + 255) / 256), 256, 0, d.stream>>>(desc, ni, m, d.cursor.ptr, d.indices.ptr);
+      const int buckets = m * kKeys;
+      sort_buckets_kernel<<<(buckets + 7) / 8, 256, 0, d.stream>>>(d.offsets.ptr, ni, m, d.indices.ptr);
+    }
+    check(cudaGetLastError(), "fill kernels");
+  }
+  cudaEventRecord(d.ev[2], d.stream);
+  check(cudaEventSynchronize(d.ev[2]), "fill");
+  timing_ = Timing{};
+  timing_.upload_ms = d.elapsed(0, 1);
+  timing_.fill_ms = d.elapsed(1, 2);
+}
+
+void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
+  Impl& d = *impl_;
+  if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
+  cudaEventRecord(d.ev[0], d.stream);
+  d.upload_query(q, n);
+  d.result.reserve(std::max<std::size_t>(n, 1));
+  cudaEventRecord(d.ev[1], d.stream);
+  if (n) {
+    const int m = d.n_tables;
+    const int Q = m <= 16 ? 64 : 32;
+    const dim3 block(Q, m);
+    const std::size_t shmem = Q * 4 * sizeof(unsigned long long) + Q * m * sizeof(int4);
+    const int blocks = static_cast<int>((n + Q - 1) / Q);
+    search_hash_kernel<<<blocks, block, shmem, d.stream>>>(
+        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train), d.offsets.ptr, d.indices.ptr, m,
+        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+    check(cudaGetLastError(), "search kernel");
+  }
+  cudaEventRecord(d.ev[2], d.stream);
+  d.download(n);
+  cudaEventRecord(d.ev[3], d.stream);
+  cudaEventRecord(d.ev[4], d.stream);
+  d.finish(n, out);
+  timing_ = Timing{};
+  timing_.upload_ms = d.elapsed(0, 1);
+  timing_.search_ms = d.elapsed(1, 2);
+  timing_.download_ms = d.elapsed(2, 3);
+}
+
+void DeviceMatcher::search_brute_force(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
+  Impl& d = *impl_;
+  cudaEventRecord(d.ev[0], d.stream);
+  d.upload_query(q, n);
+  d.result.reserve(std::max<std::size_t>(n, 1));
+  cudaEventRecord(d.ev[1], d.stream);
+  if (n) {
+    search_bf_kernel<<<static_cast<int>((n + 127) / 128), 128, 0, d.stream>>>(
+        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train),
+        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+    check(cudaGetLastError(), "brute-force kernel");
+  }
+  cudaEventRecord(d.ev[2], d.stream);
+  d.download(n);
+  cudaEventRecord(d.ev[3], d.stream);
+  cudaEventRecord(d.ev[4], d.stream);
+  d.finish(n, out);
+  timing_ = Timing{};
+  timing_.upload_ms = d.elapsed(0, 1);
+  timing_.search_ms = d.elapsed(1, 2);
+  timing_.download_ms = d.elapsed(2, 3);
+}
+
+void DeviceMatcher::download_tables(std::vector<std::uint32_t>& offsets, std::vector<std::uint32_t>& indices) {
+  Impl& d = *impl_;
+  offsets.resize(static_cast<std::size_t>(d.n_tables) * kOffsets);
+  indices.resize(static_cast<std::size_t>(d.n_tables) * d.n_train);
+  check(cudaMemcpy(offsets.data(), d.offsets.ptr, offsets.size() * 4, cudaMemcpyDeviceToHost), "download offsets");
+  if (!indices.empty())
+    check(cudaMemcpy(indices.data(), d.indices.ptr, indices.size() * 4, cudaMemcpyDeviceToHost), "download indices");
+}
+
+}  // namespace aeromosaic::cuda
