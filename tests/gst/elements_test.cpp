@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "backend.h"
 #include "flight.h"
 #include "meta/aeromosaicmeta.h"
 #include "orb.h"
@@ -212,6 +213,39 @@ TEST(Metas, VideoScaleRescalesKeypointsAndTransforms) {
   EXPECT_NEAR(t->H_world[5], 5.0, 0.5);
   gst_buffer_unref(out);
   gst_harness_teardown(h);
+}
+
+// backend=cuda registers frames exactly as the CPU does; without a GPU it is
+// a clear error at start.
+TEST(HashMatch, CudaBackendMatchesCpuOrFailsClearlyWithoutGpu) {
+  if (!cuda_available()) {
+    GstElement* e = gst_element_factory_make("hashmatch", nullptr);
+    g_object_set(e, "backend", 2, nullptr);
+    GstBus* bus = gst_bus_new();
+    gst_element_set_bus(e, bus);
+    EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+    EXPECT_NE(pop_error(e).find("CUDA"), std::string::npos);
+    gst_element_set_state(e, GST_STATE_NULL);
+    gst_object_unref(bus);
+    gst_object_unref(e);
+    GTEST_SKIP() << "no CUDA device: checked the error only";
+  }
+  std::vector<std::vector<double>> results[2];
+  for (int backend : {1, 2}) {
+    const std::string launch = "orbextract ! hashmatch backend=" + std::to_string(backend);
+    GstHarness* h = gst_harness_new_parse(launch.c_str());
+    gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+    for (int i = 0; i < 6; ++i) {
+      GstBuffer* out = push_pull(h, texture(640, 480, 100 + 25 * i, 100 + 9 * i), "BGR");
+      GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+      ASSERT_NE(t, nullptr);
+      results[backend - 1].push_back(std::vector<double>(t->H_world, t->H_world + 9));
+      results[backend - 1].back().push_back(t->n_matches);
+      gst_buffer_unref(out);
+    }
+    gst_harness_teardown(h);
+  }
+  EXPECT_EQ(results[0], results[1]);
 }
 
 TEST(HashMatch, FrameWithoutFeaturesIsAnErrorNamingOrbextract) {
