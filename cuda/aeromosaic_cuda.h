@@ -61,8 +61,9 @@ class DeviceMatcher {
   const Timing& timing() const { return timing_; }
   std::size_t train_size() const;
 
+ struct Impl;
+
  private:
-  struct Impl;
   std::unique_ptr<Impl> impl_;
   Timing timing_;
 };

@@ -315,22 +315,19 @@ void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m) {
   timing_.fill_ms = d.elapsed(1, 2);
 }
 
-void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
-  Impl& d = *impl_;
-  if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
+namespace {
+
+// Upload the queries, run `launch` on the stream, download the results, and
+// time each step with events: the part both searches share.
+template <typename Launch>
+Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out,
+                  Launch launch) {
   cudaEventRecord(d.ev[0], d.stream);
   d.upload_query(q, n);
   d.result.reserve(std::max<std::size_t>(n, 1));
   cudaEventRecord(d.ev[1], d.stream);
   if (n) {
-    const int m = d.n_tables;
-    const int Q = m <= 16 ? 64 : 32;
-    const dim3 block(Q, m);
-    const std::size_t shmem = Q * 4 * sizeof(unsigned long long) + Q * m * sizeof(int4);
-    const int blocks = static_cast<int>((n + Q - 1) / Q);
-    search_hash_kernel<<<blocks, block, shmem, d.stream>>>(
-        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train), d.offsets.ptr, d.indices.ptr, m,
-        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+    launch();
     check(cudaGetLastError(), "search kernel");
   }
   cudaEventRecord(d.ev[2], d.stream);
@@ -338,33 +335,37 @@ void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vect
   cudaEventRecord(d.ev[3], d.stream);
   cudaEventRecord(d.ev[4], d.stream);
   d.finish(n, out);
-  timing_ = Timing{};
-  timing_.upload_ms = d.elapsed(0, 1);
-  timing_.search_ms = d.elapsed(1, 2);
-  timing_.download_ms = d.elapsed(2, 3);
+  Timing t;
+  t.upload_ms = d.elapsed(0, 1);
+  t.search_ms = d.elapsed(1, 2);
+  t.download_ms = d.elapsed(2, 3);
+  return t;
+}
+
+}  // namespace
+
+void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
+  Impl& d = *impl_;
+  if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
+  timing_ = run_search(d, q, n, out, [&] {
+    const int m = d.n_tables;
+    const int Q = m <= 16 ? 64 : 32;  // Q x M threads per block, at most 1024
+    const dim3 block(Q, m);
+    const std::size_t shmem = Q * 4 * sizeof(unsigned long long) + Q * m * sizeof(int4);
+    const int blocks = static_cast<int>((n + Q - 1) / Q);
+    search_hash_kernel<<<blocks, block, shmem, d.stream>>>(
+        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train), d.offsets.ptr, d.indices.ptr, m,
+        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+  });
 }
 
 void DeviceMatcher::search_brute_force(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
   Impl& d = *impl_;
-  cudaEventRecord(d.ev[0], d.stream);
-  d.upload_query(q, n);
-  d.result.reserve(std::max<std::size_t>(n, 1));
-  cudaEventRecord(d.ev[1], d.stream);
-  if (n) {
+  timing_ = run_search(d, q, n, out, [&] {
     search_bf_kernel<<<static_cast<int>((n + 127) / 128), 128, 0, d.stream>>>(
         reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train),
         reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
-    check(cudaGetLastError(), "brute-force kernel");
-  }
-  cudaEventRecord(d.ev[2], d.stream);
-  d.download(n);
-  cudaEventRecord(d.ev[3], d.stream);
-  cudaEventRecord(d.ev[4], d.stream);
-  d.finish(n, out);
-  timing_ = Timing{};
-  timing_.upload_ms = d.elapsed(0, 1);
-  timing_.search_ms = d.elapsed(1, 2);
-  timing_.download_ms = d.elapsed(2, 3);
+  });
 }
 
 void DeviceMatcher::download_tables(std::vector<std::uint32_t>& offsets, std::vector<std::uint32_t>& indices) {

@@ -55,6 +55,12 @@ namespace {
 
 constexpr double kMinSeparation = 1.0;  // pixels between sample points
 
+Eigen::Vector2d centroid(const Eigen::Vector2d* p, int n) {
+  Eigen::Vector2d m = Eigen::Vector2d::Zero();
+  for (int i = 0; i < n; ++i) m += p[i];
+  return m / n;
+}
+
 double cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
   const Eigen::Vector2d u = b - a, v = c - a;
   return u.x() * v.y() - u.y() * v.x();
@@ -64,13 +70,7 @@ double cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Ve
 // (Umeyama 1991), exact for two points.
 bool fit_similarity(const Eigen::Vector2d* s, const Eigen::Vector2d* d, int n, bool with_scale,
                     Eigen::Matrix3d& H) {
-  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
-  for (int i = 0; i < n; ++i) {
-    ms += s[i];
-    md += d[i];
-  }
-  ms /= n;
-  md /= n;
+  const Eigen::Vector2d ms = centroid(s, n), md = centroid(d, n);
   // With complex numbers: a = sum(conj(s') d') / sum(|s'|^2).
   double re = 0, im = 0, ss = 0;
   for (int i = 0; i < n; ++i) {
@@ -100,13 +100,7 @@ bool fit_similarity(const Eigen::Vector2d* s, const Eigen::Vector2d* d, int n, b
 
 bool fit_affine(const Eigen::Vector2d* s, const Eigen::Vector2d* d, int n, Eigen::Matrix3d& H) {
   // Normal equations on centred points: [x y] A^T = [x' y'].
-  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
-  for (int i = 0; i < n; ++i) {
-    ms += s[i];
-    md += d[i];
-  }
-  ms /= n;
-  md /= n;
+  const Eigen::Vector2d ms = centroid(s, n), md = centroid(d, n);
   Eigen::Matrix2d StS = Eigen::Matrix2d::Zero(), StD = Eigen::Matrix2d::Zero();
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector2d a = s[i] - ms, b = d[i] - md;
@@ -125,9 +119,7 @@ bool fit_affine(const Eigen::Vector2d* s, const Eigen::Vector2d* d, int n, Eigen
 
 // Hartley normalisation: centroid at the origin, mean distance sqrt(2).
 Eigen::Matrix3d normaliser(const Eigen::Vector2d* p, int n) {
-  Eigen::Vector2d m = Eigen::Vector2d::Zero();
-  for (int i = 0; i < n; ++i) m += p[i];
-  m /= n;
+  const Eigen::Vector2d m = centroid(p, n);
   double dist = 0;
   for (int i = 0; i < n; ++i) dist += (p[i] - m).norm();
   dist /= n;

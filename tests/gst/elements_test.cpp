@@ -91,6 +91,23 @@ std::string pop_error(GstElement* element, GstMessageType type = GST_MESSAGE_ERR
   return text;
 }
 
+// Sets one property, starts the element and returns the error it posted:
+// settings and locations are checked at start, before any frame.
+template <typename V>
+std::string start_error(const char* factory, const char* prop, V value) {
+  GstElement* e = gst_element_factory_make(factory, nullptr);
+  EXPECT_NE(e, nullptr);
+  g_object_set(e, prop, value, nullptr);
+  GstBus* bus = gst_bus_new();
+  gst_element_set_bus(e, bus);
+  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  const std::string err = pop_error(e);
+  gst_element_set_state(e, GST_STATE_NULL);
+  gst_object_unref(bus);
+  gst_object_unref(e);
+  return err;
+}
+
 // Harness with a bus so element errors can be read back.
 GstHarness* harness_with_bus(const char* launch) {
   GstHarness* h = gst_harness_new_parse(launch);
@@ -167,16 +184,7 @@ TEST(OrbExtract, RefusesUnsupportedCaps) {
 }
 
 TEST(OrbExtract, CudaBackendIsAClearErrorAtStart) {
-  GstElement* e = gst_element_factory_make("orbextract", nullptr);
-  ASSERT_NE(e, nullptr);
-  g_object_set(e, "backend", 2, nullptr);
-  GstBus* bus = gst_bus_new();
-  gst_element_set_bus(e, bus);
-  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
-  EXPECT_NE(pop_error(e).find("CUDA"), std::string::npos);
-  gst_element_set_state(e, GST_STATE_NULL);
-  gst_object_unref(bus);
-  gst_object_unref(e);
+  EXPECT_NE(start_error("orbextract", "backend", 2).find("CUDA"), std::string::npos);
 }
 
 TEST(Metas, SurviveQueueAndTee) {
@@ -219,15 +227,7 @@ TEST(Metas, VideoScaleRescalesKeypointsAndTransforms) {
 // a clear error at start.
 TEST(HashMatch, CudaBackendMatchesCpuOrFailsClearlyWithoutGpu) {
   if (!cuda_available()) {
-    GstElement* e = gst_element_factory_make("hashmatch", nullptr);
-    g_object_set(e, "backend", 2, nullptr);
-    GstBus* bus = gst_bus_new();
-    gst_element_set_bus(e, bus);
-    EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
-    EXPECT_NE(pop_error(e).find("CUDA"), std::string::npos);
-    gst_element_set_state(e, GST_STATE_NULL);
-    gst_object_unref(bus);
-    gst_object_unref(e);
+    EXPECT_NE(start_error("hashmatch", "backend", 2).find("CUDA"), std::string::npos);
     GTEST_SKIP() << "no CUDA device: checked the error only";
   }
   std::vector<std::vector<double>> results[2];
@@ -257,15 +257,8 @@ TEST(HashMatch, FrameWithoutFeaturesIsAnErrorNamingOrbextract) {
 }
 
 TEST(HashMatch, UnwritableTrajectoryIsAnErrorAtStart) {
-  GstElement* e = gst_element_factory_make("hashmatch", nullptr);
-  g_object_set(e, "trajectory-location", "/nonexistent-dir/t.jsonl", nullptr);
-  GstBus* bus = gst_bus_new();
-  gst_element_set_bus(e, bus);
-  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
-  EXPECT_NE(pop_error(e).find("trajectory"), std::string::npos);
-  gst_element_set_state(e, GST_STATE_NULL);
-  gst_object_unref(bus);
-  gst_object_unref(e);
+  EXPECT_NE(start_error("hashmatch", "trajectory-location", "/nonexistent-dir/t.jsonl").find("trajectory"),
+            std::string::npos);
 }
 
 TEST(HashMatch, PostsOneMessagePerFrame) {
@@ -303,15 +296,7 @@ TEST(MosaicStitch, FrameWithoutTransformIsAnError) {
 }
 
 TEST(MosaicStitch, UnwritableLocationIsAnErrorAtStart) {
-  GstElement* e = gst_element_factory_make("mosaicstitch", nullptr);
-  g_object_set(e, "location", "/nonexistent-dir/m.png", nullptr);
-  GstBus* bus = gst_bus_new();
-  gst_element_set_bus(e, bus);
-  EXPECT_EQ(gst_element_set_state(e, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
-  EXPECT_NE(pop_error(e).find("m.png"), std::string::npos);
-  gst_element_set_state(e, GST_STATE_NULL);
-  gst_object_unref(bus);
-  gst_object_unref(e);
+  EXPECT_NE(start_error("mosaicstitch", "location", "/nonexistent-dir/m.png").find("m.png"), std::string::npos);
 }
 
 TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
