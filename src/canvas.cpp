@@ -231,11 +231,11 @@ void commit(const std::string& tmp, const std::string& path) {
 
 }  // namespace
 
-void write_image_atomic(const std::string& path, const cv::Mat& image) {
+void write_image_atomic(const std::string& path, const cv::Mat& image, const std::vector<int>& params) {
   const std::string tmp = temp_name(path);
   bool ok = false;
   try {
-    ok = cv::imwrite(tmp, image);
+    ok = cv::imwrite(tmp, image, params);
   } catch (const cv::Exception& e) {
     std::remove(tmp.c_str());
     throw std::runtime_error("cannot write " + path + ": " + e.what());

@@ -85,7 +85,7 @@ class Canvas {
 // Writes `image` to `path` atomically: a temporary file in the same folder,
 // then a rename, so readers never see a partial file. The format follows the
 // extension (.png, .tif/.tiff, .jpg). Throws std::runtime_error on failure.
-void write_image_atomic(const std::string& path, const cv::Mat& image);
+void write_image_atomic(const std::string& path, const cv::Mat& image, const std::vector<int>& params = {});
 // Same for a text file.
 void write_text_atomic(const std::string& path, const std::string& text);
 // Throws std::runtime_error unless a file can be created next to `path`

@@ -134,6 +134,7 @@ std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& o, int map_w, int 
   if (o.frames < 1 || o.width < 16 || o.height < 16) throw std::invalid_argument("flight needs frames and a frame size");
   if (!(o.ground_scale > 0) || !(o.step > 0)) throw std::invalid_argument("flight scale and step must be positive");
   if (!(o.altitude_swing >= 0 && o.altitude_swing <= 0.5)) throw std::invalid_argument("altitude swing must be in [0, 0.5]");
+  if (!(o.tilt_deg >= 0 && o.tilt_deg <= 30)) throw std::invalid_argument("tilt must be in [0, 30] degrees");
   std::mt19937_64 rng(o.seed ^ 0x9e3779b97f4a7c15ULL);
   std::normal_distribution<double> N(0.0, 1.0);
   const double s_max = o.ground_scale * (1.0 + o.altitude_swing);
@@ -203,6 +204,20 @@ std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& o, int map_w, int 
     heading += o.yaw_jitter_deg * kPi / 180.0 * N(rng);
     px += o.position_jitter * scale * N(rng);
     py += o.position_jitter * scale * N(rng);
+    // Camera tilt: frame px -> the px a nadir camera would see, K R K^-1
+    // with the focal length of a ~53 degree field of view.
+    Eigen::Matrix3d tilt = Eigen::Matrix3d::Identity();
+    if (o.tilt_deg > 0) {
+      const double pitch = o.tilt_deg * kPi / 180.0 * std::sin(2 * kPi * i / 97.0);
+      const double roll = o.tilt_deg * kPi / 180.0 * std::cos(2 * kPi * i / 61.0);
+      const double f = o.width;
+      Eigen::Matrix3d K;
+      K << f, 0, 0.5 * o.width, 0, f, 0.5 * o.height, 0, 0, 1;
+      Eigen::Matrix3d Rx, Ry;
+      Rx << 1, 0, 0, 0, std::cos(pitch), -std::sin(pitch), 0, std::sin(pitch), std::cos(pitch);
+      Ry << std::cos(roll), 0, std::sin(roll), 0, 1, 0, -std::sin(roll), 0, std::cos(roll);
+      tilt = K * (Ry * Rx) * K.inverse();
+    }
     // Frame "up" points along the heading; frame x to its right.
     const double c = -std::sin(heading), sn = std::cos(heading);
     Eigen::Matrix3d R;
@@ -212,7 +227,7 @@ std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& o, int map_w, int 
     Tc(1, 2) = -0.5 * o.height;
     Tw(0, 2) = px;
     Tw(1, 2) = py;
-    out.push_back(Tw * R * Tc);
+    out.push_back(Tw * R * Tc * tilt);
   }
   return out;
 }
@@ -224,6 +239,26 @@ void render_frame(const cv::Mat& map, const Eigen::Matrix3d& H, int width, int h
   // H maps frame -> map, which is warpPerspective's inverse map.
   cv::warpPerspective(map, out, M, cv::Size(width, height), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
                       cv::BORDER_REFLECT);
+}
+
+void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames) {
+  if (d.blur_px > 1) {
+    // Travel is towards the frame top: blur along the columns.
+    const cv::Mat k = cv::Mat::ones(d.blur_px, 1, CV_32F) / double(d.blur_px);
+    cv::filter2D(bgr, bgr, -1, k, cv::Point(-1, -1), 0, cv::BORDER_REFLECT);
+  }
+  const double gain = 1.0 + d.exposure_swing * std::sin(2 * kPi * index / std::max(1, frames));
+  if (d.noise_sigma > 0 || gain != 1.0) {
+    cv::Mat f;
+    bgr.convertTo(f, CV_32F, gain);
+    if (d.noise_sigma > 0) {
+      cv::Mat n(f.size(), f.type());
+      cv::RNG rng(d.seed * 1000003ULL + static_cast<std::uint64_t>(index));
+      rng.fill(n, cv::RNG::NORMAL, 0.0, d.noise_sigma);
+      f += n;
+    }
+    f.convertTo(bgr, CV_8U);
+  }
 }
 
 double corner_error(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B, int w, int h) {

@@ -37,8 +37,20 @@ struct FlightOptions {
   double altitude_swing = 0.0;  // relative altitude (scale) change, sinusoidal, [0, 0.5]
   double yaw_jitter_deg = 0.0;  // wind: random yaw wobble, degrees (standard deviation)
   double position_jitter = 0.0; // wind: random offset, frame pixels (standard deviation)
+  double tilt_deg = 0.0;        // camera pitch/roll wobble amplitude, degrees, [0, 30]
   std::uint64_t seed = 1;
 };
+
+// Sensor and optics effects applied to rendered frames.
+struct Degradation {
+  double noise_sigma = 0.0;     // Gaussian sensor noise, grey levels
+  int blur_px = 0;              // motion blur length along the flight direction, pixels
+  double exposure_swing = 0.0;  // relative gain change over the flight, sinusoidal, [0, 0.9]
+  std::uint64_t seed = 1;
+};
+
+// Applies `d` to frame `index` of `frames` in place (deterministic by seed and index).
+void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames);
 
 // The homography frame px -> map px of every frame, the path fitted into the map.
 std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& options, int map_width, int map_height);

@@ -8,6 +8,7 @@ engine_sources = files(
   'flight.cpp',
   'hash_tables.cpp',
   'json.cpp',
+  'metrics.cpp',
   'matcher.cpp',
   'mosaic.cpp',
   'tracker.cpp',
@@ -42,6 +43,11 @@ aeromosaic_dep = declare_dependency(
   dependencies: engine_deps,
   compile_args: engine_args)
 
+executable('aeromosaic-metrics', 'tools/metrics.cpp',
+  dependencies: aeromosaic_dep,
+  link_language: 'cpp',
+  install: true)
+
 render_flight = executable('aeromosaic-render-flight', 'tools/render_flight.cpp',
   dependencies: aeromosaic_dep,
   link_language: 'cpp',
@@ -49,6 +55,12 @@ render_flight = executable('aeromosaic-render-flight', 'tools/render_flight.cpp'
 
 if not get_option('benchmarks').disabled()
   executable('aeromosaic-bench-matcher', 'tools/bench_matcher.cpp',
+    dependencies: aeromosaic_dep,
+    link_language: 'cpp')
+endif
+
+if not get_option('benchmarks').disabled()
+  executable('aeromosaic-bench', 'tools/bench_table.cpp',
     dependencies: aeromosaic_dep,
     link_language: 'cpp')
 endif

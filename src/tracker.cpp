@@ -1,6 +1,7 @@
 #include "tracker.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -54,6 +55,14 @@ double overlap_fraction(const Eigen::Matrix3d& H, int w, int h, int ref_w, int r
   return std::clamp(static_cast<double>(area) / (double(ref_w) * ref_h), 0.0, 1.0);
 }
 
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
 struct Tracker::Keyframe {
   std::int64_t frame = -1;
   int segment = -1;
@@ -65,7 +74,12 @@ struct Tracker::Keyframe {
 Tracker::Tracker(const TrackerOptions& options) : options_(options), ransac_(options.ransac) {
   validate(options_);
   // Fail early (at start, not at the first frame) on an unavailable backend.
-  (void)make_matcher(options_.matcher_kind, options_.matcher, options_.backend);
+  (void)new_matcher();
+}
+
+std::unique_ptr<Matcher> Tracker::new_matcher() const {
+  if (options_.matcher_factory) return options_.matcher_factory();
+  return make_matcher(options_.matcher_kind, options_.matcher, options_.backend);
 }
 
 Tracker::~Tracker() = default;
@@ -88,7 +102,7 @@ void Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::
     spare_.pop_back();
   } else {
     kf = std::make_unique<Keyframe>();
-    kf->matcher = make_matcher(options_.matcher_kind, options_.matcher, options_.backend);
+    kf->matcher = new_matcher();
   }
   kf->frame = frame;
   kf->segment = segment_;
@@ -97,13 +111,17 @@ void Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::
   kf->features.keypoints = f.keypoints;
   kf->features.descriptor_words = f.descriptor_words;
   kf->H_world = H_world;
+  const auto t0 = std::chrono::steady_clock::now();
   kf->matcher->train(kf->features.descriptors());
+  result_.index_ms += ms_since(t0);
   keyframes_.push_back(std::move(kf));
 }
 
 // Matches the frame against a keyframe and fits the model frame -> keyframe.
 bool Tracker::register_to(const Keyframe& kf, const Features& f) {
+  auto t0 = std::chrono::steady_clock::now();
   kf.matcher->match(f.descriptors(), matches_);
+  result_.match_ms += ms_since(t0);
   result_.matches = static_cast<int>(matches_.size());
   result_.inliers = 0;
   if (static_cast<int>(matches_.size()) < options_.min_inliers) return false;
@@ -115,7 +133,10 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
     src_[i] = Eigen::Vector2d(a.x, a.y);
     dst_[i] = Eigen::Vector2d(b.x, b.y);
   }
-  if (!ransac_.estimate(src_, dst_, fit_)) return false;
+  t0 = std::chrono::steady_clock::now();
+  const bool fitted = ransac_.estimate(src_, dst_, fit_);
+  result_.estimate_ms += ms_since(t0);
+  if (!fitted) return false;
   result_.inliers = fit_.n_inliers;
   result_.rms = fit_.rms;
   return fit_.n_inliers >= options_.min_inliers &&

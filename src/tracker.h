@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -40,6 +41,9 @@ struct TrackerOptions {
   int keyframe_min_inliers = 60;
   int recent_keyframes = 4;      // keyframes kept for retries after a failure, [1, 64]
   int max_lost_frames = 5;       // consecutive failures before a new segment, [0, 1000]
+  // Makes the matcher of each keyframe; empty: make_matcher(matcher_kind,
+  // matcher, backend). Lets benchmarks put another library's matcher in.
+  std::function<std::unique_ptr<Matcher>()> matcher_factory;
 };
 
 void validate(const TrackerOptions& options);
@@ -55,6 +59,10 @@ struct FrameResult {
   int inliers = 0;
   double overlap = 0.0;          // fraction of the reference covered by the frame
   double rms = 0.0;              // inlier RMS reprojection error, pixels
+  // Wall-clock time of this frame's stages, milliseconds.
+  double match_ms = 0.0;         // descriptor matching against keyframes
+  double estimate_ms = 0.0;      // RANSAC and refits
+  double index_ms = 0.0;         // building a new keyframe's index (hash tables)
   Eigen::Matrix3d H_ref = Eigen::Matrix3d::Identity();    // frame px -> ref keyframe px
   Eigen::Matrix3d H_world = Eigen::Matrix3d::Identity();  // frame px -> segment's first keyframe px
 };
@@ -77,6 +85,7 @@ class Tracker {
   struct Keyframe;
   bool register_to(const Keyframe& kf, const Features& f);
   void make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
+  std::unique_ptr<Matcher> new_matcher() const;
 
   TrackerOptions options_;
   std::deque<std::unique_ptr<Keyframe>> keyframes_;  // most recent at the back

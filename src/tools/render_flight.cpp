@@ -5,13 +5,14 @@
 //       [--map IMAGE] [--map-size WxH] [--scale S] [--step F] [--seed N] [--format jpg|png]
 //
 // Writes DIR/frame_00000.jpg ..., DIR/truth.csv (H frame px -> map px) and
-// DIR/map.jpg (the terrain, for comparison with the mosaic).
+// DIR/map.jpg (the terrain, for comparison with the mosaic). Degradations:
+// camera tilt, sensor noise, motion blur, exposure drift, JPEG quality.
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <stdexcept>
 #include <string>
-#include <sys/stat.h>
+#include <filesystem>
 #include <unistd.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -28,7 +29,8 @@ void usage() {
                "usage: aeromosaic-render-flight --out DIR [--frames N] [--size WxH]\n"
                "         [--path line|lawnmower|circle] [--map IMAGE] [--map-size WxH]\n"
                "         [--scale S] [--step F] [--yaw-jitter DEG] [--altitude-swing F]\n"
-               "         [--seed N] [--format jpg|png]\n");
+               "         [--tilt DEG] [--noise SIGMA] [--blur PX] [--exposure F]\n"
+               "         [--jpeg-quality Q] [--seed N] [--format jpg|png]\n");
 }
 
 bool parse_size(const char* s, int& w, int& h) { return std::sscanf(s, "%dx%d", &w, &h) == 2 && w > 0 && h > 0; }
@@ -39,6 +41,8 @@ int main(int argc, char** argv) {
   std::string out, map_path, format = "jpg";
   FlightOptions f;
   TerrainOptions t;
+  Degradation deg;
+  int quality = 92;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -56,14 +60,19 @@ int main(int argc, char** argv) {
       else if (a == "--step") f.step = std::atof(next());
       else if (a == "--yaw-jitter") f.yaw_jitter_deg = std::atof(next());
       else if (a == "--altitude-swing") f.altitude_swing = std::atof(next());
-      else if (a == "--seed") f.seed = t.seed = std::strtoull(next(), nullptr, 10);
+      else if (a == "--tilt") f.tilt_deg = std::atof(next());
+      else if (a == "--noise") deg.noise_sigma = std::atof(next());
+      else if (a == "--blur") deg.blur_px = std::atoi(next());
+      else if (a == "--exposure") deg.exposure_swing = std::atof(next());
+      else if (a == "--jpeg-quality") quality = std::atoi(next());
+      else if (a == "--seed") f.seed = t.seed = deg.seed = std::strtoull(next(), nullptr, 10);
       else if (a == "--format") format = next();
       else if (a == "-h" || a == "--help") { usage(); return 0; }
       else throw std::invalid_argument("unknown argument " + a);
     }
     if (out.empty()) throw std::invalid_argument("--out is required");
     if (format != "jpg" && format != "png") throw std::invalid_argument("--format must be jpg or png");
-    ::mkdir(out.c_str(), 0755);
+    std::filesystem::create_directories(out);
     cv::Mat map;
     if (!map_path.empty()) {
       map = cv::imread(map_path, cv::IMREAD_COLOR);
@@ -77,8 +86,9 @@ int main(int argc, char** argv) {
     const bool tty = ::isatty(2);
     for (std::size_t i = 0; i < truth.size(); ++i) {
       render_frame(map, truth[i], f.width, f.height, frame);
+      degrade(frame, deg, static_cast<int>(i), f.frames);
       std::snprintf(name, sizeof name, "/frame_%05zu.%s", i, format.c_str());
-      write_image_atomic(out + name, frame);
+      write_image_atomic(out + name, frame, {cv::IMWRITE_JPEG_QUALITY, quality});
       if ((i + 1) % 50 == 0 || i + 1 == truth.size())
         std::fprintf(stderr, "%s%zu/%zu frames rendered", tty ? "\r" : "", i + 1, truth.size());
       if (!tty && ((i + 1) % 50 == 0 || i + 1 == truth.size())) std::fprintf(stderr, "\n");
