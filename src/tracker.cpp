@@ -8,6 +8,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "flight.h"
+
 namespace aeromosaic {
 
 const char* to_string(FrameStatus status) {
@@ -33,6 +35,10 @@ void validate(const TrackerOptions& o) {
     throw std::invalid_argument("keyframe minimum inliers must not be negative");
   if (o.recent_keyframes < 1 || o.recent_keyframes > 64)
     throw std::invalid_argument("recent keyframes must be in [1, 64]");
+  if (o.max_keyframes < 1 || o.max_keyframes > 100000)
+    throw std::invalid_argument("max keyframes must be in [1, 100000]");
+  if (o.refine_keyframes < 0 || o.refine_keyframes > 32)
+    throw std::invalid_argument("refine keyframes must be in [0, 32]");
   if (o.max_lost_frames < 0 || o.max_lost_frames > 1000)
     throw std::invalid_argument("max lost frames must be in [0, 1000]");
 }
@@ -71,7 +77,17 @@ struct Tracker::Keyframe {
   Eigen::Matrix3d H_world = Eigen::Matrix3d::Identity();
 };
 
-Tracker::Tracker(const TrackerOptions& options) : options_(options), ransac_(options.ransac) {
+namespace {
+
+RansacOptions homography_options(RansacOptions o) {
+  o.model = Model::Homography;
+  return o;
+}
+
+}  // namespace
+
+Tracker::Tracker(const TrackerOptions& options)
+    : options_(options), ransac_(options.ransac), ransac_h_(homography_options(options.ransac)) {
   validate(options_);
   // Fail early (at start, not at the first frame) on an unavailable backend.
   (void)new_matcher();
@@ -89,14 +105,18 @@ void Tracker::reset() {
     spare_.push_back(std::move(keyframes_.front()));
     keyframes_.pop_front();
   }
+  ref_ = nullptr;
   lost_ = 0;
 }
 
-void Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world) {
+Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world) {
   std::unique_ptr<Keyframe> kf;
-  if (static_cast<int>(keyframes_.size()) >= options_.recent_keyframes) {
-    kf = std::move(keyframes_.front());
-    keyframes_.pop_front();
+  if (static_cast<int>(keyframes_.size()) >= options_.max_keyframes) {
+    // Drop the oldest keyframe that is not the reference.
+    auto victim = keyframes_.begin();
+    if (victim->get() == ref_ && keyframes_.size() > 1) ++victim;
+    kf = std::move(*victim);
+    keyframes_.erase(victim);
   } else if (!spare_.empty()) {
     kf = std::move(spare_.back());
     spare_.pop_back();
@@ -115,32 +135,124 @@ void Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::
   kf->matcher->train(kf->features.descriptors());
   result_.index_ms += ms_since(t0);
   keyframes_.push_back(std::move(kf));
+  return keyframes_.back().get();
+}
+
+bool Tracker::fit_pair(const Keyframe& kf, const Features& f, Model model, RansacResult& fit,
+                       const Eigen::Matrix3d* predicted, double tolerance) {
+  auto t0 = std::chrono::steady_clock::now();
+  kf.matcher->match(f.descriptors(), matches_);
+  result_.match_ms += ms_since(t0);
+  fit.ok = false;
+  fit.n_inliers = 0;
+  if (static_cast<int>(matches_.size()) < options_.min_inliers) return false;
+  src_.clear();
+  dst_.clear();
+  for (const Match& m : matches_) {
+    const Keypoint& a = f.keypoints[static_cast<std::size_t>(m.query)];
+    const Keypoint& b = kf.features.keypoints[static_cast<std::size_t>(m.train)];
+    const Eigen::Vector2d p(a.x, a.y), q(b.x, b.y);
+    // Guided: with a predicted placement, only matches that agree with it.
+    if (predicted && (apply(*predicted, p) - q).squaredNorm() > tolerance * tolerance) continue;
+    src_.push_back(p);
+    dst_.push_back(q);
+  }
+  if (static_cast<int>(src_.size()) < options_.min_inliers) return false;
+  t0 = std::chrono::steady_clock::now();
+  const bool ok = (model == Model::Homography && options_.ransac.model != Model::Homography ? ransac_h_ : ransac_)
+                      .estimate(src_, dst_, fit);
+  result_.estimate_ms += ms_since(t0);
+  return ok;
+}
+
+// Enough inliers, and enough of the matches: repeated texture (crop rows,
+// roofs) can line up a few dozen false matches, a real overlap gives far more.
+bool Tracker::accept(const RansacResult& fit) const {
+  return fit.ok && fit.n_inliers >= options_.min_inliers &&
+         fit.n_inliers >= options_.min_inlier_ratio * static_cast<double>(matches_.size());
 }
 
 // Matches the frame against a keyframe and fits the model frame -> keyframe.
 bool Tracker::register_to(const Keyframe& kf, const Features& f) {
-  auto t0 = std::chrono::steady_clock::now();
-  kf.matcher->match(f.descriptors(), matches_);
-  result_.match_ms += ms_since(t0);
+  bool fitted = fit_pair(kf, f, options_.ransac.model, fit_);
   result_.matches = static_cast<int>(matches_.size());
   result_.inliers = 0;
+  result_.model = options_.ransac.model;
   if (static_cast<int>(matches_.size()) < options_.min_inliers) return false;
-  src_.resize(matches_.size());
-  dst_.resize(matches_.size());
-  for (std::size_t i = 0; i < matches_.size(); ++i) {
-    const Keypoint& a = f.keypoints[static_cast<std::size_t>(matches_[i].query)];
-    const Keypoint& b = kf.features.keypoints[static_cast<std::size_t>(matches_[i].train)];
-    src_[i] = Eigen::Vector2d(a.x, a.y);
-    dst_[i] = Eigen::Vector2d(b.x, b.y);
+  if (options_.auto_homography && options_.ransac.model != Model::Homography) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (ransac_h_.estimate(src_, dst_, fit_h_)) {
+      // Tilt demands the homography when the two fits disagree by more than a
+      // pixel at the frame corners and the homography keeps (nearly) all the
+      // inliers; on nadir frames they agree and the low-dof model stays.
+      const double disagreement = fitted ? corner_error(fit_.H, fit_h_.H, f.width, f.height) : 0.0;
+      const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98;
+      if (!fitted || (keeps && disagreement > 1.0)) {
+        std::swap(fit_, fit_h_);
+        result_.model = Model::Homography;
+        fitted = true;
+      }
+    }
+    result_.estimate_ms += ms_since(t0);
   }
-  t0 = std::chrono::steady_clock::now();
-  const bool fitted = ransac_.estimate(src_, dst_, fit_);
-  result_.estimate_ms += ms_since(t0);
   if (!fitted) return false;
   result_.inliers = fit_.n_inliers;
   result_.rms = fit_.rms;
-  return fit_.n_inliers >= options_.min_inliers &&
-         fit_.n_inliers >= options_.min_inlier_ratio * static_cast<double>(matches_.size());
+  return accept(fit_);
+}
+
+// Fits the new keyframe's world placement to its reference and to earlier
+// keyframes that overlap it, all at once: a chain of keyframe-to-keyframe
+// steps drifts, several anchors pull it back.
+void Tracker::refine_keyframe(Keyframe& kf, const Features& f) {
+  if (options_.refine_keyframes <= 0 || !ref_) return;
+  // The reference's inlier correspondences, in world coordinates.
+  world_src_.clear();
+  world_dst_.clear();
+  for (std::size_t i = 0; i < src_.size() && i < fit_.inliers.size(); ++i) {
+    if (!fit_.inliers[i]) continue;
+    world_src_.push_back(src_[i]);
+    world_dst_.push_back(apply(ref_->H_world, dst_[i]));
+  }
+  candidates_.clear();
+  for (const auto& k : keyframes_) {
+    if (k.get() == &kf || k.get() == ref_) continue;
+    const double ov = overlap_fraction(k->H_world.inverse() * kf.H_world, f.width, f.height, k->features.width,
+                                       k->features.height);
+    if (ov >= 0.1) candidates_.emplace_back(ov, k.get());
+  }
+  if (candidates_.empty()) return;
+  std::sort(candidates_.begin(), candidates_.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second->frame < b.second->frame); });
+  if (static_cast<int>(candidates_.size()) > options_.refine_keyframes) candidates_.resize(options_.refine_keyframes);
+  int anchors = 0;
+  // An anchor overlaps less than the reference, so most of its matches are
+  // outliers: only those within 2 % of the frame diagonal of the predicted
+  // placement are fitted, and the fit must agree with the prediction.
+  const double tolerance = std::max(10.0, 0.02 * std::hypot(f.width, f.height));
+  for (const auto& c : candidates_) {
+    const Eigen::Matrix3d predicted = c.second->H_world.inverse() * kf.H_world;
+    if (!fit_pair(*c.second, f, result_.model, fit_h_, &predicted, tolerance) ||
+        fit_h_.n_inliers < options_.min_inliers)
+      continue;
+    if (corner_error(fit_h_.H, predicted, f.width, f.height) > tolerance) continue;
+    ++anchors;
+    for (std::size_t i = 0; i < src_.size(); ++i) {
+      if (!fit_h_.inliers[i]) continue;
+      world_src_.push_back(src_[i]);
+      world_dst_.push_back(apply(c.second->H_world, dst_[i]));
+    }
+  }
+  if (anchors == 0) return;
+  RansacEstimator& est = result_.model == Model::Homography && options_.ransac.model != Model::Homography ? ransac_h_ : ransac_;
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool ok = est.estimate(world_src_, world_dst_, fit_h_);
+  result_.estimate_ms += ms_since(t0);
+  if (!ok || fit_h_.n_inliers < options_.min_inliers) return;
+  kf.H_world = fit_h_.H;
+  result_.H_world = fit_h_.H;
+  result_.H_ref = ref_->H_world.inverse() * fit_h_.H;
+  result_.anchors = anchors;
 }
 
 const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
@@ -153,7 +265,7 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
   auto start_segment = [&]() {
     ++segment_;
     reset();
-    make_keyframe(frame, f, Eigen::Matrix3d::Identity());
+    ref_ = make_keyframe(frame, f, Eigen::Matrix3d::Identity());
     result_.status = FrameStatus::NewSegment;
     result_.keyframe = true;
     result_.segment = segment_;
@@ -163,43 +275,42 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
     result_.H_world.setIdentity();
   };
 
-  if (keyframes_.empty()) {
+  if (!ref_) {
     if (usable) start_segment();
     else result_.status = FrameStatus::Lost;
     return result_;
   }
 
-  // The reference first, then the earlier keyframes, most recent first.
-  const Keyframe* hit = nullptr;
+  // The reference first, then the most recent other keyframes.
+  Keyframe* hit = nullptr;
   if (usable) {
-    for (auto it = keyframes_.rbegin(); it != keyframes_.rend(); ++it) {
-      if (register_to(**it, f)) {
-        hit = it->get();
-        break;
-      }
+    if (register_to(*ref_, f)) hit = ref_;
+    int tried = 0;
+    for (auto it = keyframes_.rbegin(); !hit && it != keyframes_.rend() && tried < options_.recent_keyframes; ++it) {
+      if (it->get() == ref_) continue;
+      ++tried;
+      if (register_to(**it, f)) hit = it->get();
     }
   }
   if (!hit) {
     ++lost_;
     result_.status = FrameStatus::Lost;
-    result_.ref = keyframes_.back()->frame;
+    result_.ref = ref_->frame;
     if (usable && lost_ > options_.max_lost_frames) start_segment();
     return result_;
   }
   lost_ = 0;
-  // Re-localised on an older keyframe: it becomes the reference again.
-  while (keyframes_.back().get() != hit) {
-    spare_.push_back(std::move(keyframes_.back()));
-    keyframes_.pop_back();
-  }
+  ref_ = hit;  // re-localised on an older keyframe: it is the reference again
   result_.status = FrameStatus::Ok;
   result_.ref = hit->frame;
   result_.H_ref = fit_.H;
   result_.H_world = hit->H_world * fit_.H;
   result_.overlap = overlap_fraction(fit_.H, f.width, f.height, hit->features.width, hit->features.height);
   if (result_.overlap < options_.keyframe_overlap || result_.inliers < options_.keyframe_min_inliers) {
-    make_keyframe(frame, f, result_.H_world);
+    Keyframe* kf = make_keyframe(frame, f, result_.H_world);
     result_.keyframe = true;
+    refine_keyframe(*kf, f);
+    ref_ = kf;
   }
   return result_;
 }

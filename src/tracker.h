@@ -29,6 +29,10 @@ struct TrackerOptions {
   MatcherOptions matcher;
   Backend backend = Backend::Auto;
   RansacOptions ransac;
+  // Also fit a homography and take it for a frame when it explains clearly
+  // more matches than ransac.model: nadir flight keeps the low-dof model,
+  // camera tilt gets the perspective it needs.
+  bool auto_homography = true;
   int min_inliers = 20;          // fewer inliers: the frame is not registered, [3, 10000]
   // ... and so is a fit whose inliers are a smaller share of the matches than
   // this: repeated texture (crop rows, roofs) can line up a few dozen false
@@ -39,7 +43,12 @@ struct TrackerOptions {
   double keyframe_overlap = 0.6;
   // ... or when its inliers fall below this (tracking is getting thin).
   int keyframe_min_inliers = 60;
-  int recent_keyframes = 4;      // keyframes kept for retries after a failure, [1, 64]
+  int recent_keyframes = 4;      // keyframes tried after the reference fails, [1, 64]
+  int max_keyframes = 256;       // keyframes of the segment kept (oldest dropped), [1, 100000]
+  // Drift control: a new keyframe is also matched against up to this many
+  // earlier keyframes its predicted footprint overlaps, and its place is fitted
+  // to all of them at once, [0, 32] (0 = chain to the reference only).
+  int refine_keyframes = 4;
   int max_lost_frames = 5;       // consecutive failures before a new segment, [0, 1000]
   // Makes the matcher of each keyframe; empty: make_matcher(matcher_kind,
   // matcher, backend). Lets benchmarks put another library's matcher in.
@@ -59,6 +68,8 @@ struct FrameResult {
   int inliers = 0;
   double overlap = 0.0;          // fraction of the reference covered by the frame
   double rms = 0.0;              // inlier RMS reprojection error, pixels
+  Model model = Model::Similarity;  // the model fitted for this frame
+  int anchors = 0;               // earlier keyframes a new keyframe was also fitted to
   // Wall-clock time of this frame's stages, milliseconds.
   double match_ms = 0.0;         // descriptor matching against keyframes
   double estimate_ms = 0.0;      // RANSAC and refits
@@ -84,16 +95,26 @@ class Tracker {
  private:
   struct Keyframe;
   bool register_to(const Keyframe& kf, const Features& f);
-  void make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
+  // Matches `f` to `kf` and fits `model` frame -> keyframe into `fit`, the
+  // correspondences left in src_ / dst_. With `predicted`, only matches within
+  // `tolerance` px of that placement are used.
+  bool fit_pair(const Keyframe& kf, const Features& f, Model model, RansacResult& fit,
+                const Eigen::Matrix3d* predicted = nullptr, double tolerance = 0.0);
+  bool accept(const RansacResult& fit) const;
+  Keyframe* make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
+  void refine_keyframe(Keyframe& kf, const Features& f);
   std::unique_ptr<Matcher> new_matcher() const;
 
   TrackerOptions options_;
-  std::deque<std::unique_ptr<Keyframe>> keyframes_;  // most recent at the back
+  std::deque<std::unique_ptr<Keyframe>> keyframes_;  // the segment's, most recent at the back
+  Keyframe* ref_ = nullptr;                          // the reference keyframe, one of keyframes_
   std::vector<std::unique_ptr<Keyframe>> spare_;     // recycled keyframe storage
-  RansacEstimator ransac_;
-  RansacResult fit_;
+  RansacEstimator ransac_, ransac_h_;
+  RansacResult fit_, fit_h_;
   std::vector<Match> matches_;
   std::vector<Eigen::Vector2d> src_, dst_;
+  std::vector<Eigen::Vector2d> world_src_, world_dst_;  // keyframe px -> world px, for refinement
+  std::vector<std::pair<double, Keyframe*>> candidates_;
   FrameResult result_;
   int segment_ = -1;
   int lost_ = 0;

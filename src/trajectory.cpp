@@ -24,7 +24,7 @@ Eigen::Matrix3d from_row_major(const std::array<double, 9>& a) {
   return m;
 }
 
-TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> pts, Model model) {
+TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> pts) {
   TrajectoryRecord t;
   t.frame = r.frame;
   t.pts = pts;
@@ -35,7 +35,7 @@ TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> p
   t.features = r.features;
   t.matches = r.matches;
   t.inliers = r.inliers;
-  t.model = to_string(model);
+  t.model = to_string(r.model);
   if (r.status != FrameStatus::Lost) {
     t.H_ref = to_row_major(r.H_ref);
     t.H_world = to_row_major(r.H_world);

@@ -32,7 +32,8 @@ struct TrajectoryRecord {
 std::array<double, 9> to_row_major(const Eigen::Matrix3d& m);
 Eigen::Matrix3d from_row_major(const std::array<double, 9>& a);
 
-TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> pts, Model model);
+// The record of one frame; `model` is the model the frame was fitted with.
+TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> pts);
 
 // One line of JSON, without the newline.
 std::string to_json_line(const TrajectoryRecord& r);

@@ -1,6 +1,5 @@
 #include "aeroenums.h"
 
-#include "meta/aeromosaicmeta.h"
 
 namespace {
 
@@ -24,10 +23,12 @@ GType gst_aero_backend_get_type(void) {
 GType gst_aero_model_get_type(void) {
   static GType type = 0;
   static const GEnumValue values[] = {
-      {GST_AERO_MODEL_RIGID, "Rotation + translation (3 dof)", "rigid"},
-      {GST_AERO_MODEL_SIMILARITY, "Rotation, uniform scale, translation (4 dof): nadir flight", "similarity"},
-      {GST_AERO_MODEL_AFFINE, "Affine (6 dof)", "affine"},
-      {GST_AERO_MODEL_HOMOGRAPHY, "Homography (8 dof): tilted camera over flat ground", "homography"},
+      {GST_AERO_MODEL_CHOICE_RIGID, "Rotation + translation (3 dof)", "rigid"},
+      {GST_AERO_MODEL_CHOICE_SIMILARITY, "Rotation, uniform scale, translation (4 dof): nadir flight", "similarity"},
+      {GST_AERO_MODEL_CHOICE_AFFINE, "Affine (6 dof)", "affine"},
+      {GST_AERO_MODEL_CHOICE_HOMOGRAPHY, "Homography (8 dof): tilted camera over flat ground", "homography"},
+      {GST_AERO_MODEL_CHOICE_AUTO, "Similarity, or per frame a homography where it explains clearly more matches",
+       "auto"},
       {0, nullptr, nullptr}};
   if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroModel", values));
   return type;

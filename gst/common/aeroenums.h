@@ -11,6 +11,15 @@ typedef enum {
   GST_AERO_BACKEND_CUDA = 2,
 } GstAeroBackend;
 
+/* hashmatch's model property: one of the fitted models, or auto. */
+typedef enum {
+  GST_AERO_MODEL_CHOICE_RIGID = 0,
+  GST_AERO_MODEL_CHOICE_SIMILARITY = 1,
+  GST_AERO_MODEL_CHOICE_AFFINE = 2,
+  GST_AERO_MODEL_CHOICE_HOMOGRAPHY = 3,
+  GST_AERO_MODEL_CHOICE_AUTO = 4,
+} GstAeroModelChoice;
+
 typedef enum {
   GST_AERO_BLEND_OVERWRITE = 0,
   GST_AERO_BLEND_FEATHER = 1,

@@ -42,6 +42,7 @@ namespace {
 
 const aeromosaic::TrackerOptions kDefaults{};
 constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
+constexpr GstAeroModelChoice DEFAULT_PROP_MODEL = GST_AERO_MODEL_CHOICE_AUTO;
 constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
 
 enum {
@@ -61,6 +62,7 @@ enum {
 struct State {
   // Properties, under the object lock.
   aeromosaic::TrackerOptions options;
+  GstAeroModelChoice model = DEFAULT_PROP_MODEL;
   GstAeroBackend backend = DEFAULT_PROP_BACKEND;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
   std::string trajectory_location;
@@ -124,7 +126,7 @@ static void gst_hash_match_set_property(GObject* object, guint prop_id, const GV
     case PROP_N_TABLES: o.matcher.n_tables = g_value_get_int(value); break;
     case PROP_MAX_DISTANCE: o.matcher.max_distance = g_value_get_int(value); break;
     case PROP_RATIO: o.matcher.ratio = static_cast<float>(g_value_get_double(value)); break;
-    case PROP_MODEL: o.ransac.model = static_cast<aeromosaic::Model>(g_value_get_enum(value)); break;
+    case PROP_MODEL: self->state->model = static_cast<GstAeroModelChoice>(g_value_get_enum(value)); break;
     case PROP_RANSAC_THRESHOLD: o.ransac.threshold = g_value_get_double(value); break;
     case PROP_MIN_INLIERS: o.min_inliers = g_value_get_int(value); break;
     case PROP_KEYFRAME_OVERLAP: o.keyframe_overlap = g_value_get_double(value); break;
@@ -152,7 +154,7 @@ static void gst_hash_match_get_property(GObject* object, guint prop_id, GValue* 
     case PROP_N_TABLES: g_value_set_int(value, o.matcher.n_tables); break;
     case PROP_MAX_DISTANCE: g_value_set_int(value, o.matcher.max_distance); break;
     case PROP_RATIO: g_value_set_double(value, o.matcher.ratio); break;
-    case PROP_MODEL: g_value_set_enum(value, static_cast<int>(o.ransac.model)); break;
+    case PROP_MODEL: g_value_set_enum(value, self->state->model); break;
     case PROP_RANSAC_THRESHOLD: g_value_set_double(value, o.ransac.threshold); break;
     case PROP_MIN_INLIERS: g_value_set_int(value, o.min_inliers); break;
     case PROP_KEYFRAME_OVERLAP: g_value_set_double(value, o.keyframe_overlap); break;
@@ -173,6 +175,9 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   GST_OBJECT_LOCK(self);
   aeromosaic::TrackerOptions options = st.options;
   options.backend = to_engine(st.backend);
+  options.auto_homography = st.model == GST_AERO_MODEL_CHOICE_AUTO;
+  options.ransac.model = st.model == GST_AERO_MODEL_CHOICE_AUTO ? aeromosaic::Model::Similarity
+                                                                : static_cast<aeromosaic::Model>(st.model);
   const std::string location = st.trajectory_location;
   st.need_update = false;
   GST_OBJECT_UNLOCK(self);
@@ -196,8 +201,9 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
       return FALSE;
     }
   }
-  GST_INFO_OBJECT(self, "matching with %d tables, max distance %d, model %s", options.matcher.n_tables,
-                  options.matcher.max_distance, aeromosaic::to_string(options.ransac.model));
+  GST_INFO_OBJECT(self, "matching with %d tables, max distance %d, model %s%s", options.matcher.n_tables,
+                  options.matcher.max_distance, aeromosaic::to_string(options.ransac.model),
+                  options.auto_homography ? " or homography" : "");
   return TRUE;
 }
 
@@ -227,7 +233,6 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
     st.need_update = false;
   }
   const bool post = st.post_messages;
-  const aeromosaic::Model model = st.options.ransac.model;
   GST_OBJECT_UNLOCK(self);
 
   // The meta's arrays into the engine's features (reused storage).
@@ -253,7 +258,7 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   tm->segment_id = r->segment;
   tm->is_keyframe = r->keyframe;
   tm->status = to_meta(r->status);
-  tm->model = to_meta(model);
+  tm->model = to_meta(r->model);
   tm->width = fm->width;
   tm->height = fm->height;
   tm->n_matches = static_cast<guint>(r->matches);
@@ -267,8 +272,7 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   if (st.trajectory.is_open()) {
     try {
       st.trajectory.write(aeromosaic::make_record(
-          *r, GST_CLOCK_TIME_IS_VALID(pts) ? std::optional<std::int64_t>(static_cast<std::int64_t>(pts)) : std::nullopt,
-          model));
+          *r, GST_CLOCK_TIME_IS_VALID(pts) ? std::optional<std::int64_t>(static_cast<std::int64_t>(pts)) : std::nullopt));
     } catch (const std::exception& e) {
       GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the trajectory file"), ("%s", e.what()));
       return GST_FLOW_ERROR;
@@ -327,7 +331,7 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
                           0.0, 1.0, kDefaults.matcher.ratio, flags));
   g_object_class_install_property(gobject_class, PROP_MODEL,
       g_param_spec_enum("model", "Model", "Transform fitted between a frame and its keyframe",
-                        GST_TYPE_AERO_MODEL, static_cast<int>(kDefaults.ransac.model), flags));
+                        GST_TYPE_AERO_MODEL, DEFAULT_PROP_MODEL, flags));
   g_object_class_install_property(gobject_class, PROP_RANSAC_THRESHOLD,
       g_param_spec_double("ransac-threshold", "RANSAC threshold",
                           "Reprojection distance in pixels under which a match is an inlier", 0.1, 100.0,

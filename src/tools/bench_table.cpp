@@ -180,7 +180,7 @@ Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_
     res.matches += fr.matches;
     res.inliers += fr.inliers;
     res.keyframes += fr.keyframe;
-    records.push_back(make_record(fr, std::nullopt, to.ransac.model));
+    records.push_back(make_record(fr, std::nullopt));
   }
   const double n = static_cast<double>(f.gray.size());
   res.frames = static_cast<int>(f.gray.size());

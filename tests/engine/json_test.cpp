@@ -40,9 +40,10 @@ TEST(Trajectory, LineRoundTripsWithRequiredKeys) {
   r.inliers = 99;
   r.H_ref(0, 2) = 12.5;
   r.H_world(1, 2) = -4.25;
-  const TrajectoryRecord t = make_record(r, 33333333, Model::Similarity);
+  r.model = Model::Similarity;
+  const TrajectoryRecord t = make_record(r, 33333333);
   const std::string line = to_json_line(t);
-  for (const char* k : {"\"frame\":7", "\"pts\":33333333", "\"status\":\"ok\"", "\"keyframe\":true",
+  for (const char* k : {"\"model\":\"similarity\"", "\"frame\":7", "\"pts\":33333333", "\"status\":\"ok\"", "\"keyframe\":true",
                         "\"segment\":1", "\"ref\":3", "\"matches\":120", "\"inliers\":99", "\"H_ref\":[",
                         "\"H_world\":["})
     EXPECT_NE(line.find(k), std::string::npos) << k << " in " << line;
@@ -54,7 +55,7 @@ TEST(Trajectory, LineRoundTripsWithRequiredKeys) {
   EXPECT_EQ((*back.H_world)[5], -4.25);
 
   r.status = FrameStatus::Lost;
-  const std::string lost = to_json_line(make_record(r, std::nullopt, Model::Rigid));
+  const std::string lost = to_json_line(make_record(r, std::nullopt));
   EXPECT_NE(lost.find("\"pts\":null"), std::string::npos);
   EXPECT_NE(lost.find("\"H_ref\":null"), std::string::npos);
   ASSERT_TRUE(parse_trajectory_line(lost, back, &err)) << err;

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include "flight.h"
+#include "metrics.h"
+#include "trajectory.h"
 #include "test_util.h"
 
 namespace aeromosaic {
@@ -13,8 +15,9 @@ struct Flight {
   std::vector<Features> features;
 };
 
-Flight fly(FlightPath path, int frames, int w, int h, double step) {
+Flight fly(FlightPath path, int frames, int w, int h, double step, double tilt = 0.0, double noise = 0.0) {
   FlightOptions fo;
+  fo.tilt_deg = tilt;
   fo.path = path;
   fo.frames = frames;
   fo.width = w;
@@ -26,8 +29,11 @@ Flight fly(FlightPath path, int frames, int w, int h, double step) {
   oo.max_features = 1500;
   auto ex = make_feature_extractor(oo, Backend::Cpu);
   cv::Mat frame;
+  Degradation d;
+  d.noise_sigma = noise;
   for (const auto& H : f.truth) {
     render_frame(testing::terrain(), H, w, h, frame);
+    degrade(frame, d, static_cast<int>(f.features.size()), frames);
     const cv::Mat g = testing::to_gray(frame);
     f.features.emplace_back();
     ex->extract(testing::gray_view(g), f.features.back());
@@ -62,6 +68,29 @@ TEST(Tracker, RegistersARenderedFlightAgainstKeyframes) {
   EXPECT_LT(worst_local, 1.5);
   EXPECT_GT(keyframes, 3);
   EXPECT_LT(keyframes, 30) << "non-keyframes register to the reference";
+}
+
+// Drift control: 320 frames of lawnmower with turns, camera tilt wobble and
+// sensor noise; keyframes anchored to every earlier keyframe they overlap.
+TEST(Tracker, LongLawnmowerFlightDriftsUnderOnePercent) {
+  const int w = 640, h = 360;
+  const Flight f = fly(FlightPath::Lawnmower, 320, w, h, 0.1, 2.0, 3.0);
+  Tracker tracker;
+  std::vector<TrajectoryRecord> records;
+  int anchored = 0;
+  for (std::size_t i = 0; i < f.features.size(); ++i) {
+    const FrameResult& r = tracker.process(static_cast<std::int64_t>(i), f.features[i]);
+    anchored += r.anchors > 0;
+    records.push_back(make_record(r, std::nullopt));
+  }
+  const AccuracyReport a = evaluate(records, f.truth, w, h);
+  std::printf("[ drift ] %s, %d keyframes anchored\n", to_json(a).c_str(), anchored);
+  EXPECT_DOUBLE_EQ(a.registered_fraction, 1.0);
+  EXPECT_EQ(a.segments, 1);
+  EXPECT_GT(a.path_length, 8000.0);
+  EXPECT_LT(a.drift_final_percent, 1.0);
+  EXPECT_LT(a.local_p95, 2.5);
+  EXPECT_GT(anchored, 5);
 }
 
 TEST(Tracker, FeaturelessFramesAreLostThenTrackingResumes) {

@@ -13,6 +13,7 @@
 
 #include "backend.h"
 #include "flight.h"
+#include "metrics.h"
 #include "meta/aeromosaicmeta.h"
 #include "orb.h"
 #include "trajectory.h"
@@ -326,8 +327,9 @@ TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
   std::filesystem::remove_all(dir);
 }
 
-// The whole product: a rendered flight through the launch line, the
-// trajectory checked against the ground truth.
+// The whole product: a rendered flight (2 degree tilt wobble, sensor noise,
+// JPEG) through the documented launch line, the trajectory checked against
+// the ground truth: the suite's fast accuracy check.
 TEST(Pipeline, RenderedFlightFromJpegSequenceMatchesTruth) {
   const std::string dir = temp_dir("flight");
   FlightOptions fo;
@@ -336,11 +338,15 @@ TEST(Pipeline, RenderedFlightFromJpegSequenceMatchesTruth) {
   fo.width = 800;
   fo.height = 450;
   fo.step = 0.06;
+  fo.tilt_deg = 2.0;
   const auto truth = plan_flight(fo, terrain().cols, terrain().rows);
+  Degradation noise;
+  noise.noise_sigma = 3.0;
   cv::Mat frame;
   char name[64];
   for (std::size_t i = 0; i < truth.size(); ++i) {
     render_frame(terrain(), truth[i], fo.width, fo.height, frame);
+    degrade(frame, noise, static_cast<int>(i), fo.frames);
     std::snprintf(name, sizeof name, "/frame_%05zu.jpg", i);
     cv::imwrite(dir + name, frame, {cv::IMWRITE_JPEG_QUALITY, 92});
   }
@@ -364,14 +370,18 @@ TEST(Pipeline, RenderedFlightFromJpegSequenceMatchesTruth) {
 
   const auto records = read_trajectory(dir + "/t.jsonl");
   ASSERT_EQ(records.size(), truth.size());
-  double worst = 0;
-  for (const TrajectoryRecord& r : records) {
-    ASSERT_NE(r.status, FrameStatus::Lost) << "frame " << r.frame;
-    ASSERT_EQ(r.segment, 0);
-    const Eigen::Matrix3d t = truth[0].inverse() * truth[static_cast<std::size_t>(r.frame)];
-    worst = std::max(worst, corner_error(from_row_major(*r.H_world), t, fo.width, fo.height));
-  }
-  EXPECT_LT(worst, 8.0) << "worst corner error of H_world against truth, px";
+  for (const TrajectoryRecord& r : records) ASSERT_NE(r.status, FrameStatus::Lost) << "frame " << r.frame;
+  // The fast accuracy check: local registration and global drift bounds.
+  const AccuracyReport acc = evaluate(records, truth, fo.width, fo.height);
+  std::printf("[ accuracy ] %s\n", to_json(acc).c_str());
+  EXPECT_EQ(acc.segments, 1);
+  EXPECT_DOUBLE_EQ(acc.registered_fraction, 1.0);
+  EXPECT_LT(acc.local_p95, 1.5) << "px";
+  // A short straight leg with no earlier keyframes to anchor to: the bound
+  // is looser than the 1 % that long flights with turns hold
+  // (Tracker.LongLawnmowerFlightDriftsUnderOnePercent, docs/benchmarks.md).
+  EXPECT_LT(acc.drift_max, 30.0) << "px";
+  EXPECT_LT(acc.drift_final_percent, 3.0);
   const cv::Mat m = cv::imread(dir + "/m.png", cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(m.empty());
   EXPECT_GT(m.cols, fo.width);
