@@ -124,7 +124,7 @@ struct Flight {
   std::vector<Eigen::Matrix3d> truth;
 };
 
-Flight render(const cv::Mat& map, const Resolution& r, int frames) {
+Flight render(const cv::Mat& map, const Resolution& r, int frames, double tilt = 1.0) {
   FlightOptions fo;
   fo.path = FlightPath::Lawnmower;
   fo.frames = frames;
@@ -132,7 +132,7 @@ Flight render(const cv::Mat& map, const Resolution& r, int frames) {
   fo.height = r.height;
   fo.step = 0.05;
   fo.yaw_jitter_deg = 0.3;
-  fo.tilt_deg = 1.0;
+  fo.tilt_deg = tilt;
   fo.seed = 21;
   Degradation d;
   d.noise_sigma = 2.0;
@@ -151,7 +151,8 @@ Flight render(const cv::Mat& map, const Resolution& r, int frames) {
   return f;
 }
 
-Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_override = 0) {
+Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_override = 0,
+           const std::function<void(TrackerOptions&)>& tweak = {}) {
   OrbOptions oo;
   oo.max_features = r.features;
   std::unique_ptr<FeatureExtractor> ex = v.ours ? make_feature_extractor(oo, Backend::Cpu)
@@ -160,6 +161,7 @@ Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_
   to.backend = Backend::Cpu;
   to.matcher_factory = v.matcher;
   if (n_tables_override) to.matcher.n_tables = n_tables_override;
+  if (tweak) tweak(to);
   Tracker tracker(to);
   Features feat;
   Result res;
@@ -391,6 +393,29 @@ int main(int argc, char** argv) {
     }
   }
 
+  // Drift on a long flight with turns: ours, ours without keyframe anchors,
+  // and a frame-to-frame homography chain as a new user would write it.
+  struct DriftRow {
+    std::string name;
+    Result r;
+  };
+  std::vector<DriftRow> drift;
+  {
+    const Resolution hd{"HD", 1280, 720, 2000};
+    const Flight f = render(map, hd, quick ? 120 : 400, 3.0);
+    const Variant hash = variants[3];
+    drift.push_back({"ours (auto model, keyframes, anchors)", run(f, hd, hash)});
+    drift.push_back({"ours without keyframe anchors", run(f, hd, hash, 0, [](TrackerOptions& o) { o.refine_keyframes = 0; })});
+    drift.push_back({"ours, similarity only", run(f, hd, hash, 0, [](TrackerOptions& o) { o.auto_homography = false; })});
+    drift.push_back({"frame-to-frame homography chain", run(f, hd, variants[0], 0, [](TrackerOptions& o) {
+                       o.keyframe_overlap = 1.01;  // every frame is the next reference
+                       o.refine_keyframes = 0;
+                       o.auto_homography = false;
+                       o.ransac.model = Model::Homography;
+                     })});
+    for (const DriftRow& d : drift) std::fprintf(stderr, "drift %s: %.3f %%\n", d.name.c_str(), d.r.accuracy.drift_final_percent);
+  }
+
   std::printf("### Registration per resolution (%d-frame rendered lawnmower flights, means per frame)\n\n", frames);
   std::printf("| resolution | pipeline | features | matches | inliers | keyframes | extract ms | match ms | "
               "estimate ms | total ms | fps | speed-up vs OpenCV BF kNN | vs OpenCV FLANN LSH | registered | "
@@ -408,6 +433,29 @@ int main(int argc, char** argv) {
                 r.match_ms, r.estimate_ms, r.total_ms, r.fps, bf / r.total_ms, lsh / r.total_ms,
                 100 * r.accuracy.registered_fraction, r.accuracy.local_p95, r.accuracy.drift_final_percent);
   }
+  // What the table says, computed from it.
+  std::printf("\nSummary:\n\n");
+  for (const Resolution& res : resolutions) {
+    const Result *bf = nullptr, *lsh = nullptr, *ours = nullptr;
+    for (const Result& r : results) {
+      if (r.resolution != res.name) continue;
+      if (r.variant == names[0]) bf = &r;
+      if (r.variant == names[1]) lsh = &r;
+      if (r.variant == names[3]) ours = &r;
+    }
+    if (!bf || !lsh || !ours) continue;
+    const bool acc = ours->accuracy.local_p95 <= std::max(bf->accuracy.local_p95, lsh->accuracy.local_p95) * 1.05 &&
+                     ours->accuracy.drift_final_percent <=
+                         std::min(bf->accuracy.drift_final_percent, lsh->accuracy.drift_final_percent) * 1.05 + 0.01;
+    std::printf("- %s: our CPU hash-table pipeline takes %.1f ms per frame, %.2fx faster than OpenCV ORB + BFMatcher "
+                "kNN and %.2fx faster than OpenCV ORB + FLANN LSH; its matching alone is %.1fx and %.1fx faster; "
+                "accuracy %s (local p95 %.2f px vs %.2f / %.2f, drift %.3f %% vs %.3f / %.3f).\n",
+                res.name, ours->total_ms, bf->total_ms / ours->total_ms, lsh->total_ms / ours->total_ms,
+                bf->match_ms / ours->match_ms, lsh->match_ms / ours->match_ms,
+                acc ? "equal or better" : "NOT equal or better", ours->accuracy.local_p95, bf->accuracy.local_p95,
+                lsh->accuracy.local_p95, ours->accuracy.drift_final_percent, bf->accuracy.drift_final_percent,
+                lsh->accuracy.drift_final_percent);
+  }
   std::printf("\n### Matching alone, HD frame pairs 3 frames apart (a match is correct within 3 px of the truth)\n\n");
   std::printf("| pipeline | precision | recall |\n| --- | --- | --- |\n");
   for (const std::string& n : names) std::printf("| %s | %.1f %% | %.1f %% |\n", n.c_str(), 100 * pr[n].precision, 100 * pr[n].recall);
@@ -417,6 +465,20 @@ int main(int argc, char** argv) {
   for (const auto& [m, r] : sweep)
     std::printf("| %d | %.0f | %.0f | %.2f | %.2f | %.3f |\n", m, r.matches, r.inliers, r.match_ms, r.accuracy.local_p95,
                 r.accuracy.drift_final_percent);
+
+  std::printf("\n### Drift on a %d-frame HD lawnmower flight with turns, 3 degree tilt wobble, noise\n\n",
+              drift.empty() ? 0 : drift[0].r.frames);
+  std::printf("| tracking | path px | final drift px | final drift %% | max drift px | local p95 px | keyframes | total ms |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  for (const DriftRow& d : drift)
+    std::printf("| %s | %.0f | %.1f | %.3f | %.1f | %.2f | %d | %.2f |\n", d.name.c_str(), d.r.accuracy.path_length,
+                d.r.accuracy.drift_final, d.r.accuracy.drift_final_percent, d.r.accuracy.drift_max,
+                d.r.accuracy.local_p95, d.r.keyframes, d.r.total_ms);
+  if (!drift.empty())
+    std::printf("\nDrift target (final drift under 1 %% of the path): %s, %.3f %% for our default tracking against %.3f %% "
+                "for the frame-to-frame chain.\n",
+                drift[0].r.accuracy.drift_final_percent < 1.0 ? "met" : "NOT met",
+                drift[0].r.accuracy.drift_final_percent, drift.back().r.accuracy.drift_final_percent);
 
   if (!csv.empty()) {
     std::string s = "resolution,pipeline,frames,features,matches,inliers,keyframes,extract_ms,match_ms,estimate_ms,"
