@@ -15,8 +15,10 @@
  * At EOS the full-resolution mosaic is written to `location` (PNG with alpha;
  * TIFF or JPEG by extension) with `location`.json beside it, both atomically
  * (temporary file, then rename). `gst-launch-1.0 -e` turns Ctrl-C into EOS, so
- * an interrupted flight still writes its mosaic. A location that cannot be
- * written is an error at start, not at the end of the flight.
+ * an interrupted flight still writes its mosaic; a pipeline stopped without
+ * EOS (an upstream error, a state change to NULL) writes it when the element
+ * stops. A location that cannot be written is an error at start, not at the
+ * end of the flight.
  *
  * Past `memory-limit` no new tiles are made: a warning is posted once, the
  * tiles already made keep blending, and frames falling outside them are left
@@ -188,6 +190,9 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self) {
 
 static gboolean gst_mosaic_stitch_stop(GstBaseTransform* trans) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  // Stopped without EOS (an upstream error, Ctrl-C without -e, an
+  // application setting NULL): what was stitched is still written.
+  gst_mosaic_stitch_write(self);
   self->state->mosaic.reset();
   self->state->converter.reset();
   return TRUE;

@@ -408,7 +408,7 @@ int main(int argc, char** argv) {
     drift.push_back({"ours without keyframe anchors", run(f, hd, hash, 0, [](TrackerOptions& o) { o.refine_keyframes = 0; })});
     drift.push_back({"ours, similarity only", run(f, hd, hash, 0, [](TrackerOptions& o) { o.auto_homography = false; })});
     drift.push_back({"frame-to-frame homography chain", run(f, hd, variants[0], 0, [](TrackerOptions& o) {
-                       o.keyframe_overlap = 1.01;  // every frame is the next reference
+                       o.keyframe_min_inliers = 1 << 30;  // every frame is the next reference
                        o.refine_keyframes = 0;
                        o.auto_homography = false;
                        o.ransac.model = Model::Homography;

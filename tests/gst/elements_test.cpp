@@ -327,6 +327,36 @@ TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
   std::filesystem::remove_all(dir);
 }
 
+// Nothing stitched is lost when the pipeline stops without EOS (an upstream
+// error, NULL from an application).
+TEST(MosaicStitch, MosaicWrittenWhenStoppedWithoutEos) {
+  const std::string dir = temp_dir("noeos");
+  const std::string loc = dir + "/m.png";
+  const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + loc;
+  GstHarness* h = gst_harness_new_parse(launch.c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
+  gst_harness_teardown(h);  // to NULL, no EOS
+  EXPECT_FALSE(cv::imread(loc, cv::IMREAD_UNCHANGED).empty());
+  EXPECT_TRUE(std::filesystem::exists(loc + ".json"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(MosaicStitch, EosWithoutFramesWarnsAndWritesNothing) {
+  const std::string dir = temp_dir("empty");
+  const std::string loc = dir + "/m.png";
+  const std::string launch = "mosaicstitch location=" + loc;
+  GstHarness* h = harness_with_bus(launch.c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 64, 64).c_str());
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  EXPECT_NE(pop_error(h->element, GST_MESSAGE_WARNING).find("No frame"), std::string::npos);
+  gst_harness_teardown(h);
+  EXPECT_FALSE(std::filesystem::exists(loc));
+  std::filesystem::remove_all(dir);
+}
+
 // The whole product: a rendered flight (2 degree tilt wobble, sensor noise,
 // JPEG) through the documented launch line, the trajectory checked against
 // the ground truth: the suite's fast accuracy check.
