@@ -15,6 +15,21 @@ echo "== aeromosaic-bench (several minutes)" >&2
 build/src/aeromosaic-bench "$@" --csv docs/benchmarks.csv --plots docs/img > "$tmp/table.md"
 echo "== aeromosaic-bench-matcher" >&2
 build/src/aeromosaic-bench-matcher "$@" > "$tmp/matcher.md" 2>/dev/null
+brighton="$root/../shared/data/brighton-2.7k"
+if [ -f "$brighton/DJI_0018.jpg" ]; then
+  echo "== Brighton Beach survey (real 2.7K frames)" >&2
+  export GST_PLUGIN_PATH="$root/build/gst"
+  bt=$(mktemp -d)
+  gst-launch-1.0 -q multifilesrc location="$brighton/DJI_%04d.jpg" index=18 stop-index=35 caps=image/jpeg,framerate=1/1 \
+    ! jpegdec ! videoconvert ! orbextract max-features=5000 ! hashmatch trajectory-location="$bt/t.jsonl" \
+    ! mosaicstitch stitch-mode=all location="$bt/brighton.png" ! video/x-raw,width=1280,height=720 \
+    ! videoconvert ! pngenc ! multifilesink location="$bt/preview_%03d.png"
+  last=$(ls "$bt"/preview_*.png | tail -1)
+  cp "$last" docs/img/brighton-mosaic-preview.png
+  brighton_json=$(build/src/aeromosaic-metrics "$bt/t.jsonl")
+  brighton_size=$(sed -n 's/.*"width":\([0-9]*\),"height":\([0-9]*\).*/\1 x \2/p' "$bt/brighton.png.json")
+  rm -rf "$bt"
+fi
 cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
 {
   echo "# Benchmarks"
@@ -43,6 +58,22 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo
   cat "$tmp/matcher.md"
   echo
+  if [ -n "${brighton_json:-}" ]; then
+    echo "## A real flight: the Brighton Beach survey"
+    echo
+    echo "18 nadir 2.7K stills from ../shared/data/brighton-2.7k (3 lines flown back and forth, ~60 %"
+    echo "overlap, 180 degree turns between lines; no ground truth, so the figures are the registration's"
+    echo "own consistency): \\`orbextract max-features=5000 ! hashmatch ! mosaicstitch stitch-mode=all\\`."
+    echo
+    echo '```json'
+    echo "$brighton_json"
+    echo '```'
+    echo
+    echo "Mosaic: ${brighton_size} px at full resolution; the preview mosaicstitch streamed after the last frame:"
+    echo
+    echo "![Brighton mosaic preview](img/brighton-mosaic-preview.png)"
+    echo
+  fi
   echo "Raw numbers: [benchmarks.csv](benchmarks.csv)."
 } > docs/benchmarks.md
 rm -rf "$tmp"

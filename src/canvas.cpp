@@ -183,10 +183,39 @@ void Canvas::render_preview(cv::Mat& out) const {
   }
 }
 
-cv::Mat Canvas::compose() const {
+cv::Mat Canvas::compose(double scale) const {
   if (covered_.empty()) return cv::Mat();
-  cv::Mat img = cv::Mat::zeros(int(covered_.height()), int(covered_.width()), CV_8UC4);
   const std::int64_t T = options_.tile_size;
+  if (scale < 1.0) {
+    // Reduced: each tile's colour and coverage resized into its place.
+    const int W = std::max(1, int(std::ceil(double(covered_.width()) * scale)));
+    const int H = std::max(1, int(std::ceil(double(covered_.height()) * scale)));
+    cv::Mat img = cv::Mat::zeros(H, W, CV_8UC4);
+    cv::Mat c, m, cov;
+    for (const auto& kv : tiles_) {
+      const std::int64_t ty = kv.first >> 32;
+      const std::int64_t tx = static_cast<std::int32_t>(kv.first & 0xffffffff);
+      const int x0 = int(std::floor(double(tx * T - covered_.x0) * scale));
+      const int y0 = int(std::floor(double(ty * T - covered_.y0) * scale));
+      const int x1 = int(std::floor(double((tx + 1) * T - covered_.x0) * scale));
+      const int y1 = int(std::floor(double((ty + 1) * T - covered_.y0) * scale));
+      const cv::Rect dst = cv::Rect(x0, y0, x1 - x0, y1 - y0) & cv::Rect(0, 0, W, H);
+      if (dst.width <= 0 || dst.height <= 0 || x1 <= x0 || y1 <= y0) continue;
+      cv::resize(kv.second.color, c, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
+      cov = kv.second.weight > 0.f;
+      cv::resize(cov, m, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
+      const cv::Rect src(dst.x - x0, dst.y - y0, dst.width, dst.height);
+      for (int y = 0; y < dst.height; ++y) {
+        const cv::Vec3b* cp = c.ptr<cv::Vec3b>(src.y + y) + src.x;
+        const uchar* mp = m.ptr<uchar>(src.y + y) + src.x;
+        cv::Vec4b* o = img.ptr<cv::Vec4b>(dst.y + y) + dst.x;
+        for (int x = 0; x < dst.width; ++x)
+          if (mp[x] >= 128) o[x] = cv::Vec4b(cp[x][0], cp[x][1], cp[x][2], 255);
+      }
+    }
+    return img;
+  }
+  cv::Mat img = cv::Mat::zeros(int(covered_.height()), int(covered_.width()), CV_8UC4);
   for (const auto& kv : tiles_) {
     const std::int64_t ty = kv.first >> 32;
     const std::int64_t tx = static_cast<std::int32_t>(kv.first & 0xffffffff);

@@ -62,8 +62,9 @@ class Canvas {
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
   // or CV_8UC4 BGR(x), already sized). Uncovered area is black.
   void render_preview(cv::Mat& out) const;
-  // The full-resolution image of bounds(): BGRA, alpha 0 where uncovered.
-  cv::Mat compose() const;
+  // The image of bounds() at `scale` (1 = full resolution): BGRA, alpha 0
+  // where uncovered.
+  cv::Mat compose(double scale = 1.0) const;
 
  private:
   struct Tile {

@@ -147,7 +147,7 @@ std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& o, int map_w, int 
   std::vector<Eigen::Matrix3d> out;
   out.reserve(static_cast<std::size_t>(o.frames));
   const double spacing = 0.6 * o.width * o.ground_scale;  // 40 % side overlap
-  const double row_len = x1 - x0;
+  const double row_len = o.row_length > 0 ? std::min(o.row_length, x1 - x0) : x1 - x0;
   const int rows_fit = std::max(1, static_cast<int>((y1 - y0) / spacing) + 1);
   const double radius = spacing / 2.0;
   for (int i = 0; i < o.frames; ++i) {
@@ -172,12 +172,12 @@ std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& o, int map_w, int 
         const bool east = row % 2 == 0;
         if (u < row_len || row == rows_fit - 1) {
           const double along = std::min(u, row_len);
-          px = east ? x0 + along : x1 - along;
+          px = east ? x0 + along : x0 + row_len - along;
           py = ybase;
           heading = east ? 0 : kPi;
         } else {  // semicircle turn to the next row
           const double phi = (u - row_len) / radius;
-          const double cx = east ? x1 : x0, cy = ybase + radius;
+          const double cx = east ? x0 + row_len : x0, cy = ybase + radius;
           if (east) {
             px = cx + radius * std::sin(phi);
             py = cy - radius * std::cos(phi);

@@ -34,6 +34,7 @@ struct FlightOptions {
   int height = 720;
   double ground_scale = 1.0;    // map px per frame px at the mean altitude
   double step = 0.04;           // flight distance per frame, fraction of the frame height
+  double row_length = 0.0;      // lawnmower line length, map px (0: as long as the map allows)
   double altitude_swing = 0.0;  // relative altitude (scale) change, sinusoidal, [0, 0.5]
   double yaw_jitter_deg = 0.0;  // wind: random yaw wobble, degrees (standard deviation)
   double position_jitter = 0.0; // wind: random offset, frame pixels (standard deviation)

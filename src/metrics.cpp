@@ -97,6 +97,44 @@ std::string to_json(const AccuracyReport& r) {
   return j.str();
 }
 
+ConsistencyReport consistency(const std::vector<TrajectoryRecord>& records) {
+  ConsistencyReport c;
+  std::vector<double> rms, inl;
+  std::vector<int> segs;
+  for (const TrajectoryRecord& t : records) {
+    ++c.frames;
+    c.keyframes += t.keyframe;
+    if (t.status == FrameStatus::Lost) continue;
+    ++c.registered;
+    if (t.status == FrameStatus::NewSegment) {
+      ++c.segments;
+      continue;
+    }
+    rms.push_back(t.rms);
+    inl.push_back(t.inliers);
+  }
+  c.registered_fraction = c.frames ? double(c.registered) / c.frames : 0.0;
+  c.rms_median = percentile(rms, 0.5);
+  c.rms_p95 = percentile(rms, 0.95);
+  c.inliers_median = percentile(inl, 0.5);
+  return c;
+}
+
+std::string to_json(const ConsistencyReport& c) {
+  JsonWriter j;
+  j.begin_object();
+  j.key("frames").value(c.frames);
+  j.key("registered").value(c.registered);
+  j.key("registered_fraction").value(c.registered_fraction);
+  j.key("segments").value(c.segments);
+  j.key("keyframes").value(c.keyframes);
+  j.key("inlier_rms_median_px").value(c.rms_median);
+  j.key("inlier_rms_p95_px").value(c.rms_p95);
+  j.key("inliers_median").value(c.inliers_median);
+  j.end_object();
+  return j.str();
+}
+
 MatchQuality match_quality(const std::vector<Eigen::Vector2d>& q, const std::vector<Eigen::Vector2d>& t,
                            const Eigen::Matrix3d& T, double tolerance) {
   MatchQuality m;

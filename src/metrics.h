@@ -33,6 +33,16 @@ AccuracyReport evaluate(const std::vector<TrajectoryRecord>& records, const std:
 
 std::string to_json(const AccuracyReport& r);
 
+// Without ground truth (real flights): how much registered and how tightly.
+struct ConsistencyReport {
+  int frames = 0, registered = 0, segments = 0, keyframes = 0;
+  double registered_fraction = 0;
+  double rms_median = 0, rms_p95 = 0;  // inlier RMS reprojection error of registered frames, px
+  double inliers_median = 0;
+};
+ConsistencyReport consistency(const std::vector<TrajectoryRecord>& records);
+std::string to_json(const ConsistencyReport& r);
+
 // Of the matches (query point q_i, train point t_i), the share the true
 // transform query px -> train px puts within `tolerance` px (precision), and
 // the number of such correct matches.

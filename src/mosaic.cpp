@@ -1,5 +1,6 @@
 #include "mosaic.h"
 
+#include <cmath>
 #include <sstream>
 
 #include "json.h"
@@ -37,16 +38,20 @@ WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_
   return s;
 }
 
-std::string Mosaic::sidecar_json(const std::string& image_name) const {
+std::string Mosaic::sidecar_json(const std::string& image_name, double scale) const {
   const WorldRect b = canvas_.bounds();
   JsonWriter j;
   j.begin_object();
   j.key("format").value("gst-aeromosaic mosaic sidecar");
   j.key("version").value(1);
   j.key("image").value(image_name);
-  j.key("width").value(b.width());
-  j.key("height").value(b.height());
-  // Canvas coordinates of the image's top-left pixel: canvas = image + origin.
+  // Image size, and its scale: canvas = image / scale + origin.
+  j.key("width").value(static_cast<std::int64_t>(std::ceil(double(b.width()) * scale)));
+  j.key("height").value(static_cast<std::int64_t>(std::ceil(double(b.height()) * scale)));
+  j.key("scale").value(scale);
+  j.key("canvas_width").value(b.width());
+  j.key("canvas_height").value(b.height());
+  // Canvas coordinates of the image's top-left pixel.
   j.key("origin").begin_array().value(b.x0).value(b.y0).end_array();
   j.key("tile_size").value(canvas_.options().tile_size);
   j.key("tiles").value(static_cast<std::int64_t>(canvas_.tiles()));
@@ -70,13 +75,21 @@ std::string Mosaic::sidecar_json(const std::string& image_name) const {
   return j.str() + "\n";
 }
 
-bool Mosaic::export_to(const std::string& path) const {
-  const cv::Mat img = canvas_.compose();
-  if (img.empty()) return false;
+double Mosaic::export_scale() const {
+  const WorldRect b = canvas_.bounds();
+  const double bytes = double(b.width()) * double(b.height()) * 4.0;
+  const double limit = double(canvas_.options().memory_limit);
+  return bytes <= limit ? 1.0 : std::sqrt(limit / bytes);
+}
+
+double Mosaic::export_to(const std::string& path) const {
+  if (canvas_.bounds().empty()) return 0.0;
+  const double scale = export_scale();
+  const cv::Mat img = canvas_.compose(scale);
   write_image_atomic(path, img);
   const std::size_t slash = path.find_last_of('/');
-  write_text_atomic(path + ".json", sidecar_json(slash == std::string::npos ? path : path.substr(slash + 1)));
-  return true;
+  write_text_atomic(path + ".json", sidecar_json(slash == std::string::npos ? path : path.substr(slash + 1), scale));
+  return scale;
 }
 
 }  // namespace aeromosaic

@@ -27,12 +27,16 @@ class Mosaic {
   // Offset of a segment's world frame in canvas coordinates.
   Eigen::Vector2d segment_offset(int segment) const;
 
-  // Writes the full-resolution image (format by extension) and, beside it,
-  // `<path>.json` with the canvas origin and the segment layout, both atomic.
-  // Returns false (writes nothing) when nothing was stitched.
-  bool export_to(const std::string& path) const;
-  // The sidecar's JSON text.
-  std::string sidecar_json(const std::string& image_name) const;
+  // Writes the image (format by extension) and, beside it, `<path>.json`
+  // with the canvas origin and the segment layout, both atomic. Full
+  // resolution, unless the image would take more than the canvas memory
+  // limit: then it is written at the scale that fits (the sidecar says
+  // which). Returns the scale written, 0 when nothing was stitched (nothing written).
+  double export_to(const std::string& path) const;
+  // The sidecar's JSON text for an image written at `scale`.
+  std::string sidecar_json(const std::string& image_name, double scale = 1.0) const;
+  // The scale export_to() will write at.
+  double export_scale() const;
 
  private:
   Canvas canvas_;

@@ -45,18 +45,20 @@ void validate(const TrackerOptions& o) {
 
 double overlap_fraction(const Eigen::Matrix3d& H, int w, int h, int ref_w, int ref_h) {
   if (w <= 0 || h <= 0 || ref_w <= 0 || ref_h <= 0) return 0.0;
-  std::vector<cv::Point2f> quad;
+  // Per-thread scratch: this runs for every frame.
+  thread_local std::vector<cv::Point2f> quad(4), rect(4), inter;
   const double cx[4] = {0, double(w), double(w), 0}, cy[4] = {0, 0, double(h), double(h)};
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
     if (q.z() <= 1e-9) return 0.0;  // the frame folds over the horizon
-    quad.emplace_back(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+    quad[static_cast<std::size_t>(i)] = cv::Point2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
   }
   if (!cv::isContourConvex(quad)) return 0.0;
   if (cv::contourArea(quad, true) < 0) std::reverse(quad.begin(), quad.end());
-  const std::vector<cv::Point2f> rect = {{0.f, 0.f}, {float(ref_w), 0.f}, {float(ref_w), float(ref_h)},
-                                         {0.f, float(ref_h)}};
-  std::vector<cv::Point2f> inter;
+  rect[0] = {0.f, 0.f};
+  rect[1] = {float(ref_w), 0.f};
+  rect[2] = {float(ref_w), float(ref_h)};
+  rect[3] = {0.f, float(ref_h)};
   const float area = cv::intersectConvexConvex(quad, rect, inter, true);
   return std::clamp(static_cast<double>(area) / (double(ref_w) * ref_h), 0.0, 1.0);
 }
@@ -165,6 +167,32 @@ bool Tracker::fit_pair(const Keyframe& kf, const Features& f, Model model, Ransa
   return ok;
 }
 
+// A drone frame's step to its keyframe keeps the footprint convex and its
+// area within a factor of 4 (altitude changes between frames are gradual):
+// anything else is a wrong fit, which would throw the mosaic apart.
+bool Tracker::plausible_step(const Eigen::Matrix3d& H, const Features& f) const {
+  const double w = f.width, h = f.height;
+  const double cx[4] = {0, w, w, 0}, cy[4] = {0, 0, h, h};
+  Eigen::Vector2d q[4];
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector3d p = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
+    if (p.z() <= 1e-9 || !p.allFinite()) return false;
+    q[i] = p.hnormalized();
+  }
+  double area = 0;
+  int sign = 0;
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector2d a = q[(i + 1) % 4] - q[i], b = q[(i + 2) % 4] - q[(i + 1) % 4];
+    const double c = a.x() * b.y() - a.y() * b.x();
+    const int sg = c > 0 ? 1 : -1;
+    if (sign && sg != sign) return false;  // not convex
+    sign = sg;
+    area += q[i].x() * q[(i + 1) % 4].y() - q[(i + 1) % 4].x() * q[i].y();
+  }
+  const double ratio = std::abs(area) / 2.0 / (w * h);
+  return ratio > 0.25 && ratio < 4.0;
+}
+
 // Enough inliers, and enough of the matches: repeated texture (crop rows,
 // roofs) can line up a few dozen false matches, a real overlap gives far more.
 bool Tracker::accept(const RansacResult& fit) const {
@@ -185,9 +213,12 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
       // Tilt demands the homography when the two fits disagree by more than a
       // pixel at the frame corners and the homography keeps (nearly) all the
       // inliers; on nadir frames they agree and the low-dof model stays.
+      // A disagreement of more than 5 % of the frame diagonal is not camera
+      // tilt but the homography bending to parallax (tree canopy, buildings).
       const double disagreement = fitted ? corner_error(fit_.H, fit_h_.H, f.width, f.height) : 0.0;
       const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98;
-      if (!fitted || (keeps && disagreement > 1.0)) {
+      const bool plausible = disagreement < 0.05 * std::hypot(f.width, f.height) && plausible_step(fit_h_.H, f);
+      if (plausible && (!fitted || (keeps && disagreement > 1.0))) {
         std::swap(fit_, fit_h_);
         result_.model = Model::Homography;
         fitted = true;
@@ -198,7 +229,7 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
   if (!fitted) return false;
   result_.inliers = fit_.n_inliers;
   result_.rms = fit_.rms;
-  return accept(fit_);
+  return accept(fit_) && plausible_step(fit_.H, f);
 }
 
 // Fits the new keyframe's world placement to its reference and to earlier

@@ -24,9 +24,18 @@ enum class FrameStatus {
 
 const char* to_string(FrameStatus status);
 
+inline MatcherOptions registration_matcher_options() {
+  MatcherOptions o;
+  o.ratio = 0.8f;
+  return o;
+}
+
 struct TrackerOptions {
   MatcherKind matcher_kind = MatcherKind::HashTables;
-  MatcherOptions matcher;
+  // Registration matches with the ratio test on: real imagery (canopy,
+  // water, repeated roofs) gives many ambiguous nearest neighbours, and
+  // dropping them keeps RANSAC's inlier share high.
+  MatcherOptions matcher = registration_matcher_options();
   Backend backend = Backend::Auto;
   RansacOptions ransac;
   // Also fit a homography and take it for a frame when it explains clearly
@@ -101,6 +110,7 @@ class Tracker {
   bool fit_pair(const Keyframe& kf, const Features& f, Model model, RansacResult& fit,
                 const Eigen::Matrix3d* predicted = nullptr, double tolerance = 0.0);
   bool accept(const RansacResult& fit) const;
+  bool plausible_step(const Eigen::Matrix3d& H, const Features& f) const;
   Keyframe* make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
   void refine_keyframe(Keyframe& kf, const Features& f);
   std::unique_ptr<Matcher> new_matcher() const;

@@ -35,6 +35,7 @@ TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> p
   t.features = r.features;
   t.matches = r.matches;
   t.inliers = r.inliers;
+  t.rms = r.rms;
   t.model = to_string(r.model);
   if (r.status != FrameStatus::Lost) {
     t.H_ref = to_row_major(r.H_ref);
@@ -57,6 +58,7 @@ std::string to_json_line(const TrajectoryRecord& r) {
   j.key("features").value(r.features);
   j.key("matches").value(r.matches);
   j.key("inliers").value(r.inliers);
+  j.key("rms").value(r.rms);
   j.key("model").value(r.model);
   for (const auto& [name, h] : {std::pair<const char*, const std::optional<std::array<double, 9>>*>{"H_ref", &r.H_ref},
                                 {"H_world", &r.H_world}}) {
@@ -151,6 +153,11 @@ bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::
   if (v.find("features")) {
     if (!get_int(v, "features", i, err)) return fail(err);
     r.features = static_cast<int>(i);
+  }
+  if (const JsonValue* rms = v.find("rms")) {
+    if (rms->type != JsonValue::Type::Number || !std::isfinite(rms->number) || rms->number < 0)
+      return fail("\"rms\" is not a non-negative number");
+    r.rms = rms->number;
   }
   if (const JsonValue* m = v.find("model"); m && m->type == JsonValue::Type::String) r.model = m->string;
   if (!get_matrix(v, "H_ref", r.H_ref, err) || !get_matrix(v, "H_world", r.H_world, err)) return fail(err);

@@ -23,6 +23,7 @@ struct TrajectoryRecord {
   int features = 0;
   int matches = 0;
   int inliers = 0;
+  double rms = 0.0;                       // inlier RMS reprojection error, px
   std::string model;                      // rigid, similarity, affine, homography
   std::optional<std::array<double, 9>> H_ref;    // row-major; none when lost
   std::optional<std::array<double, 9>> H_world;  // row-major; none when lost

@@ -171,11 +171,17 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self) {
   if (st.written || !st.mosaic || st.out_location.empty()) return TRUE;
   st.written = true;
   try {
-    if (!st.mosaic->export_to(st.out_location)) {
+    const double scale = st.mosaic->export_to(st.out_location);
+    if (scale == 0.0) {
       GST_ELEMENT_WARNING(self, STREAM, FAILED, ("No frame was stitched: no mosaic written to \"%s\"", st.out_location.c_str()),
                           ("no registered frames reached mosaicstitch"));
       return TRUE;
     }
+    if (scale < 1.0)
+      GST_ELEMENT_WARNING(self, RESOURCE, NO_SPACE_LEFT,
+                          ("The full mosaic would exceed memory-limit: \"%s\" was written at %.0f %% scale",
+                           st.out_location.c_str(), 100.0 * scale),
+                          ("raise memory-limit for a full-resolution export"));
   } catch (const std::exception& e) {
     GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the mosaic to \"%s\"", st.out_location.c_str()),
                       ("%s", e.what()));

@@ -130,7 +130,8 @@ Flight render(const cv::Mat& map, const Resolution& r, int frames, double tilt =
   fo.frames = frames;
   fo.width = r.width;
   fo.height = r.height;
-  fo.step = 0.05;
+  fo.step = 0.08;
+  fo.row_length = 2.5 * r.width;  // a turn and a second, overlapping line within the flight
   fo.yaw_jitter_deg = 0.3;
   fo.tilt_deg = tilt;
   fo.seed = 21;
@@ -354,7 +355,7 @@ int main(int argc, char** argv) {
   std::vector<Resolution> resolutions = {{"WVGA", 853, 480, 1500}, {"HD", 1280, 720, 2000},
                                          {"UHD", 1920, 1080, 3000}, {"2.7K", 2704, 1521, 5000}};
   if (quick) resolutions.resize(2);
-  MatcherOptions mo;
+  const MatcherOptions mo = TrackerOptions{}.matcher;  // what hashmatch uses
   const std::vector<Variant> variants = {
       {"OpenCV ORB + BFMatcher kNN", false,
        [] { return std::make_unique<OpenCvKnnMatcher>(cv::BFMatcher::create(cv::NORM_HAMMING), 0.8f); }},
@@ -382,7 +383,7 @@ int main(int argc, char** argv) {
     if (std::string(r.name) == "HD") {
       for (int m : quick ? std::vector<int>{1, 10, 32} : std::vector<int>{1, 2, 4, 6, 8, 10, 12, 16, 20, 24, 28, 32}) {
         const Variant v{"hash M", true, [m] {
-                          MatcherOptions o;
+                          MatcherOptions o = TrackerOptions{}.matcher;
                           o.n_tables = m;
                           return make_matcher(MatcherKind::HashTables, o, Backend::Cpu);
                         }};

@@ -28,7 +28,7 @@ void usage() {
   std::fprintf(stderr,
                "usage: aeromosaic-render-flight --out DIR [--frames N] [--size WxH]\n"
                "         [--path line|lawnmower|circle] [--map IMAGE] [--map-size WxH]\n"
-               "         [--scale S] [--step F] [--yaw-jitter DEG] [--altitude-swing F]\n"
+               "         [--scale S] [--step F] [--row-length PX] [--yaw-jitter DEG] [--altitude-swing F]\n"
                "         [--tilt DEG] [--noise SIGMA] [--blur PX] [--exposure F]\n"
                "         [--jpeg-quality Q] [--seed N] [--format jpg|png]\n");
 }
@@ -58,6 +58,7 @@ int main(int argc, char** argv) {
       else if (a == "--map") map_path = next();
       else if (a == "--scale") f.ground_scale = std::atof(next());
       else if (a == "--step") f.step = std::atof(next());
+      else if (a == "--row-length") f.row_length = std::atof(next());
       else if (a == "--yaw-jitter") f.yaw_jitter_deg = std::atof(next());
       else if (a == "--altitude-swing") f.altitude_swing = std::atof(next());
       else if (a == "--tilt") f.tilt_deg = std::atof(next());

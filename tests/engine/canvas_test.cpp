@@ -97,7 +97,7 @@ TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   m.add(frame, 1, Eigen::Matrix3d::Identity());  // a new segment, its own world
   EXPECT_GE(m.segment_offset(1).x(), 200.0) << "placed right of segment 0";
   const std::string path = temp_path("mosaic.png");
-  ASSERT_TRUE(m.export_to(path));
+  ASSERT_EQ(m.export_to(path), 1.0);
   const cv::Mat img = cv::imread(path, cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(img.empty());
   EXPECT_EQ(img.channels(), 4);
@@ -113,7 +113,30 @@ TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   std::remove(path.c_str());
   std::remove((path + ".json").c_str());
   Mosaic empty;
-  EXPECT_FALSE(empty.export_to(temp_path("never.png")));
+  EXPECT_EQ(empty.export_to(temp_path("never.png")), 0.0);
+}
+
+// Regression: two far-apart frames make a huge bounding box with few tiles;
+// the export must not allocate the box at full resolution past the limit.
+TEST(Mosaic, ExportOfAHugeBoxIsScaledToTheMemoryLimit) {
+  CanvasOptions o;
+  o.tile_size = 64;
+  o.memory_limit = std::size_t(8) << 20;
+  Mosaic m(o);
+  const cv::Mat frame(64, 64, CV_8UC3, cv::Scalar(50, 100, 150));
+  m.add(frame, 0, Eigen::Matrix3d::Identity());
+  m.add(frame, 0, translation(64.0 * 300, 64.0 * 200));
+  const double expected = m.export_scale();
+  EXPECT_LT(expected, 0.5);
+  const std::string path = temp_path("huge.png");
+  EXPECT_DOUBLE_EQ(m.export_to(path), expected);
+  const cv::Mat img = cv::imread(path, cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(img.empty());
+  EXPECT_LE(double(img.total()) * 4, double(o.memory_limit) * 1.01);
+  EXPECT_EQ(img.at<cv::Vec4b>(1, 1), cv::Vec4b(50, 100, 150, 255)) << "covered pixels keep their colour";
+  EXPECT_EQ(img.at<cv::Vec4b>(img.rows / 2, img.cols / 2)[3], 0) << "the gap stays uncovered";
+  std::remove(path.c_str());
+  std::remove((path + ".json").c_str());
 }
 
 TEST(Canvas, AtomicWritesFailCleanly) {
