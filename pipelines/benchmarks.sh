@@ -63,7 +63,7 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
     echo
     echo "18 nadir 2.7K stills from ../shared/data/brighton-2.7k (3 lines flown back and forth, ~60 %"
     echo "overlap, 180 degree turns between lines; no ground truth, so the figures are the registration's"
-    echo "own consistency): \\`orbextract max-features=5000 ! hashmatch ! mosaicstitch stitch-mode=all\\`."
+    echo "own consistency): "'`orbextract max-features=5000 ! hashmatch ! mosaicstitch stitch-mode=all`.'""
     echo
     echo '```json'
     echo "$brighton_json"

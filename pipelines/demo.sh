@@ -34,3 +34,6 @@ total=$(wc -l < "$out/trajectory.jsonl")
 awk -v s="$start" -v e="$end" -v n="$total" -v ok="$ok" -v kf="$kf" -v out="$out" 'BEGIN {
   printf "== %d frames in %.1f s (%.1f fps): %d registered, %d keyframes\n", n, e - s, n / (e - s), ok, kf
   printf "== mosaic: %s/mosaic.png (+ .json), trajectory: %s/trajectory.jsonl\n", out, out }'
+# The flight was rendered, so the trajectory can be scored against its truth.
+echo "== accuracy against the rendered truth:"
+"$root/build/src/aeromosaic-metrics" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"

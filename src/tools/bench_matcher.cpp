@@ -143,6 +143,21 @@ int main(int argc, char** argv) {
   for (int m : tables)
     if (m != 10) run(s5, m);
 
+  if (!gpu) {
+    // Without a device only the CPU columns mean anything.
+    std::printf("### N x N descriptors, M = 10 tables (ms)\n\n");
+    std::printf("| N | CPU brute force | CPU hash (build + search) | hash vs brute force |\n| --- | --- | --- | --- |\n");
+    for (const Row& r : rows)
+      if (r.m == 10) std::printf("| %d | %.3f | %.3f | %.1fx |\n", r.n, r.cpu_bf, r.cpu_hash, r.cpu_bf / r.cpu_hash);
+    std::printf("\n### N = %zu, tables M = 1..32 (ms)\n\n| M | CPU hash (build + search) |\n| --- | --- |\n",
+                s5.train.size() / 4);
+    std::vector<Row> sweep;
+    for (const Row& r : rows)
+      if (r.n == static_cast<int>(s5.train.size() / 4)) sweep.push_back(r);
+    std::sort(sweep.begin(), sweep.end(), [](const Row& a, const Row& b) { return a.m < b.m; });
+    for (const Row& r : sweep) std::printf("| %d | %.3f |\n", r.m, r.cpu_hash);
+    return 0;
+  }
   std::printf("### N x N descriptors, M = 10 tables (ms; GPU: CUDA events)\n\n");
   std::printf("| N | CPU brute force | CPU hash (build + search) | GPU brute force kernel | GPU brute force end to end | "
               "GPU hash fill kernels | GPU hash search kernel | GPU hash fill + search | GPU hash end to end | "
