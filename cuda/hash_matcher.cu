@@ -7,6 +7,7 @@
 #include <string>
 
 #include "aeromosaic_cuda.h"
+#include "hamming.h"
 
 namespace aeromosaic::cuda {
 
@@ -15,29 +16,13 @@ namespace {
 constexpr int kKeys = 256;
 constexpr int kOffsets = 257;
 constexpr int kMaxTables = 32;
-constexpr int kInf = 1 << 30;
 
 void check(cudaError_t e, const char* what) {
   if (e != cudaSuccess) throw std::runtime_error(std::string("CUDA ") + what + ": " + cudaGetErrorString(e));
 }
 
-struct Best2 {
-  int i1, d1, i2, d2;
-  __device__ void init() { i1 = i2 = -1; d1 = d2 = kInf; }
-  // The CPU's Nearest2::offer, candidate by candidate.
-  __device__ void offer(int idx, int d) {
-    if (idx == i1) return;
-    if (d < d1 || (d == d1 && idx < i1)) {
-      i2 = i1;
-      d2 = d1;
-      i1 = idx;
-      d1 = d;
-    } else if (idx != i2 && (d < d2 || (d == d2 && idx < i2))) {
-      i2 = idx;
-      d2 = d;
-    }
-  }
-};
+// The CPU's Nearest2, so candidates are kept and ordered exactly alike.
+using Best2 = aeromosaic::Nearest2;
 
 __device__ __forceinline__ int key_of(const ulonglong2 lo, const ulonglong2 hi, int t) {
   const unsigned long long w = t < 8 ? lo.x : t < 16 ? lo.y : t < 24 ? hi.x : hi.y;
@@ -138,7 +123,6 @@ __global__ void search_hash_kernel(const ulonglong2* __restrict__ train, int n_t
   }
   __syncthreads();
   Best2 best;
-  best.init();
   if (q < n_query) {
     const unsigned long long* a = qd + 4 * lq;
     const unsigned long long w = a[t >> 3];
@@ -151,17 +135,16 @@ __global__ void search_hash_kernel(const ulonglong2* __restrict__ train, int n_t
       best.offer(i, hamming(a, lo, hi));
     }
   }
-  partial[lq * m + t] = make_int4(best.i1, best.d1, best.i2, best.d2);
+  partial[lq * m + t] = make_int4(best.index1, best.distance1, best.index2, best.distance2);
   __syncthreads();
   if (t == 0 && q < n_query) {
     Best2 r;
-    r.init();
     for (int j = 0; j < m; ++j) {
       const int4 p = partial[lq * m + j];
       if (p.x >= 0) r.offer(p.x, p.y);
       if (p.z >= 0) r.offer(p.z, p.w);
     }
-    out[q] = make_int4(r.i1, r.d1, r.i2, r.d2);
+    out[q] = make_int4(r.index1, r.distance1, r.index2, r.distance2);
   }
 }
 
@@ -181,7 +164,6 @@ __global__ void search_bf_kernel(const ulonglong2* __restrict__ train, int n_tra
     a[3] = hi.y;
   }
   Best2 best;
-  best.init();
   for (int base = 0; base < n_train; base += kTile) {
     const int count = min(kTile, n_train - base);
     __syncthreads();
@@ -190,7 +172,7 @@ __global__ void search_bf_kernel(const ulonglong2* __restrict__ train, int n_tra
     if (q < n_query)
       for (int j = 0; j < count; ++j) best.offer(base + j, hamming(a, tile[2 * j], tile[2 * j + 1]));
   }
-  if (q < n_query) out[q] = make_int4(best.i1, best.d1, best.i2, best.d2);
+  if (q < n_query) out[q] = make_int4(best.index1, best.distance1, best.index2, best.distance2);
 }
 
 template <typename T>

@@ -3,6 +3,13 @@
 
 #include <cstdint>
 
+// Host and device: the CUDA kernels keep their candidates with the same code.
+#ifdef __CUDACC__
+#define AEROMOSAIC_HOST_DEVICE __host__ __device__
+#else
+#define AEROMOSAIC_HOST_DEVICE
+#endif
+
 namespace aeromosaic {
 
 inline int hamming256(const std::uint64_t* a, const std::uint64_t* b) {
@@ -16,7 +23,7 @@ struct Nearest2 {
   int index1 = -1, distance1 = 1 << 30;
   int index2 = -1, distance2 = 1 << 30;
 
-  void offer(int index, int distance) {
+  AEROMOSAIC_HOST_DEVICE void offer(int index, int distance) {
     if (index == index1) return;  // the same candidate seen in another table
     if (distance < distance1 || (distance == distance1 && index < index1)) {
       index2 = index1;
