@@ -1,5 +1,6 @@
 #include "matcher.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <random>
@@ -175,8 +176,8 @@ TEST(Matchers, RatioAndMutualChecksAgreeBetweenBackends) {
 TEST(Matchers, DeterministicAndTiesBrokenByLowestIndex) {
   // Three identical train descriptors: every backend picks index 0.
   auto train = testing::random_descriptors(3, 9);
-  std::memcpy(&train[4], &train[0], 32);
-  std::memcpy(&train[8], &train[0], 32);
+  std::copy_n(train.begin(), 4, train.begin() + 4);
+  std::copy_n(train.begin(), 4, train.begin() + 8);
   MatcherOptions o;
   for (MatcherKind k : {MatcherKind::BruteForce, MatcherKind::HashTables}) {
     auto m = make_matcher(k, o, Backend::Cpu);

@@ -60,7 +60,9 @@ std::string caps_string(const char* format, int w, int h) {
 
 GstBuffer* push_pull(GstHarness* h, const cv::Mat& img, const char* format) {
   GstVideoInfo info;
-  gst_video_info_from_caps(&info, gst_caps_from_string(caps_string(format, img.cols, img.rows).c_str()));
+  GstCaps* caps = gst_caps_from_string(caps_string(format, img.cols, img.rows).c_str());
+  gst_video_info_from_caps(&info, caps);
+  gst_caps_unref(caps);
   EXPECT_EQ(gst_harness_push(h, buffer_from(img, &info)), GST_FLOW_OK);
   return gst_harness_pull(h);
 }

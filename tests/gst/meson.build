@@ -16,4 +16,7 @@ gst_env.set('GST_PLUGIN_SYSTEM_PATH_1_0', gst_plugins_dir)
 gst_env.set('GST_PLUGIN_PATH_1_0', plugin_dir)
 gst_env.set('GST_REGISTRY_1_0', meson.current_build_dir() / 'registry-elements.bin')
 gst_env.set('GST_DEBUG', '*:1')
+# Load plugins in the test process itself: also what lets a sanitizer build
+# (-Db_sanitize=address,undefined) load the instrumented plugin.
+gst_env.set('GST_REGISTRY_FORK', 'no')
 test('elements', element_tests, env: gst_env, timeout: 600, protocol: 'gtest', depends: gst_plugin)
