@@ -39,7 +39,8 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "GPU rows come from \`cuda/gpu-run.sh\` on a GPU host (see [gpu.md](gpu.md)); they are not part of this run."
   echo
   echo "Every pipeline runs in the same process over the same rendered flights (procedural terrain,"
-  echo "lawnmower path with turns, 1 degree tilt wobble, sensor noise, JPEG quality 90), inside the same"
+  echo "lawnmower path with a turn, 1 degree tilt wobble, sensor noise, JPEG quality 90; three flights"
+  echo "per resolution, differing in seed, and every figure of the first table is their mean), inside the same"
   echo "keyframe tracker and RANSAC, so rows differ only in feature extraction and matching. Times are"
   echo "wall-clock means per frame on one thread; ratios are computed within the run, so they hold on a"
   echo "busy machine even when the absolute numbers move. Accuracy is against the renderer's exact truth:"

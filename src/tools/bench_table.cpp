@@ -124,7 +124,7 @@ struct Flight {
   std::vector<Eigen::Matrix3d> truth;
 };
 
-Flight render(const cv::Mat& map, const Resolution& r, int frames, double tilt = 1.0) {
+Flight render(const cv::Mat& map, const Resolution& r, int frames, double tilt = 1.0, std::uint64_t seed = 21) {
   FlightOptions fo;
   fo.path = FlightPath::Lawnmower;
   fo.frames = frames;
@@ -134,10 +134,10 @@ Flight render(const cv::Mat& map, const Resolution& r, int frames, double tilt =
   fo.row_length = 2.5 * r.width;  // a turn and a second, overlapping line within the flight
   fo.yaw_jitter_deg = 0.3;
   fo.tilt_deg = tilt;
-  fo.seed = 21;
+  fo.seed = seed;
   Degradation d;
   d.noise_sigma = 2.0;
-  d.seed = 21;
+  d.seed = seed;
   Flight f;
   f.truth = plan_flight(fo, map.cols, map.rows);
   cv::Mat bgr, g;
@@ -197,6 +197,33 @@ Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_
   res.inliers /= n;
   res.accuracy = evaluate(records, f.truth, r.width, r.height);
   return res;
+}
+
+// The mean of one pipeline's results over several flights.
+Result average(const std::vector<Result>& rs) {
+  Result a = rs.front();
+  const double n = static_cast<double>(rs.size());
+  auto mean = [&](auto field) {
+    double sum = 0;
+    for (const Result& r : rs) sum += field(r);
+    return sum / n;
+  };
+  a.frames = static_cast<int>(mean([](const Result& r) { return double(r.frames); }));
+  a.keyframes = static_cast<int>(std::lround(mean([](const Result& r) { return double(r.keyframes); })));
+  a.features = mean([](const Result& r) { return r.features; });
+  a.matches = mean([](const Result& r) { return r.matches; });
+  a.inliers = mean([](const Result& r) { return r.inliers; });
+  a.extract_ms = mean([](const Result& r) { return r.extract_ms; });
+  a.match_ms = mean([](const Result& r) { return r.match_ms; });
+  a.estimate_ms = mean([](const Result& r) { return r.estimate_ms; });
+  a.total_ms = mean([](const Result& r) { return r.total_ms; });
+  a.fps = 1000.0 / a.total_ms;
+  a.accuracy.registered_fraction = mean([](const Result& r) { return r.accuracy.registered_fraction; });
+  a.accuracy.local_median = mean([](const Result& r) { return r.accuracy.local_median; });
+  a.accuracy.local_p95 = mean([](const Result& r) { return r.accuracy.local_p95; });
+  a.accuracy.drift_final = mean([](const Result& r) { return r.accuracy.drift_final; });
+  a.accuracy.drift_final_percent = mean([](const Result& r) { return r.accuracy.drift_final_percent; });
+  return a;
 }
 
 // Precision and recall of a matcher on frame pairs (i, i + gap): a match is
@@ -374,10 +401,18 @@ int main(int argc, char** argv) {
   std::vector<Result> results;
   std::vector<std::pair<int, Result>> sweep;
   std::map<std::string, PR> pr;
+  // Accuracy differences between pipelines are a fraction of a pixel: each
+  // row is the mean over several flights (seeds) so that one flight's luck
+  // does not decide them.
+  const int n_flights = quick ? 1 : 3;
   for (const Resolution& r : resolutions) {
-    const Flight f = render(map, r, frames);
+    std::vector<Flight> flights;
+    for (int k = 0; k < n_flights; ++k) flights.push_back(render(map, r, frames, 1.0, 21 + static_cast<std::uint64_t>(k)));
+    const Flight& f = flights.front();
     for (const Variant& v : variants) {
-      results.push_back(run(f, r, v));
+      std::vector<Result> per_flight;
+      for (const Flight& fl : flights) per_flight.push_back(run(fl, r, v));
+      results.push_back(average(per_flight));
       std::fprintf(stderr, "%s %s: %.1f ms/frame\n", r.name, v.name.c_str(), results.back().total_ms);
     }
     if (std::string(r.name) == "HD") {
@@ -417,7 +452,8 @@ int main(int argc, char** argv) {
     for (const DriftRow& d : drift) std::fprintf(stderr, "drift %s: %.3f %%\n", d.name.c_str(), d.r.accuracy.drift_final_percent);
   }
 
-  std::printf("### Registration per resolution (%d-frame rendered lawnmower flights, means per frame)\n\n", frames);
+  std::printf("### Registration per resolution (%d rendered lawnmower flights of %d frames each, means)\n\n",
+              n_flights, frames);
   std::printf("| resolution | pipeline | features | matches | inliers | keyframes | extract ms | match ms | "
               "estimate ms | total ms | fps | speed-up vs OpenCV BF kNN | vs OpenCV FLANN LSH | registered | "
               "local p95 px | drift final %% |\n");
