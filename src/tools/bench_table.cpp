@@ -471,7 +471,8 @@ int main(int argc, char** argv) {
                 100 * r.accuracy.registered_fraction, r.accuracy.local_p95, r.accuracy.drift_final_percent);
   }
   // What the table says, computed from it.
-  std::printf("\nSummary:\n\n");
+  std::printf("\nSummary (accuracy \"equal or better\": local p95 and final drift each at most 0.05 px and 0.01 "
+              "points above the better OpenCV row):\n\n");
   for (const Resolution& res : resolutions) {
     const Result *bf = nullptr, *lsh = nullptr, *ours = nullptr;
     for (const Result& r : results) {
@@ -481,9 +482,11 @@ int main(int argc, char** argv) {
       if (r.variant == names[3]) ours = &r;
     }
     if (!bf || !lsh || !ours) continue;
-    const bool acc = ours->accuracy.local_p95 <= std::max(bf->accuracy.local_p95, lsh->accuracy.local_p95) * 1.05 &&
-                     ours->accuracy.drift_final_percent <=
-                         std::min(bf->accuracy.drift_final_percent, lsh->accuracy.drift_final_percent) * 1.05 + 0.01;
+    // Equal or better than the better OpenCV row, within the table's own
+    // resolution: 0.05 px of local p95 and 0.01 points of drift.
+    const double best_local = std::min(bf->accuracy.local_p95, lsh->accuracy.local_p95);
+    const double best_drift = std::min(bf->accuracy.drift_final_percent, lsh->accuracy.drift_final_percent);
+    const bool acc = ours->accuracy.local_p95 <= best_local + 0.05 && ours->accuracy.drift_final_percent <= best_drift + 0.01;
     std::printf("- %s: our CPU hash-table pipeline takes %.1f ms per frame, %.2fx faster than OpenCV ORB + BFMatcher "
                 "kNN and %.2fx faster than OpenCV ORB + FLANN LSH; its matching alone is %.1fx and %.1fx faster; "
                 "accuracy %s (local p95 %.2f px vs %.2f / %.2f, drift %.3f %% vs %.3f / %.3f).\n",
