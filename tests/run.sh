@@ -11,4 +11,13 @@ else
   meson configure build -Dtests=enabled
 fi
 ninja -C build
-meson test -C build --print-errorlogs "$@"
+status=0
+meson test -C build --print-errorlogs "$@" || status=$?
+# One closing line over all the GoogleTest cases of all the test programs.
+log=build/meson-logs/testlog.txt
+count() { { grep -ho "$1" "$log" || true; } | awk '{s += $NF} END {print s + 0}'; }
+passed=$(count '^\[  PASSED  \] [0-9]*')
+failed=$(count '^\[  FAILED  \] [0-9]*')
+skipped=$(count '^\[  SKIPPED \] [0-9]*')
+echo "$passed passed, $failed failed, $skipped skipped"
+exit "$status"
