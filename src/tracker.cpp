@@ -140,6 +140,12 @@ Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f,
   return keyframes_.back().get();
 }
 
+// The estimator of `model`: the configured one, or the homography estimator
+// that auto_homography runs beside it.
+RansacEstimator& Tracker::estimator_for(Model model) {
+  return model == Model::Homography && options_.ransac.model != Model::Homography ? ransac_h_ : ransac_;
+}
+
 bool Tracker::fit_pair(const Keyframe& kf, const Features& f, Model model, RansacResult& fit,
                        const Eigen::Matrix3d* predicted, double tolerance) {
   auto t0 = std::chrono::steady_clock::now();
@@ -161,8 +167,7 @@ bool Tracker::fit_pair(const Keyframe& kf, const Features& f, Model model, Ransa
   }
   if (static_cast<int>(src_.size()) < options_.min_inliers) return false;
   t0 = std::chrono::steady_clock::now();
-  const bool ok = (model == Model::Homography && options_.ransac.model != Model::Homography ? ransac_h_ : ransac_)
-                      .estimate(src_, dst_, fit);
+  const bool ok = estimator_for(model).estimate(src_, dst_, fit);
   result_.estimate_ms += ms_since(t0);
   return ok;
 }
@@ -275,7 +280,7 @@ void Tracker::refine_keyframe(Keyframe& kf, const Features& f) {
     }
   }
   if (anchors == 0) return;
-  RansacEstimator& est = result_.model == Model::Homography && options_.ransac.model != Model::Homography ? ransac_h_ : ransac_;
+  RansacEstimator& est = estimator_for(result_.model);
   const auto t0 = std::chrono::steady_clock::now();
   const bool ok = est.estimate(world_src_, world_dst_, fit_h_);
   result_.estimate_ms += ms_since(t0);

@@ -110,6 +110,7 @@ class Tracker {
   bool fit_pair(const Keyframe& kf, const Features& f, Model model, RansacResult& fit,
                 const Eigen::Matrix3d* predicted = nullptr, double tolerance = 0.0);
   bool accept(const RansacResult& fit) const;
+  RansacEstimator& estimator_for(Model model);
   bool plausible_step(const Eigen::Matrix3d& H, const Features& f) const;
   Keyframe* make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
   void refine_keyframe(Keyframe& kf, const Features& f);
