@@ -131,7 +131,11 @@ static void gst_hash_match_set_property(GObject* object, guint prop_id, const GV
     case PROP_MIN_INLIERS: o.min_inliers = g_value_get_int(value); break;
     case PROP_KEYFRAME_OVERLAP: o.keyframe_overlap = g_value_get_double(value); break;
     case PROP_BACKEND: self->state->backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
-    case PROP_POST_MESSAGES: self->state->post_messages = g_value_get_boolean(value); break;
+    case PROP_POST_MESSAGES:
+      // Read per frame: takes effect at once, nothing to restart.
+      self->state->post_messages = g_value_get_boolean(value);
+      GST_OBJECT_UNLOCK(self);
+      return;
     case PROP_TRAJECTORY_LOCATION: {
       const char* s = g_value_get_string(value);
       self->state->trajectory_location = s ? s : "";
