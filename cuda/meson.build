@@ -5,6 +5,32 @@ if not cuda_enabled
   subdir_done()
 endif
 
+# The host compiler links (link_language: 'cpp' on consumers), so the static
+# CUDA runtime comes in as a library of its own: the GPU host needs only the
+# driver. nvcc may be a wrapper script outside the toolkit (/usr/local/bin/nvcc),
+# so the toolkit is looked for above nvcc, under $CUDA_PATH and /usr/local/cuda;
+# without it an `auto` build goes on without the CUDA backends.
+fs = import('fs')
+nvcc_dir = fs.parent(find_program(meson.get_compiler('cuda').cmd_array()[0]).full_path())
+cuda_roots = [fs.parent(nvcc_dir)]
+env_cuda = run_command('sh', '-c', 'printf %s "${CUDA_PATH:-}"', check: false).stdout().strip()
+if env_cuda != ''
+  cuda_roots += env_cuda
+endif
+cuda_roots += '/usr/local/cuda'
+cudart_dirs = []
+foreach r : cuda_roots
+  cudart_dirs += [r / 'lib64', r / 'targets' / 'x86_64-linux' / 'lib', r / 'lib']
+endforeach
+cudart = cxx.find_library('cudart_static', dirs: cudart_dirs, required: false)
+if not cudart.found()
+  if get_option('cuda').enabled()
+    error('cuda=enabled but the static CUDA runtime (libcudart_static.a) was not found under ' + ', '.join(cuda_roots) + '; set CUDA_PATH to the toolkit')
+  endif
+  warning('nvcc works but libcudart_static.a was not found under ' + ', '.join(cuda_roots) + ': building without the CUDA backends (set CUDA_PATH to the toolkit)')
+  cuda_enabled = false
+  subdir_done()
+endif
 nvcc_args = get_option('cuda-arch').split() + ['-std=c++17', '--expt-relaxed-constexpr',
   '-Xcompiler=-fPIC']
 aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
@@ -13,11 +39,4 @@ aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
   include_directories: include_directories('../src'),
   pic: true)
 
-# The host compiler links (link_language: 'cpp' on consumers), so the static
-# CUDA runtime comes in as a library of its own: the GPU host needs only the
-# driver. It lives beside nvcc in the toolkit.
-fs = import('fs')
-cuda_root = fs.parent(fs.parent(find_program(meson.get_compiler('cuda').cmd_array()[0]).full_path()))
-cudart = cxx.find_library('cudart_static',
-  dirs: [cuda_root / 'lib64', cuda_root / 'targets' / 'x86_64-linux' / 'lib'])
 cuda_rt_dep = declare_dependency(dependencies: [cudart, cxx.find_library('dl'), cxx.find_library('rt'), threads_dep])
