@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <stdexcept>
 
@@ -22,6 +23,12 @@ void validate(const CanvasOptions& o) {
     throw std::invalid_argument("tile size " + std::to_string(o.tile_size) + " is outside [16, 4096]");
 }
 
+WorldRect WorldRect::united(const WorldRect& o) const {
+  if (o.empty()) return *this;
+  if (empty()) return o;
+  return {std::min(x0, o.x0), std::min(y0, o.y0), std::max(x1, o.x1), std::max(y1, o.y1)};
+}
+
 namespace {
 
 std::int64_t floor_div(std::int64_t a, std::int64_t b) {
@@ -30,29 +37,115 @@ std::int64_t floor_div(std::int64_t a, std::int64_t b) {
   return q;
 }
 
+constexpr int kThumbDiv = 8;  // a spilled tile's thumbnail is 1/8 of its side
+
 }  // namespace
 
 Canvas::Canvas(const CanvasOptions& options) : options_(options) { validate(options_); }
+
+Canvas::~Canvas() {
+  if (spill_fd_ >= 0) ::close(spill_fd_);
+}
 
 std::size_t Canvas::tile_bytes() const {
   const std::size_t px = static_cast<std::size_t>(options_.tile_size) * options_.tile_size;
   return px * (3 + sizeof(float));
 }
 
-Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, bool create, WarpStats& stats) {
-  auto it = tiles_.find(key(tx, ty));
-  if (it != tiles_.end()) return &it->second;
-  if (!create) return nullptr;
-  if (memory_bytes() + tile_bytes() > options_.memory_limit) {
-    limit_reached_ = true;
-    ++stats.tiles_refused;
-    return nullptr;
+std::size_t Canvas::thumb_bytes() const {
+  const std::size_t side = static_cast<std::size_t>(options_.tile_size / kThumbDiv);
+  return side * side * 3;
+}
+
+std::size_t Canvas::memory_bytes() const { return resident_ * tile_bytes() + spilled_ * thumb_bytes(); }
+
+// Writes a resident tile to its slot of the spill file and frees its pixels.
+void Canvas::spill(Tile& t) {
+  if (spill_fd_ < 0) {
+    std::string dir = options_.spill_dir;
+    if (dir.empty()) {
+      const char* env = std::getenv("TMPDIR");
+      dir = env && *env ? env : "/tmp";
+    }
+    std::string name = dir + "/.aeromosaic-spill-XXXXXX";
+    spill_fd_ = ::mkstemp(name.data());
+    if (spill_fd_ < 0)
+      throw std::runtime_error("cannot create a mosaic spill file in " + dir + ": " + std::strerror(errno));
+    ::unlink(name.c_str());  // gone with the process, whatever happens
   }
-  Tile& t = tiles_[key(tx, ty)];
-  t.color = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_8UC3);
-  t.weight = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_32FC1);
-  ++stats.tiles_created;
-  return &t;
+  if (t.slot < 0) t.slot = slots_++;
+  const std::size_t cbytes = t.color.total() * t.color.elemSize(), wbytes = t.weight.total() * t.weight.elemSize();
+  const off_t at = static_cast<off_t>(t.slot) * static_cast<off_t>(tile_bytes());
+  if (::pwrite(spill_fd_, t.color.data, cbytes, at) != static_cast<ssize_t>(cbytes) ||
+      ::pwrite(spill_fd_, t.weight.data, wbytes, at + static_cast<off_t>(cbytes)) != static_cast<ssize_t>(wbytes))
+    throw std::runtime_error(std::string("cannot spill mosaic tiles to disk: ") + std::strerror(errno ? errno : ENOSPC));
+  cv::resize(t.color, t.thumb, cv::Size(options_.tile_size / kThumbDiv, options_.tile_size / kThumbDiv), 0, 0,
+             cv::INTER_AREA);
+  t.color.release();
+  t.weight.release();
+  --resident_;
+  ++spilled_;
+  ++spilled_total_;
+}
+
+void Canvas::load(const Tile& t, cv::Mat& color, cv::Mat& weight) const {
+  color.create(options_.tile_size, options_.tile_size, CV_8UC3);
+  weight.create(options_.tile_size, options_.tile_size, CV_32FC1);
+  const std::size_t cbytes = color.total() * color.elemSize(), wbytes = weight.total() * weight.elemSize();
+  const off_t at = static_cast<off_t>(t.slot) * static_cast<off_t>(tile_bytes());
+  if (::pread(spill_fd_, color.data, cbytes, at) != static_cast<ssize_t>(cbytes) ||
+      ::pread(spill_fd_, weight.data, wbytes, at + static_cast<off_t>(cbytes)) != static_cast<ssize_t>(wbytes))
+    throw std::runtime_error(std::string("cannot read a spilled mosaic tile back: ") + std::strerror(errno ? errno : EIO));
+}
+
+void Canvas::pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight) const {
+  if (!t.color.empty()) {
+    color = &t.color;
+    weight = &t.weight;
+    return;
+  }
+  load(t, read_color_, read_weight_);
+  color = &read_color_;
+  weight = &read_weight_;
+}
+
+// Spills least recently used resident tiles until one more fits.
+void Canvas::make_room(const Tile* keep, WarpStats& stats) {
+  while (resident_ > 0 && memory_bytes() + tile_bytes() > options_.memory_limit) {
+    Tile* victim = nullptr;
+    for (auto& kv : tiles_) {
+      Tile& t = kv.second;
+      if (&t == keep || t.color.empty()) continue;
+      if (!victim || t.used < victim->used) victim = &t;
+    }
+    if (!victim) break;
+    spill(*victim);
+    ++stats.tiles_spilled;
+  }
+}
+
+Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
+  auto it = tiles_.find(key(tx, ty));
+  Tile* t = it == tiles_.end() ? nullptr : &it->second;
+  if (t && !t->color.empty()) {
+    t->used = clock_;
+    return t;
+  }
+  make_room(t, stats);
+  if (!t) {
+    t = &tiles_[key(tx, ty)];
+    t->color = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_8UC3);
+    t->weight = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_32FC1);
+    ++stats.tiles_created;
+  } else {
+    load(*t, t->color, t->weight);
+    t->thumb.release();
+    --spilled_;
+    ++stats.tiles_loaded;
+  }
+  ++resident_;
+  t->used = clock_;
+  return t;
 }
 
 // Distance to the nearest frame edge, in pixels, at least 1 inside the frame.
@@ -72,6 +165,7 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
   WarpStats stats;
   CV_Assert(bgr.type() == CV_8UC3);
   if (bgr.empty()) return stats;
+  ++clock_;
   // Frame corners in world coordinates give the tiles to visit.
   double minx = 1e300, miny = 1e300, maxx = -1e300, maxy = -1e300;
   const double cx[4] = {0, double(bgr.cols), double(bgr.cols), 0};
@@ -84,10 +178,12 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
     miny = std::min(miny, q.y() / q.z());
     maxy = std::max(maxy, q.y() / q.z());
   }
-  const double limit = 1e8;  // a frame thrown this far is a broken transform
-  if (maxx - minx > limit || maxy - miny > limit || std::abs(minx) > limit || std::abs(miny) > limit)
-    return stats;
   const std::int64_t T = options_.tile_size;
+  // A frame this large is a broken transform; tile indices must fit 32 bits.
+  const double reach = double(T) * double(std::int64_t(1) << 30);
+  if (maxx - minx > 1e6 || maxy - miny > 1e6 || std::abs(minx) > reach || std::abs(maxx) > reach ||
+      std::abs(miny) > reach || std::abs(maxy) > reach)
+    return stats;
   const std::int64_t tx0 = floor_div(static_cast<std::int64_t>(std::floor(minx)), T);
   const std::int64_t tx1 = floor_div(static_cast<std::int64_t>(std::ceil(maxx)), T);
   const std::int64_t ty0 = floor_div(static_cast<std::int64_t>(std::floor(miny)), T);
@@ -107,8 +203,7 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
       double maxw = 0;
       cv::minMaxLoc(warped_w_, nullptr, &maxw);
       if (maxw <= 0.0) continue;  // the frame's box touches the tile, the frame does not
-      Tile* t = tile(tx, ty, true, stats);
-      if (!t) continue;
+      Tile* t = tile(tx, ty, stats);
       ++stats.tiles_touched;
       cv::warpPerspective(bgr, warped_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
       for (int y = 0; y < int(T); ++y) {
@@ -135,43 +230,50 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
     }
   }
   if (stats.tiles_touched > 0) {
-    const WorldRect r{static_cast<std::int64_t>(std::floor(minx)), static_cast<std::int64_t>(std::floor(miny)),
-                      static_cast<std::int64_t>(std::ceil(maxx)), static_cast<std::int64_t>(std::ceil(maxy))};
-    if (covered_.empty()) {
-      covered_ = r;
-    } else {
-      covered_.x0 = std::min(covered_.x0, r.x0);
-      covered_.y0 = std::min(covered_.y0, r.y0);
-      covered_.x1 = std::max(covered_.x1, r.x1);
-      covered_.y1 = std::max(covered_.y1, r.y1);
-    }
+    stats.covered = WorldRect{static_cast<std::int64_t>(std::floor(minx)), static_cast<std::int64_t>(std::floor(miny)),
+                              static_cast<std::int64_t>(std::ceil(maxx)), static_cast<std::int64_t>(std::ceil(maxy))};
+    covered_ = covered_.united(stats.covered);
   }
   return stats;
 }
 
-void Canvas::render_preview(cv::Mat& out) const {
+void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const {
   CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
-  out.setTo(cv::Scalar::all(0));
-  if (covered_.empty() || out.empty()) return;
-  const double scale = std::min(double(out.cols) / double(covered_.width()), double(out.rows) / double(covered_.height()));
-  const double ox = (out.cols - scale * double(covered_.width())) / 2.0;
-  const double oy = (out.rows - scale * double(covered_.height())) / 2.0;
+  if (region.empty() || out.empty() || !(scale > 0)) return;
   const std::int64_t T = options_.tile_size;
+  const bool thumbs = scale <= 1.0 / kThumbDiv;
   cv::Mat small, small4;
   for (const auto& kv : tiles_) {
-    const std::int64_t ty = kv.first >> 32;
-    const std::int64_t tx = static_cast<std::int32_t>(kv.first & 0xffffffff);
-    const double x0 = ox + scale * double(tx * T - covered_.x0), y0 = oy + scale * double(ty * T - covered_.y0);
-    const double x1 = x0 + scale * double(T), y1 = y0 + scale * double(T);
+    const std::int64_t tx = key_x(kv.first), ty = key_y(kv.first);
+    // The part of the tile inside the region, in world px.
+    const std::int64_t wx0 = std::max(tx * T, region.x0), wy0 = std::max(ty * T, region.y0);
+    const std::int64_t wx1 = std::min((tx + 1) * T, region.x1), wy1 = std::min((ty + 1) * T, region.y1);
+    if (wx1 <= wx0 || wy1 <= wy0) continue;
+    const double x0 = at.x + scale * double(wx0 - region.x0), y0 = at.y + scale * double(wy0 - region.y0);
+    const double x1 = at.x + scale * double(wx1 - region.x0), y1 = at.y + scale * double(wy1 - region.y0);
     const int ix0 = std::max(0, int(std::floor(x0))), iy0 = std::max(0, int(std::floor(y0)));
     const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
     if (ix1 <= ix0 || iy1 <= iy0) continue;
-    // The part of the tile that lands in [ix0, ix1) x [iy0, iy1).
-    const int sx0 = std::clamp(int((ix0 - x0) / scale), 0, int(T) - 1);
-    const int sy0 = std::clamp(int((iy0 - y0) / scale), 0, int(T) - 1);
-    const int sx1 = std::clamp(int(std::ceil((ix1 - x0) / scale)), sx0 + 1, int(T));
-    const int sy1 = std::clamp(int(std::ceil((iy1 - y0) / scale)), sy0 + 1, int(T));
-    const cv::Mat src = kv.second.color(cv::Rect(sx0, sy0, sx1 - sx0, sy1 - sy0));
+    const Tile& t = kv.second;
+    const cv::Mat* color = &t.thumb;
+    int div = kThumbDiv;
+    if (t.color.empty() && !thumbs) {
+      const cv::Mat* weight = nullptr;
+      pixels(t, color, weight);
+      div = 1;
+    } else if (!t.color.empty()) {
+      color = &t.color;
+      div = 1;
+    }
+    // Source pixels (in the stored image) that land in [ix0, ix1) x [iy0, iy1).
+    const int side = int(T) / div;
+    const double s = scale * div;  // output px per stored px
+    const double ox = x0 - s * double(wx0 - tx * T) / div, oy = y0 - s * double(wy0 - ty * T) / div;
+    const int sx0 = std::clamp(int((ix0 - ox) / s), 0, side - 1);
+    const int sy0 = std::clamp(int((iy0 - oy) / s), 0, side - 1);
+    const int sx1 = std::clamp(int(std::ceil((ix1 - ox) / s)), sx0 + 1, side);
+    const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
+    const cv::Mat src = (*color)(cv::Rect(sx0, sy0, sx1 - sx0, sy1 - sy0));
     cv::resize(src, small, cv::Size(ix1 - ix0, iy1 - iy0), 0, 0, cv::INTER_AREA);
     cv::Mat dst = out(cv::Rect(ix0, iy0, ix1 - ix0, iy1 - iy0));
     if (out.type() == CV_8UC4) {
@@ -183,54 +285,61 @@ void Canvas::render_preview(cv::Mat& out) const {
   }
 }
 
+void Canvas::render_preview(cv::Mat& out) const {
+  CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
+  out.setTo(cv::Scalar::all(0));
+  if (covered_.empty() || out.empty()) return;
+  const double scale = std::min(double(out.cols) / double(covered_.width()), double(out.rows) / double(covered_.height()));
+  const cv::Point2d at((out.cols - scale * double(covered_.width())) / 2.0,
+                       (out.rows - scale * double(covered_.height())) / 2.0);
+  render_region(covered_, scale, at, out);
+}
+
+void Canvas::compose_region(const WorldRect& region, double scale, cv::Point at, cv::Mat& out) const {
+  CV_Assert(out.type() == CV_8UC4);
+  if (region.empty()) return;
+  const std::int64_t T = options_.tile_size;
+  cv::Mat c, m, cov;
+  for (const auto& kv : tiles_) {
+    const std::int64_t tx = key_x(kv.first), ty = key_y(kv.first);
+    if ((tx + 1) * T <= region.x0 || tx * T >= region.x1 || (ty + 1) * T <= region.y0 || ty * T >= region.y1) continue;
+    const cv::Mat* color = nullptr;
+    const cv::Mat* weight = nullptr;
+    pixels(kv.second, color, weight);
+    // The tile's rectangle in output px, clipped to the region and to `out`.
+    const int x0 = at.x + int(std::floor(double(tx * T - region.x0) * scale));
+    const int y0 = at.y + int(std::floor(double(ty * T - region.y0) * scale));
+    const int x1 = at.x + int(std::floor(double((tx + 1) * T - region.x0) * scale));
+    const int y1 = at.y + int(std::floor(double((ty + 1) * T - region.y0) * scale));
+    if (x1 <= x0 || y1 <= y0) continue;
+    const int rw = int(std::ceil(double(region.width()) * scale)), rh = int(std::ceil(double(region.height()) * scale));
+    const cv::Rect dst = cv::Rect(x0, y0, x1 - x0, y1 - y0) & cv::Rect(at.x, at.y, rw, rh) & cv::Rect(0, 0, out.cols, out.rows);
+    if (dst.width <= 0 || dst.height <= 0) continue;
+    const cv::Mat* cp_img = color;
+    if (scale == 1.0) {
+      cov = *weight > 0.f;
+    } else {
+      cv::resize(*color, c, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
+      cv::resize(*weight > 0.f, m, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
+      cov = m >= 128;
+      cp_img = &c;
+    }
+    for (int y = 0; y < dst.height; ++y) {
+      const cv::Vec3b* cp = cp_img->ptr<cv::Vec3b>(dst.y - y0 + y) + (dst.x - x0);
+      const uchar* mp = cov.ptr<uchar>(dst.y - y0 + y) + (dst.x - x0);
+      cv::Vec4b* o = out.ptr<cv::Vec4b>(dst.y + y) + dst.x;
+      for (int x = 0; x < dst.width; ++x)
+        if (mp[x]) o[x] = cv::Vec4b(cp[x][0], cp[x][1], cp[x][2], 255);
+    }
+  }
+}
+
 cv::Mat Canvas::compose(double scale) const {
   if (covered_.empty()) return cv::Mat();
-  const std::int64_t T = options_.tile_size;
-  if (scale < 1.0) {
-    // Reduced: each tile's colour and coverage resized into its place.
-    const int W = std::max(1, int(std::ceil(double(covered_.width()) * scale)));
-    const int H = std::max(1, int(std::ceil(double(covered_.height()) * scale)));
-    cv::Mat img = cv::Mat::zeros(H, W, CV_8UC4);
-    cv::Mat c, m, cov;
-    for (const auto& kv : tiles_) {
-      const std::int64_t ty = kv.first >> 32;
-      const std::int64_t tx = static_cast<std::int32_t>(kv.first & 0xffffffff);
-      const int x0 = int(std::floor(double(tx * T - covered_.x0) * scale));
-      const int y0 = int(std::floor(double(ty * T - covered_.y0) * scale));
-      const int x1 = int(std::floor(double((tx + 1) * T - covered_.x0) * scale));
-      const int y1 = int(std::floor(double((ty + 1) * T - covered_.y0) * scale));
-      const cv::Rect dst = cv::Rect(x0, y0, x1 - x0, y1 - y0) & cv::Rect(0, 0, W, H);
-      if (dst.width <= 0 || dst.height <= 0 || x1 <= x0 || y1 <= y0) continue;
-      cv::resize(kv.second.color, c, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
-      cov = kv.second.weight > 0.f;
-      cv::resize(cov, m, cv::Size(x1 - x0, y1 - y0), 0, 0, cv::INTER_AREA);
-      const cv::Rect src(dst.x - x0, dst.y - y0, dst.width, dst.height);
-      for (int y = 0; y < dst.height; ++y) {
-        const cv::Vec3b* cp = c.ptr<cv::Vec3b>(src.y + y) + src.x;
-        const uchar* mp = m.ptr<uchar>(src.y + y) + src.x;
-        cv::Vec4b* o = img.ptr<cv::Vec4b>(dst.y + y) + dst.x;
-        for (int x = 0; x < dst.width; ++x)
-          if (mp[x] >= 128) o[x] = cv::Vec4b(cp[x][0], cp[x][1], cp[x][2], 255);
-      }
-    }
-    return img;
-  }
-  cv::Mat img = cv::Mat::zeros(int(covered_.height()), int(covered_.width()), CV_8UC4);
-  for (const auto& kv : tiles_) {
-    const std::int64_t ty = kv.first >> 32;
-    const std::int64_t tx = static_cast<std::int32_t>(kv.first & 0xffffffff);
-    const cv::Rect tile_rect(int(tx * T - covered_.x0), int(ty * T - covered_.y0), int(T), int(T));
-    const cv::Rect dst = tile_rect & cv::Rect(0, 0, img.cols, img.rows);
-    if (dst.empty()) continue;
-    const cv::Rect src(dst.x - tile_rect.x, dst.y - tile_rect.y, dst.width, dst.height);
-    for (int y = 0; y < dst.height; ++y) {
-      const cv::Vec3b* c = kv.second.color.ptr<cv::Vec3b>(src.y + y) + src.x;
-      const float* w = kv.second.weight.ptr<float>(src.y + y) + src.x;
-      cv::Vec4b* o = img.ptr<cv::Vec4b>(dst.y + y) + dst.x;
-      for (int x = 0; x < dst.width; ++x)
-        if (w[x] > 0.f) o[x] = cv::Vec4b(c[x][0], c[x][1], c[x][2], 255);
-    }
-  }
+  const int W = std::max(1, int(std::ceil(double(covered_.width()) * scale)));
+  const int H = std::max(1, int(std::ceil(double(covered_.height()) * scale)));
+  cv::Mat img = cv::Mat::zeros(H, W, CV_8UC4);
+  compose_region(covered_, scale, cv::Point(0, 0), img);
   return img;
 }
 

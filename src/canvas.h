@@ -1,6 +1,7 @@
 // The mosaic canvas: world coordinates, fixed-size tiles allocated on demand
-// (memory follows the covered area, not the bounding box), a memory limit,
-// blending, a downscaled preview and an atomic full-resolution export.
+// (memory follows the covered area, not the bounding box), a memory limit
+// that spills the least recently used tiles to disk, blending, a downscaled
+// preview and atomic image export.
 #pragma once
 
 #include <cstdint>
@@ -22,19 +23,17 @@ const char* to_string(BlendMode mode);
 
 struct CanvasOptions {
   int tile_size = 512;                          // pixels per tile side, [16, 4096]
-  std::size_t memory_limit = std::size_t(2048) << 20;  // bytes of tile storage
+  // Bytes of tiles held in memory. Past it the least recently used tiles
+  // spill to a file on disk (and are read back when a frame lands on them
+  // again), so the limit holds however long the flight and nothing is lost.
+  std::size_t memory_limit = std::size_t(2048) << 20;
   BlendMode blend = BlendMode::Feather;
+  // Folder for the spill file (created on first spill, unlinked at once so it
+  // never outlives the process); empty: $TMPDIR, else /tmp.
+  std::string spill_dir;
 };
 
 void validate(const CanvasOptions& options);
-
-// What one warp did. Tiles beyond the memory limit are not created: the
-// parts of a frame that fall there are left out (refused), nothing else moves.
-struct WarpStats {
-  int tiles_touched = 0;
-  int tiles_created = 0;
-  int tiles_refused = 0;
-};
 
 // World-space integer rectangle (x0, y0 inclusive, x1, y1 exclusive).
 struct WorldRect {
@@ -42,45 +41,87 @@ struct WorldRect {
   bool empty() const { return x1 <= x0 || y1 <= y0; }
   std::int64_t width() const { return x1 - x0; }
   std::int64_t height() const { return y1 - y0; }
+  // The smallest rectangle holding both (an empty one adds nothing).
+  WorldRect united(const WorldRect& o) const;
+};
+
+// What one warp did.
+struct WarpStats {
+  int tiles_touched = 0;
+  int tiles_created = 0;
+  int tiles_spilled = 0;  // tiles moved to disk to make room
+  int tiles_loaded = 0;   // spilled tiles read back
+  WorldRect covered;      // the frame's bounding box, empty when nothing was drawn
 };
 
 class Canvas {
  public:
   explicit Canvas(const CanvasOptions& options = {});
+  ~Canvas();
+  Canvas(const Canvas&) = delete;
+  Canvas& operator=(const Canvas&) = delete;
   const CanvasOptions& options() const { return options_; }
 
-  // Warps a BGR 8-bit frame by H (frame px -> world px) into the tiles it touches.
+  // Warps a BGR 8-bit frame by H (frame px -> world px) into the tiles it
+  // touches. Throws std::runtime_error when a tile cannot be spilled to disk
+  // (the canvas stays as it was before that tile).
   WarpStats warp(const cv::Mat& bgr, const Eigen::Matrix3d& H);
 
   // Bounding box of the pixels covered so far (empty before the first warp).
   WorldRect bounds() const { return covered_; }
-  std::size_t tiles() const { return tiles_.size(); }
-  std::size_t memory_bytes() const { return tiles_.size() * tile_bytes(); }
+  std::size_t tiles() const { return tiles_.size(); }      // in memory and on disk
+  std::size_t spilled_tiles() const { return spilled_; }   // on disk now
+  // Memory held: the resident tiles, plus a 1/8-scale thumbnail of each
+  // spilled tile (for the preview), at most memory_limit.
+  std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
-  bool limit_reached() const { return limit_reached_; }
+  std::size_t spill_file_bytes() const { return static_cast<std::size_t>(slots_) * tile_bytes(); }
+  bool limit_reached() const { return spilled_total_ > 0; }
 
+  // Draws `region` (world px) scaled by `scale` with its top-left at `at`
+  // into `out` (CV_8UC3 or CV_8UC4 BGR(x)); uncovered pixels are left alone.
+  // Spilled tiles are drawn from their thumbnails when `scale` <= 1/8.
+  void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
-  // or CV_8UC4 BGR(x), already sized). Uncovered area is black.
+  // or CV_8UC4, already sized). Uncovered area is black.
   void render_preview(cv::Mat& out) const;
-  // The image of bounds() at `scale` (1 = full resolution): BGRA, alpha 0
-  // where uncovered.
+  // Writes `region` at `scale` (1 = full resolution) into the BGRA image `out`
+  // with its top-left at `at`: alpha 255 where covered, untouched elsewhere.
+  void compose_region(const WorldRect& region, double scale, cv::Point at, cv::Mat& out) const;
+  // The image of bounds() at `scale`: BGRA, alpha 0 where uncovered.
   cv::Mat compose(double scale = 1.0) const;
 
  private:
   struct Tile {
-    cv::Mat color;   // CV_8UC3
+    cv::Mat color;   // CV_8UC3, empty while spilled
     cv::Mat weight;  // CV_32FC1, 0 = empty
+    cv::Mat thumb;   // CV_8UC3 at 1/8 scale, kept while spilled
+    std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
+    std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
   static std::int64_t key(std::int64_t tx, std::int64_t ty) { return (ty << 32) ^ (tx & 0xffffffff); }
-  Tile* tile(std::int64_t tx, std::int64_t ty, bool create, WarpStats& stats);
+  static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
+  static std::int64_t key_y(std::int64_t k) { return k >> 32; }
+  Tile* tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
+  void make_room(const Tile* keep, WarpStats& stats);
+  void spill(Tile& t);
+  void load(const Tile& t, cv::Mat& color, cv::Mat& weight) const;
+  // The tile's pixels: resident, or read from the spill file into scratch.
+  void pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight) const;
+  std::size_t thumb_bytes() const;
   const cv::Mat& feather_weights(cv::Size size);
 
   CanvasOptions options_;
   std::unordered_map<std::int64_t, Tile> tiles_;
   WorldRect covered_;
-  bool limit_reached_ = false;
+  std::size_t resident_ = 0, spilled_ = 0;
+  std::int64_t spilled_total_ = 0;  // spills so far
+  std::int64_t slots_ = 0;          // slots in the spill file
+  int spill_fd_ = -1;
+  std::uint64_t clock_ = 0;
   cv::Mat weights_;              // feather weights of the last frame size
   cv::Mat warped_, warped_w_;    // per-tile scratch
+  mutable cv::Mat read_color_, read_weight_;  // spilled tile read back for export
 };
 
 // Writes `image` to `path` atomically: a temporary file in the same folder,

@@ -114,6 +114,12 @@ JsonWriter& JsonWriter::null() {
   return *this;
 }
 
+JsonWriter& JsonWriter::raw(const std::string& json) {
+  separate();
+  out_ += json;
+  return *this;
+}
+
 const JsonValue* JsonValue::find(const std::string& k) const {
   if (type != Type::Object) return nullptr;
   auto it = object.find(k);

@@ -24,6 +24,8 @@ class JsonWriter {
   JsonWriter& value(int i) { return value(static_cast<std::int64_t>(i)); }
   JsonWriter& value(bool b);
   JsonWriter& null();
+  // A value already written as JSON by another JsonWriter, inserted as is.
+  JsonWriter& raw(const std::string& json);
   const std::string& str() const { return out_; }
   void clear();
 

@@ -39,6 +39,8 @@ void validate(const TrackerOptions& o) {
     throw std::invalid_argument("max keyframes must be in [1, 100000]");
   if (o.refine_keyframes < 0 || o.refine_keyframes > 32)
     throw std::invalid_argument("refine keyframes must be in [0, 32]");
+  if (o.relocalise_candidates < 0 || o.relocalise_candidates > 16)
+    throw std::invalid_argument("relocalise candidates must be in [0, 16]");
   if (o.max_lost_frames < 0 || o.max_lost_frames > 1000)
     throw std::invalid_argument("max lost frames must be in [0, 1000]");
 }
@@ -109,6 +111,7 @@ void Tracker::reset() {
   }
   ref_ = nullptr;
   lost_ = 0;
+  place_dirty_ = true;
 }
 
 Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world) {
@@ -133,6 +136,7 @@ Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f,
   kf->features.keypoints = f.keypoints;
   kf->features.descriptor_words = f.descriptor_words;
   kf->H_world = H_world;
+  place_dirty_ = true;
   const auto t0 = std::chrono::steady_clock::now();
   kf->matcher->train(kf->features.descriptors());
   result_.index_ms += ms_since(t0);
@@ -252,7 +256,7 @@ void Tracker::refine_keyframe(Keyframe& kf, const Features& f) {
   }
   candidates_.clear();
   for (const auto& k : keyframes_) {
-    if (k.get() == &kf || k.get() == ref_) continue;
+    if (k.get() == &kf || k.get() == ref_ || k->segment != kf.segment) continue;
     const double ov = overlap_fraction(k->H_world.inverse() * kf.H_world, f.width, f.height, k->features.width,
                                        k->features.height);
     if (ov >= 0.1) candidates_.emplace_back(ov, k.get());
@@ -291,6 +295,56 @@ void Tracker::refine_keyframe(Keyframe& kf, const Features& f) {
   result_.anchors = anchors;
 }
 
+void Tracker::rebuild_place_index() {
+  place_words_.clear();
+  place_owner_.clear();
+  place_keyframes_.clear();
+  for (const auto& k : keyframes_) {
+    const auto id = static_cast<std::int32_t>(place_keyframes_.size());
+    place_keyframes_.push_back(k.get());
+    place_words_.insert(place_words_.end(), k->features.descriptor_words.begin(), k->features.descriptor_words.end());
+    place_owner_.insert(place_owner_.end(), k->features.size(), id);
+  }
+  if (!place_) {
+    // Nearest neighbour over every keyframe: no ratio test (the same ground
+    // seen by several keyframes makes the second best as good as the best).
+    MatcherOptions o;
+    o.n_tables = options_.matcher.n_tables;
+    o.max_distance = options_.matcher.max_distance;
+    place_ = make_matcher(MatcherKind::HashTables, o, Backend::Cpu);
+  }
+  place_->train(DescriptorView{place_words_.data(), place_owner_.size()});
+  place_dirty_ = false;
+}
+
+// Looks the frame up among all kept keyframes not tried yet: descriptors vote
+// for the keyframe of their nearest neighbour, the best-voted few are
+// registered in turn.
+Tracker::Keyframe* Tracker::relocalise(const Features& f) {
+  if (options_.relocalise_candidates == 0 || keyframes_.size() <= tried_.size()) return nullptr;
+  auto t0 = std::chrono::steady_clock::now();
+  if (place_dirty_) rebuild_place_index();
+  result_.index_ms += ms_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  place_->match(f.descriptors(), matches_);
+  result_.match_ms += ms_since(t0);
+  votes_.assign(place_keyframes_.size(), 0);
+  for (const Match& m : matches_) ++votes_[static_cast<std::size_t>(place_owner_[static_cast<std::size_t>(m.train)])];
+  candidates_.clear();
+  for (std::size_t i = 0; i < place_keyframes_.size(); ++i) {
+    Keyframe* k = place_keyframes_[i];
+    if (votes_[i] * 2 < options_.min_inliers || std::find(tried_.begin(), tried_.end(), k) != tried_.end()) continue;
+    candidates_.emplace_back(double(votes_[i]), k);
+  }
+  std::sort(candidates_.begin(), candidates_.end(),
+            [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second->frame > b.second->frame); });
+  if (static_cast<int>(candidates_.size()) > options_.relocalise_candidates)
+    candidates_.resize(static_cast<std::size_t>(options_.relocalise_candidates));
+  for (const auto& c : candidates_)
+    if (register_to(*c.second, f)) return c.second;
+  return nullptr;
+}
+
 const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
   result_ = FrameResult{};
   result_.frame = frame;
@@ -299,8 +353,9 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
   const bool usable = static_cast<int>(f.size()) >= options_.min_inliers;
 
   auto start_segment = [&]() {
-    ++segment_;
-    reset();
+    segment_ = next_segment_++;
+    result_.lost_run = lost_;
+    lost_ = 0;
     ref_ = make_keyframe(frame, f, Eigen::Matrix3d::Identity());
     result_.status = FrameStatus::NewSegment;
     result_.keyframe = true;
@@ -317,15 +372,23 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
     return result_;
   }
 
-  // The reference first, then the most recent other keyframes.
+  // The reference first, then the most recent other keyframes of the
+  // segment, then every kept keyframe by re-localisation.
   Keyframe* hit = nullptr;
+  bool relocalised = false;
+  tried_.clear();
   if (usable) {
+    tried_.push_back(ref_);
     if (register_to(*ref_, f)) hit = ref_;
-    int tried = 0;
-    for (auto it = keyframes_.rbegin(); !hit && it != keyframes_.rend() && tried < options_.recent_keyframes; ++it) {
-      if (it->get() == ref_) continue;
-      ++tried;
+    for (auto it = keyframes_.rbegin();
+         !hit && it != keyframes_.rend() && static_cast<int>(tried_.size()) <= options_.recent_keyframes; ++it) {
+      if (it->get() == ref_ || (*it)->segment != segment_) continue;
+      tried_.push_back(it->get());
       if (register_to(**it, f)) hit = it->get();
+    }
+    if (!hit) {
+      hit = relocalise(f);
+      relocalised = hit != nullptr;
     }
   }
   if (!hit) {
@@ -335,8 +398,12 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
     if (usable && lost_ > options_.max_lost_frames) start_segment();
     return result_;
   }
+  result_.recovered = lost_ > 0 || relocalised;
+  result_.lost_run = lost_;
   lost_ = 0;
-  ref_ = hit;  // re-localised on an older keyframe: it is the reference again
+  ref_ = hit;  // registered to an older keyframe: it is the reference again
+  segment_ = hit->segment;  // re-localisation may rejoin an earlier segment
+  result_.segment = segment_;
   result_.status = FrameStatus::Ok;
   result_.ref = hit->frame;
   result_.H_ref = fit_.H;

@@ -53,7 +53,14 @@ struct TrackerOptions {
   // ... or when its inliers fall below this (tracking is getting thin).
   int keyframe_min_inliers = 60;
   int recent_keyframes = 4;      // keyframes tried after the reference fails, [1, 64]
-  int max_keyframes = 256;       // keyframes of the segment kept (oldest dropped), [1, 100000]
+  // Keyframes kept over all segments (oldest dropped), [1, 100000]: their
+  // keypoints, descriptors and tables, never pixels (about 100 KB each).
+  int max_keyframes = 256;
+  // Re-localisation: a frame the current segment cannot register is looked
+  // up among all kept keyframes (one hash index over their descriptors votes
+  // for candidates) and registered to the best few, [0, 16] (0 = off). A
+  // hit rejoins that keyframe's segment, even an earlier one.
+  int relocalise_candidates = 3;
   // Drift control: a new keyframe is also matched against up to this many
   // earlier keyframes its predicted footprint overlaps, and its place is fitted
   // to all of them at once, [0, 32] (0 = chain to the reference only).
@@ -79,6 +86,10 @@ struct FrameResult {
   double rms = 0.0;              // inlier RMS reprojection error, pixels
   Model model = Model::Similarity;  // the model fitted for this frame
   int anchors = 0;               // earlier keyframes a new keyframe was also fitted to
+  // Registered again after lost frames, or found by re-localisation among
+  // keyframes other than the reference and the recent ones.
+  bool recovered = false;
+  int lost_run = 0;              // consecutive lost frames before this one (when recovered)
   // Wall-clock time of this frame's stages, milliseconds.
   double match_ms = 0.0;         // descriptor matching against keyframes
   double estimate_ms = 0.0;      // RANSAC and refits
@@ -96,9 +107,10 @@ class Tracker {
   // Registers one frame. Never throws on a featureless or unregistrable frame:
   // it reports Lost. `frame` is the caller's index, reported back as is.
   const FrameResult& process(std::int64_t frame, const Features& features);
-  // Forgets all keyframes: the next frame starts a new segment.
+  // Forgets all keyframes: the next frame starts a new segment (segment ids
+  // keep counting up).
   void reset();
-  int segments() const { return segment_ + 1; }
+  int segments() const { return next_segment_; }
   std::size_t keyframes_kept() const { return keyframes_.size(); }
 
  private:
@@ -115,9 +127,11 @@ class Tracker {
   Keyframe* make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
   void refine_keyframe(Keyframe& kf, const Features& f);
   std::unique_ptr<Matcher> new_matcher() const;
+  Keyframe* relocalise(const Features& f);
+  void rebuild_place_index();
 
   TrackerOptions options_;
-  std::deque<std::unique_ptr<Keyframe>> keyframes_;  // the segment's, most recent at the back
+  std::deque<std::unique_ptr<Keyframe>> keyframes_;  // all segments', most recent at the back
   Keyframe* ref_ = nullptr;                          // the reference keyframe, one of keyframes_
   std::vector<std::unique_ptr<Keyframe>> spare_;     // recycled keyframe storage
   RansacEstimator ransac_, ransac_h_;
@@ -127,8 +141,19 @@ class Tracker {
   std::vector<Eigen::Vector2d> world_src_, world_dst_;  // keyframe px -> world px, for refinement
   std::vector<std::pair<double, Keyframe*>> candidates_;
   FrameResult result_;
-  int segment_ = -1;
+  int segment_ = -1;       // the current segment
+  int next_segment_ = 0;   // id of the next new segment
   int lost_ = 0;
+  // Re-localisation index: all kept keyframes' descriptors in one matcher,
+  // with the keyframe each descriptor belongs to; rebuilt when needed after
+  // the keyframe set changed.
+  std::unique_ptr<Matcher> place_;
+  std::vector<std::uint64_t> place_words_;
+  std::vector<std::int32_t> place_owner_;
+  std::vector<Keyframe*> place_keyframes_;
+  std::vector<int> votes_;
+  std::vector<const Keyframe*> tried_;
+  bool place_dirty_ = true;
 };
 
 // Fraction of the `ref_w` x `ref_h` reference covered by a `w` x `h` frame

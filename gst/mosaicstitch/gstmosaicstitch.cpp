@@ -5,8 +5,9 @@
  * Composites frames into the mosaic by the transform that hashmatch attached,
  * keyframes only by default (`stitch-mode=all` for every registered frame).
  * The mosaic lives in fixed-size tiles allocated where frames land, so memory
- * follows the area covered. Each segment (tracking lost and restarted) is
- * placed right of everything stitched before it, never on top.
+ * follows the area covered. Each segment (tracking lost and restarted) has a
+ * region of its own and is written right of the segments before it, never
+ * on top; a segment that tracking rejoins later grows in its own region.
  *
  * The source pad is a live preview: the whole mosaic fitted into the
  * negotiated size (1280x720 unless downstream asks otherwise), one buffer per
@@ -18,11 +19,16 @@
  * an interrupted flight still writes its mosaic; a pipeline stopped without
  * EOS (an upstream error, a state change to NULL) writes it when the element
  * stops. A location that cannot be written is an error at start, not at the
- * end of the flight.
+ * end of the flight. Stopping and starting again (NULL, then PLAYING)
+ * continues the same mosaic, so the next write holds both parts; changing
+ * `location`, `tile-size` or `blend` in between starts a new one.
  *
- * Past `memory-limit` no new tiles are made: a warning is posted once, the
- * tiles already made keep blending, and frames falling outside them are left
- * out of the mosaic (the trajectory still has them).
+ * Past `memory-limit` the least recently used tiles spill to a file in
+ * `spill-location` (an unlinked temporary, gone with the process) and are read
+ * back when a frame lands on them again: memory stays under the limit and
+ * nothing is left out. An output image larger than the limit is written
+ * scaled to fit it, with the full resolution in `location`.tiles/ as PNG
+ * pieces listed in the sidecar.
  *
  * Reads: #GstAeroTransformMeta (required: a buffer without it is an error).
  *
@@ -66,6 +72,7 @@ enum {
   PROP_MEMORY_LIMIT,
   PROP_TILE_SIZE,
   PROP_POST_MESSAGES,
+  PROP_SPILL_LOCATION,
 };
 
 struct State {
@@ -76,13 +83,15 @@ struct State {
   guint64 memory_limit_mib = DEFAULT_PROP_MEMORY_LIMIT;
   int tile_size = kDefaults.tile_size;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
-  // Streaming state.
+  std::string spill_location;
+  // Streaming state; the mosaic outlives a stop (see start()).
   std::unique_ptr<aeromosaic::Mosaic> mosaic;
   std::string out_location;
   aeromosaic::gst::FrameConverter converter;
   GstVideoInfo in_info{}, out_info{};
+  aeromosaic::CanvasOptions options;  // the mosaic's
   bool warned_limit = false;
-  bool written = false;
+  bool dirty = false;  // stitched since the last write
 };
 
 }  // namespace
@@ -114,6 +123,11 @@ static void gst_mosaic_stitch_set_property(GObject* object, guint prop_id, const
     case PROP_MEMORY_LIMIT: st.memory_limit_mib = g_value_get_uint64(value); break;
     case PROP_TILE_SIZE: st.tile_size = g_value_get_int(value); break;
     case PROP_POST_MESSAGES: st.post_messages = g_value_get_boolean(value); break;
+    case PROP_SPILL_LOCATION: {
+      const char* s = g_value_get_string(value);
+      st.spill_location = s ? s : "";
+      break;
+    }
     default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
   }
   GST_OBJECT_UNLOCK(self);
@@ -130,6 +144,9 @@ static void gst_mosaic_stitch_get_property(GObject* object, guint prop_id, GValu
     case PROP_MEMORY_LIMIT: g_value_set_uint64(value, st.memory_limit_mib); break;
     case PROP_TILE_SIZE: g_value_set_int(value, st.tile_size); break;
     case PROP_POST_MESSAGES: g_value_set_boolean(value, st.post_messages); break;
+    case PROP_SPILL_LOCATION:
+      g_value_set_string(value, st.spill_location.empty() ? nullptr : st.spill_location.c_str());
+      break;
     default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
   }
   GST_OBJECT_UNLOCK(self);
@@ -143,10 +160,25 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   o.tile_size = st.tile_size;
   o.memory_limit = static_cast<std::size_t>(st.memory_limit_mib) << 20;
   o.blend = st.blend == GST_AERO_BLEND_OVERWRITE ? aeromosaic::BlendMode::Overwrite : aeromosaic::BlendMode::Feather;
-  st.out_location = st.location;
+  o.spill_dir = st.spill_location;
+  const std::string location = st.location;
   GST_OBJECT_UNLOCK(self);
+  if (o.spill_dir.empty() && !location.empty()) {
+    // Spill beside the output: the disk the user chose for the mosaic.
+    const std::size_t slash = location.find_last_of('/');
+    o.spill_dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : location.substr(0, slash));
+  }
+  // A restart after a stop continues the same mosaic (the write at stop had
+  // it all; the next write must too), unless what defines it changed.
+  if (st.mosaic && (location != st.out_location || o.tile_size != st.options.tile_size ||
+                    o.blend != st.options.blend || o.memory_limit != st.options.memory_limit ||
+                    o.spill_dir != st.options.spill_dir)) {
+    GST_INFO_OBJECT(self, "settings changed since the last run: a new mosaic");
+    st.mosaic.reset();
+  }
+  st.out_location = location;
+  st.options = o;
   st.warned_limit = false;
-  st.written = false;
   if (!st.out_location.empty()) {
     try {
       aeromosaic::check_writable(st.out_location);
@@ -156,6 +188,12 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
       return FALSE;
     }
   }
+  if (st.mosaic) {
+    GST_INFO_OBJECT(self, "continuing the mosaic of the last run: %" G_GINT64_FORMAT " frames",
+                    static_cast<gint64>(st.mosaic->frames()));
+    return TRUE;
+  }
+  st.dirty = false;
   try {
     st.mosaic = std::make_unique<aeromosaic::Mosaic>(o);
   } catch (const std::exception& e) {
@@ -165,11 +203,11 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   return TRUE;
 }
 
-// Writes the mosaic once (at EOS, or at stop when no EOS came).
-static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self) {
+// Writes the mosaic at EOS, and at stop when frames came since then.
+static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
   State& st = *self->state;
-  if (st.written || !st.mosaic || st.out_location.empty()) return TRUE;
-  st.written = true;
+  if (!st.mosaic || st.out_location.empty() || (!st.dirty && !(eos && st.mosaic->frames() == 0))) return TRUE;
+  st.dirty = false;
   try {
     const double scale = st.mosaic->export_to(st.out_location);
     if (scale == 0.0) {
@@ -179,18 +217,18 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self) {
     }
     if (scale < 1.0)
       GST_ELEMENT_WARNING(self, RESOURCE, NO_SPACE_LEFT,
-                          ("The full mosaic would exceed memory-limit: \"%s\" was written at %.0f %% scale",
-                           st.out_location.c_str(), 100.0 * scale),
-                          ("raise memory-limit for a full-resolution export"));
+                          ("The full mosaic would exceed memory-limit: \"%s\" was written at %.0f %% scale, "
+                           "the full resolution in pieces in \"%s.tiles\"",
+                           st.out_location.c_str(), 100.0 * scale, st.out_location.c_str()),
+                          ("raise memory-limit for a single full-resolution image"));
   } catch (const std::exception& e) {
     GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the mosaic to \"%s\"", st.out_location.c_str()),
                       ("%s", e.what()));
     return FALSE;
   }
-  const aeromosaic::WorldRect b = st.mosaic->canvas().bounds();
   GST_INFO_OBJECT(self, "wrote %s: %" G_GINT64_FORMAT "x%" G_GINT64_FORMAT ", %" G_GINT64_FORMAT " frames",
-                  st.out_location.c_str(), static_cast<gint64>(b.width()), static_cast<gint64>(b.height()),
-                  static_cast<gint64>(st.mosaic->frames()));
+                  st.out_location.c_str(), static_cast<gint64>(st.mosaic->width()),
+                  static_cast<gint64>(st.mosaic->height()), static_cast<gint64>(st.mosaic->frames()));
   return TRUE;
 }
 
@@ -198,15 +236,14 @@ static gboolean gst_mosaic_stitch_stop(GstBaseTransform* trans) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
   // Stopped without EOS (an upstream error, Ctrl-C without -e, an
   // application setting NULL): what was stitched is still written.
-  gst_mosaic_stitch_write(self);
-  self->state->mosaic.reset();
+  gst_mosaic_stitch_write(self, false);
   self->state->converter.reset();
   return TRUE;
 }
 
 static gboolean gst_mosaic_stitch_sink_event(GstBaseTransform* trans, GstEvent* event) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
-  if (GST_EVENT_TYPE(event) == GST_EVENT_EOS && !gst_mosaic_stitch_write(self)) {
+  if (GST_EVENT_TYPE(event) == GST_EVENT_EOS && !gst_mosaic_stitch_write(self, true)) {
     gst_event_unref(event);
     return FALSE;
   }
@@ -274,12 +311,12 @@ static gboolean gst_mosaic_stitch_get_unit_size(GstBaseTransform* trans, GstCaps
   return TRUE;
 }
 
-static void render_preview(const aeromosaic::Canvas& canvas, GstVideoFrame* out) {
+static void render_preview(const aeromosaic::Mosaic& mosaic, GstVideoFrame* out) {
   const GstVideoFormat f = GST_VIDEO_FRAME_FORMAT(out);
   const int channels = (f == GST_VIDEO_FORMAT_BGR || f == GST_VIDEO_FORMAT_RGB) ? 3 : 4;
   cv::Mat m(GST_VIDEO_FRAME_HEIGHT(out), GST_VIDEO_FRAME_WIDTH(out), channels == 3 ? CV_8UC3 : CV_8UC4,
             GST_VIDEO_FRAME_PLANE_DATA(out, 0), static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(out, 0)));
-  canvas.render_preview(m);  // BGR order
+  mosaic.render_preview(m);  // BGR order
   if (channels == 4) {
     // Opaque alpha where the format has it; x formats ignore it.
     std::vector<cv::Mat> planes;
@@ -332,13 +369,14 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
     return GST_FLOW_ERROR;
   }
   gst_video_frame_unmap(&in);
+  if (stats.tiles_touched > 0) st.dirty = true;
   const aeromosaic::Canvas& canvas = st.mosaic->canvas();
-  if (stats.tiles_refused > 0 && !st.warned_limit) {
+  if (stats.tiles_spilled > 0 && !st.warned_limit) {
     st.warned_limit = true;
-    GST_ELEMENT_WARNING(self, RESOURCE, NO_SPACE_LEFT,
-                        ("Mosaic memory limit reached (%zu MiB): new areas are left out of the mosaic",
-                         canvas.options().memory_limit >> 20),
-                        ("%zu tiles of %d px; raise memory-limit to cover more", canvas.tiles(), canvas.options().tile_size));
+    GST_ELEMENT_INFO(self, RESOURCE, NO_SPACE_LEFT,
+                     ("Mosaic memory limit reached (%zu MiB): least recently used tiles now spill to disk in \"%s\"",
+                      canvas.options().memory_limit >> 20, st.options.spill_dir.empty() ? "$TMPDIR" : st.options.spill_dir.c_str()),
+                     ("%zu tiles of %d px; nothing is left out", canvas.tiles(), canvas.options().tile_size));
   }
 
   GstVideoFrame out;
@@ -347,14 +385,13 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
     return GST_FLOW_ERROR;
   }
   try {
-    render_preview(canvas, &out);
+    render_preview(*st.mosaic, &out);
   } catch (const std::exception& e) {
     gst_video_frame_unmap(&out);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Preview rendering failed: %s", e.what()), (nullptr));
     return GST_FLOW_ERROR;
   }
   gst_video_frame_unmap(&out);
-  const aeromosaic::WorldRect b = canvas.bounds();
   GST_DEBUG_OBJECT(self, "stitched frame %" G_GUINT64_FORMAT ": %" G_GINT64_FORMAT " frames, %zu tiles, %zu MiB",
                    tm->frame_id, static_cast<gint64>(st.mosaic->frames()), canvas.tiles(), canvas.memory_bytes() >> 20);
   if (post) {
@@ -363,9 +400,11 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
         gst_message_new_element(GST_OBJECT(self),
                                 gst_structure_new("aeromosaic-stitch", "frame", G_TYPE_UINT64, tm->frame_id,
                                                   "frames-stitched", G_TYPE_INT64, static_cast<gint64>(st.mosaic->frames()),
-                                                  "width", G_TYPE_INT64, static_cast<gint64>(b.width()),
-                                                  "height", G_TYPE_INT64, static_cast<gint64>(b.height()),
+                                                  "width", G_TYPE_INT64, static_cast<gint64>(st.mosaic->width()),
+                                                  "height", G_TYPE_INT64, static_cast<gint64>(st.mosaic->height()),
+                                                  "segments", G_TYPE_INT, st.mosaic->segments(),
                                                   "tiles", G_TYPE_UINT64, static_cast<guint64>(canvas.tiles()),
+                                                  "tiles-spilled", G_TYPE_UINT64, static_cast<guint64>(canvas.spilled_tiles()),
                                                   "memory-bytes", G_TYPE_UINT64, static_cast<guint64>(canvas.memory_bytes()),
                                                   nullptr)));
   }
@@ -391,7 +430,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   g_object_class_install_property(gobject_class, PROP_LOCATION,
       g_param_spec_string("location", "Location",
                           "File for the full-resolution mosaic written at EOS: .png (with alpha), .tif/.tiff or "
-                          ".jpg, plus <location>.json with the canvas origin and segments (none when unset)",
+                          ".jpg, plus <location>.json with the segment layout (none when unset)",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
       g_param_spec_enum("stitch-mode", "Stitch mode", "Which registered frames go into the mosaic",
@@ -402,15 +441,22 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                         flags));
   g_object_class_install_property(gobject_class, PROP_MEMORY_LIMIT,
       g_param_spec_uint64("memory-limit", "Memory limit",
-                          "MiB of mosaic tiles at most; past it new areas are left out with a warning", 1,
+                          "MiB of mosaic tiles held in memory; past it the least recently used spill to disk "
+                          "(see spill-location) and an output image larger than this is written scaled, "
+                          "with the full resolution in pieces", 1,
                           G_MAXUINT64 >> 20, DEFAULT_PROP_MEMORY_LIMIT, flags));
   g_object_class_install_property(gobject_class, PROP_TILE_SIZE,
       g_param_spec_int("tile-size", "Tile size", "Side of one mosaic tile, pixels (7 bytes per pixel)", 16, 4096,
                        kDefaults.tile_size, flags));
+  g_object_class_install_property(gobject_class, PROP_SPILL_LOCATION,
+      g_param_spec_string("spill-location", "Spill location",
+                          "Folder for tiles spilled past memory-limit (an unlinked temporary file); unset: the "
+                          "folder of location, else $TMPDIR or /tmp",
+                          nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",
                            "Post an element message \"aeromosaic-stitch\" per stitched frame (frame, frames-stitched, "
-                           "width, height, tiles, memory-bytes): progress for applications",
+                           "width, height, segments, tiles, tiles-spilled, memory-bytes): progress for applications",
                            DEFAULT_PROP_POST_MESSAGES,
                            static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
 

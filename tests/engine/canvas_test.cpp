@@ -4,6 +4,8 @@
 #include <fstream>
 #include <sstream>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
@@ -19,6 +21,14 @@ Eigen::Matrix3d translation(double x, double y) {
   T(0, 2) = x;
   T(1, 2) = y;
   return T;
+}
+
+CanvasOptions opts(int tile, std::size_t limit, BlendMode blend) {
+  CanvasOptions o;
+  o.tile_size = tile;
+  o.memory_limit = limit;
+  o.blend = blend;
+  return o;
 }
 
 std::string temp_path(const std::string& name) {
@@ -37,7 +47,7 @@ TEST(Canvas, MemoryFollowsCoveredAreaNotBoundingBox) {
 }
 
 TEST(Canvas, WarpPlacesPixelsExactlyAndNegativeCoordinatesWork) {
-  Canvas c(CanvasOptions{64, std::size_t(1) << 30, BlendMode::Overwrite});
+  Canvas c(opts(64, std::size_t(1) << 30, BlendMode::Overwrite));
   cv::Mat frame(50, 80, CV_8UC3, cv::Scalar(0, 0, 0));
   frame(cv::Rect(10, 20, 5, 5)).setTo(cv::Scalar(255, 255, 255));
   c.warp(frame, translation(-100, -37));
@@ -51,25 +61,65 @@ TEST(Canvas, WarpPlacesPixelsExactlyAndNegativeCoordinatesWork) {
   EXPECT_EQ(img.at<cv::Vec4b>(5, 5), cv::Vec4b(0, 0, 0, 255));
 }
 
-TEST(Canvas, MemoryLimitRefusesNewTilesAndKeepsOld) {
-  CanvasOptions o;
-  o.tile_size = 64;
-  o.memory_limit = 4 * (64 * 64 * 7);  // four tiles
+// A textured frame, so that a wrong tile read back would show.
+cv::Mat texture(int w, int h, int seed) {
+  cv::Mat m(h, w, CV_8UC3);
+  cv::RNG rng(static_cast<std::uint64_t>(seed));
+  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+  return m;
+}
+
+TEST(Canvas, MemoryLimitSpillsToDiskAndLosesNothing) {
+  // The same flight on an unlimited canvas and on one that holds four tiles:
+  // the second spills and reads back, and must end bit-identical.
+  Canvas full(opts(64, std::size_t(1) << 30, BlendMode::Feather));
+  CanvasOptions o = opts(64, 4 * (64 * 64 * 7) + 4096, BlendMode::Feather);
+  o.spill_dir = ::testing::TempDir();
+  Canvas small(o);
+  int spilled = 0, loaded = 0;
+  for (int i = 0; i < 40; ++i) {
+    // Out along a line and back over the same ground.
+    const double x = 37.0 * (i < 20 ? i : 40 - i), y = 11.0 * (i % 5);
+    const cv::Mat f = texture(90, 70, i);
+    full.warp(f, translation(x, y));
+    const WarpStats s = small.warp(f, translation(x, y));
+    spilled += s.tiles_spilled;
+    loaded += s.tiles_loaded;
+    ASSERT_LE(small.memory_bytes(), o.memory_limit) << "frame " << i;
+  }
+  EXPECT_GT(spilled, 0);
+  EXPECT_GT(loaded, 0) << "the way back lands on spilled tiles";
+  EXPECT_TRUE(small.limit_reached());
+  EXPECT_EQ(small.tiles(), full.tiles());
+  EXPECT_GT(small.spilled_tiles(), 0u);
+  const cv::Mat a = full.compose(), b = small.compose();
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "spilled tiles come back exactly";
+  cv::Mat pa(120, 160, CV_8UC3), pb(120, 160, CV_8UC3);
+  full.render_preview(pa);
+  small.render_preview(pb);
+  EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0) << "preview from thumbnails";
+}
+
+TEST(Canvas, SpillToAnUnusableFolderIsAClearError) {
+  CanvasOptions o = opts(64, 64 * 64 * 7 + 1024, BlendMode::Overwrite);
+  o.spill_dir = "/nonexistent-dir";
   Canvas c(o);
-  const cv::Mat frame(64, 64, CV_8UC3, cv::Scalar(1, 2, 3));
-  for (int i = 0; i < 10; ++i) c.warp(frame, translation(64.0 * i, 0));
-  EXPECT_EQ(c.tiles(), 4u);
-  EXPECT_TRUE(c.limit_reached());
-  EXPECT_LE(c.memory_bytes(), o.memory_limit);
-  const WarpStats s = c.warp(frame, translation(0, 0));  // an existing tile still blends
-  EXPECT_EQ(s.tiles_refused, 0);
-  EXPECT_EQ(s.tiles_touched, 1);
+  const cv::Mat f = texture(64, 64, 1);
+  c.warp(f, translation(0, 0));
+  try {
+    c.warp(f, translation(1000, 0));
+    FAIL() << "no spill file can be made there";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent-dir"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(c.compose().at<cv::Vec4b>(5, 5)[3], 255) << "what was stitched is still there";
 }
 
 TEST(Canvas, FeatherBlendsAndOverwriteReplaces) {
   const cv::Mat a(100, 100, CV_8UC3, cv::Scalar(0, 0, 0)), b(100, 100, CV_8UC3, cv::Scalar(200, 200, 200));
   for (BlendMode m : {BlendMode::Overwrite, BlendMode::Feather}) {
-    Canvas c(CanvasOptions{128, std::size_t(1) << 30, m});
+    Canvas c(opts(128, std::size_t(1) << 30, m));
     c.warp(a, translation(0, 0));
     c.warp(b, translation(0, 0));
     const int v = c.compose().at<cv::Vec4b>(50, 50)[0];
@@ -78,7 +128,7 @@ TEST(Canvas, FeatherBlendsAndOverwriteReplaces) {
 }
 
 TEST(Canvas, PreviewFitsTheWholeMosaic) {
-  Canvas c(CanvasOptions{128, std::size_t(1) << 30, BlendMode::Overwrite});
+  Canvas c(opts(128, std::size_t(1) << 30, BlendMode::Overwrite));
   const cv::Mat frame(100, 400, CV_8UC3, cv::Scalar(0, 255, 0));
   c.warp(frame, translation(0, 0));
   cv::Mat preview(200, 200, CV_8UC4);
@@ -90,18 +140,20 @@ TEST(Canvas, PreviewFitsTheWholeMosaic) {
 }
 
 TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
-  Mosaic m(CanvasOptions{128, std::size_t(1) << 30, BlendMode::Feather});
+  Mosaic m(opts(128, std::size_t(1) << 30, BlendMode::Feather));
   const cv::Mat frame(100, 150, CV_8UC3, cv::Scalar(9, 9, 9));
   m.add(frame, 0, Eigen::Matrix3d::Identity());
   m.add(frame, 0, translation(50, 10));
   m.add(frame, 1, Eigen::Matrix3d::Identity());  // a new segment, its own world
   EXPECT_GE(m.segment_offset(1).x(), 200.0) << "placed right of segment 0";
+  EXPECT_EQ(m.width(), 200 + 64 + 150);
+  EXPECT_EQ(m.height(), 110);
   const std::string path = temp_path("mosaic.png");
   ASSERT_EQ(m.export_to(path), 1.0);
   const cv::Mat img = cv::imread(path, cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(img.empty());
   EXPECT_EQ(img.channels(), 4);
-  EXPECT_EQ(img.cols, m.canvas().bounds().width());
+  EXPECT_EQ(img.cols, m.width());
   std::ifstream in(path + ".json");
   std::stringstream s;
   s << in.rdbuf();
@@ -114,6 +166,33 @@ TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   std::remove((path + ".json").c_str());
   Mosaic empty;
   EXPECT_EQ(empty.export_to(temp_path("never.png")), 0.0);
+}
+
+TEST(Mosaic, ASegmentThatGrowsLaterNeverCoversAnother) {
+  Mosaic m(opts(64, std::size_t(1) << 30, BlendMode::Overwrite));
+  const cv::Mat red(50, 50, CV_8UC3, cv::Scalar(0, 0, 255)), blue(50, 50, CV_8UC3, cv::Scalar(255, 0, 0));
+  m.add(red, 0, Eigen::Matrix3d::Identity());
+  m.add(blue, 1, Eigen::Matrix3d::Identity());
+  // Segment 0 rejoined: it grows right, where segment 1 stood.
+  for (int i = 1; i <= 6; ++i) m.add(red, 0, translation(40.0 * i, 0));
+  const cv::Mat img = m.compose();
+  ASSERT_EQ(img.cols, 290 + 64 + 50);
+  const Eigen::Vector2d b = m.segment_offset(1);
+  EXPECT_EQ(b.x(), 290 + 64);
+  EXPECT_EQ(img.at<cv::Vec4b>(25, int(b.x()) + 25), cv::Vec4b(255, 0, 0, 255)) << "segment 1 intact";
+  EXPECT_EQ(img.at<cv::Vec4b>(25, 280), cv::Vec4b(0, 0, 255, 255)) << "segment 0 grown";
+  EXPECT_EQ(img.at<cv::Vec4b>(25, 300)[3], 0) << "the gap";
+}
+
+TEST(Mosaic, ABrokenTransformDrawsNothing) {
+  Mosaic m;
+  const cv::Mat f(50, 50, CV_8UC3, cv::Scalar(1, 2, 3));
+  EXPECT_EQ(m.add(f, 0, translation(1e9, 0)).tiles_touched, 0);
+  Eigen::Matrix3d nan = Eigen::Matrix3d::Identity();
+  nan(0, 2) = std::nan("");
+  EXPECT_EQ(m.add(f, 0, nan).tiles_touched, 0);
+  EXPECT_EQ(m.frames(), 0);
+  EXPECT_THROW(m.add(f, -1, Eigen::Matrix3d::Identity()), std::invalid_argument);
 }
 
 // Regression: two far-apart frames make a huge bounding box with few tiles;
@@ -135,6 +214,27 @@ TEST(Mosaic, ExportOfAHugeBoxIsScaledToTheMemoryLimit) {
   EXPECT_LE(double(img.total()) * 4, double(o.memory_limit) * 1.01);
   EXPECT_EQ(img.at<cv::Vec4b>(1, 1), cv::Vec4b(50, 100, 150, 255)) << "covered pixels keep their colour";
   EXPECT_EQ(img.at<cv::Vec4b>(img.rows / 2, img.cols / 2)[3], 0) << "the gap stays uncovered";
+  // The full resolution is not lost: the pieces hold both frames exactly.
+  std::ifstream in(path + ".json");
+  std::stringstream text;
+  text << in.rdbuf();
+  JsonValue v;
+  ASSERT_TRUE(parse_json(text.str(), v)) << text.str();
+  const JsonValue* pieces = v.find("full_resolution_pieces");
+  ASSERT_NE(pieces, nullptr);
+  const JsonValue* files = pieces->find("files");
+  ASSERT_NE(files, nullptr);
+  ASSERT_EQ(files->array.size(), 2u) << "one piece per covered area, none for the empty gap";
+  for (const JsonValue& f : files->array) {
+    const std::string file = path + ".tiles/" + f.find("file")->string;
+    const cv::Mat piece = cv::imread(file, cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(piece.empty()) << file;
+    const int lx = (64 * 300 + 64 - 1) - int(f.find("x")->number), ly = (64 * 200 + 64 - 1) - int(f.find("y")->number);
+    const int px = lx >= 0 && lx < piece.cols ? lx : 0, py = ly >= 0 && ly < piece.rows ? ly : 0;
+    EXPECT_EQ(piece.at<cv::Vec4b>(py, px), cv::Vec4b(50, 100, 150, 255)) << file;
+    std::remove(file.c_str());
+  }
+  ::rmdir((path + ".tiles").c_str());
   std::remove(path.c_str());
   std::remove((path + ".json").c_str());
 }

@@ -113,6 +113,8 @@ TEST(Tracker, FeaturelessFramesAreLostThenTrackingResumes) {
   const FrameResult& back = tracker.process(n++, f.features[2]);
   EXPECT_EQ(back.status, FrameStatus::Ok);
   EXPECT_EQ(back.segment, 0);
+  EXPECT_TRUE(back.recovered);
+  EXPECT_EQ(back.lost_run, 3);
 }
 
 // Regression: a frame from elsewhere on the map once registered with 26 of
@@ -132,6 +134,60 @@ TEST(Tracker, ATeleportStartsANewSegmentAfterRetries) {
   EXPECT_EQ(st[3], FrameStatus::NewSegment) << "after max_lost_frames retries";
   EXPECT_EQ(st[4], FrameStatus::Ok);
   EXPECT_EQ(tracker.segments(), 2);
+}
+
+// Recovery: after a stretch elsewhere (its own new segment), the flight comes
+// back over the ground of segment 0; re-localisation among all kept
+// keyframes rejoins segment 0 in its own world frame.
+TEST(Tracker, ReturningOverEarlierGroundRejoinsItsSegment) {
+  const int w = 640, h = 360;
+  const Flight a = fly(FlightPath::Line, 40, w, h, 0.05);
+  const Flight b = fly(FlightPath::Circle, 10, w, h, 0.05);  // elsewhere on the map
+  TrackerOptions o;
+  o.max_lost_frames = 2;
+  Tracker tracker(o);
+  std::int64_t n = 0;
+  for (int i = 0; i < 20; ++i) ASSERT_NE(tracker.process(n++, a.features[static_cast<std::size_t>(i)]).status, FrameStatus::Lost);
+  for (const Features& f : b.features) tracker.process(n++, f);
+  ASSERT_EQ(tracker.segments(), 2) << "the stretch elsewhere is a segment of its own";
+  const FrameResult& back = tracker.process(n++, a.features[20]);
+  ASSERT_EQ(back.status, FrameStatus::Ok);
+  EXPECT_EQ(back.segment, 0) << "rejoined the first segment";
+  EXPECT_TRUE(back.recovered);
+  const Eigen::Matrix3d truth = a.truth[0].inverse() * a.truth[20];
+  EXPECT_LT(corner_error(back.H_world, truth, w, h), 6.0) << "placed in segment 0's world";
+  for (std::size_t i = 21; i < 40; ++i) {
+    const FrameResult& r = tracker.process(n++, a.features[i]);
+    ASSERT_EQ(r.status, FrameStatus::Ok) << "frame " << i;
+    EXPECT_EQ(r.segment, 0);
+    EXPECT_FALSE(r.recovered);
+    EXPECT_LT(corner_error(r.H_world, a.truth[0].inverse() * a.truth[i], w, h), 6.0) << "frame " << i;
+  }
+  EXPECT_EQ(tracker.segments(), 2);
+}
+
+// A jump back along the flight (a seek in a recording) lands on keyframes
+// older than the recent ones: re-localisation finds them.
+TEST(Tracker, AJumpBackRelocalisesInTheSameSegment) {
+  const int w = 640, h = 360;
+  const Flight a = fly(FlightPath::Line, 60, w, h, 0.06);
+  Tracker tracker;
+  std::int64_t n = 0;
+  for (const Features& f : a.features) ASSERT_NE(tracker.process(n++, f).status, FrameStatus::Lost);
+  ASSERT_GT(tracker.keyframes_kept(), 8u);
+  const FrameResult& r = tracker.process(n++, a.features[3]);
+  ASSERT_EQ(r.status, FrameStatus::Ok);
+  EXPECT_EQ(r.segment, 0);
+  EXPECT_TRUE(r.recovered) << "found by re-localisation";
+  EXPECT_EQ(r.lost_run, 0);
+  EXPECT_LT(corner_error(r.H_world, a.truth[0].inverse() * a.truth[3], w, h), 6.0);
+  // Off: the same frame is lost.
+  TrackerOptions off;
+  off.relocalise_candidates = 0;
+  Tracker plain(off);
+  n = 0;
+  for (const Features& f : a.features) plain.process(n++, f);
+  EXPECT_EQ(plain.process(n++, a.features[3]).status, FrameStatus::Lost);
 }
 
 TEST(Tracker, OverlapFraction) {
