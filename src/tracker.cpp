@@ -81,6 +81,15 @@ struct Tracker::Keyframe {
   Eigen::Matrix3d H_world = Eigen::Matrix3d::Identity();
 };
 
+struct Tracker::Attempt {
+  Keyframe* kf;
+  RansacResult fit;
+  std::vector<Eigen::Vector2d> src, dst;
+  int matches, inliers;
+  double rms;
+  Model model;
+};
+
 namespace {
 
 RansacOptions homography_options(RansacOptions o) {
@@ -385,6 +394,25 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
       if (it->get() == ref_ || (*it)->segment != segment_) continue;
       tried_.push_back(it->get());
       if (register_to(**it, f)) hit = it->get();
+    }
+    if (hit && hit != ref_ && result_.inliers < options_.keyframe_min_inliers) {
+      // A thin fit to an older keyframe (a jump back lands on the edge of a
+      // recent one): re-localisation may find a keyframe that covers it
+      // well; the fit with more inliers wins.
+      const Attempt kept{hit, fit_, src_, dst_, result_.matches, result_.inliers, result_.rms, result_.model};
+      Keyframe* other = relocalise(f);
+      if (other && fit_.n_inliers > kept.inliers) {
+        hit = other;
+        relocalised = true;
+      } else {
+        fit_ = kept.fit;
+        src_ = kept.src;
+        dst_ = kept.dst;
+        result_.matches = kept.matches;
+        result_.inliers = kept.inliers;
+        result_.rms = kept.rms;
+        result_.model = kept.model;
+      }
     }
     if (!hit) {
       hit = relocalise(f);

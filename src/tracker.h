@@ -115,6 +115,7 @@ class Tracker {
 
  private:
   struct Keyframe;
+  struct Attempt;  // one registration's fit, kept while another is tried
   bool register_to(const Keyframe& kf, const Features& f);
   // Matches `f` to `kf` and fits `model` frame -> keyframe into `fit`, the
   // correspondences left in src_ / dst_. With `predicted`, only matches within

@@ -37,6 +37,8 @@ TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> p
   t.inliers = r.inliers;
   t.rms = r.rms;
   t.model = to_string(r.model);
+  t.recovered = r.recovered;
+  t.lost_run = r.lost_run;
   if (r.status != FrameStatus::Lost) {
     t.H_ref = to_row_major(r.H_ref);
     t.H_world = to_row_major(r.H_world);
@@ -60,6 +62,8 @@ std::string to_json_line(const TrajectoryRecord& r) {
   j.key("inliers").value(r.inliers);
   j.key("rms").value(r.rms);
   j.key("model").value(r.model);
+  j.key("recovered").value(r.recovered);
+  j.key("lost_run").value(r.lost_run);
   for (const auto& [name, h] : {std::pair<const char*, const std::optional<std::array<double, 9>>*>{"H_ref", &r.H_ref},
                                 {"H_world", &r.H_world}}) {
     j.key(name);
@@ -87,6 +91,21 @@ bool get_int(const JsonValue& o, const char* k, std::int64_t& out, std::string& 
   out = static_cast<std::int64_t>(v->number);
   return true;
 }
+
+// An integer key that must fit an int within [lo, hi].
+bool get_int_in(const JsonValue& o, const char* k, std::int64_t lo, std::int64_t hi, int& out, std::string& err) {
+  std::int64_t i = 0;
+  if (!get_int(o, k, i, err)) return false;
+  if (i < lo || i > hi) {
+    err = std::string("\"") + k + "\" = " + std::to_string(i) + " is outside [" + std::to_string(lo) + ", " +
+          std::to_string(hi) + "]";
+    return false;
+  }
+  out = static_cast<int>(i);
+  return true;
+}
+
+constexpr std::int64_t kIntMax = 2147483647;
 
 bool get_matrix(const JsonValue& o, const char* k, std::optional<std::array<double, 9>>& out, std::string& err) {
   const JsonValue* v = o.find(k);
@@ -143,23 +162,22 @@ bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::
   const JsonValue* kf = v.find("keyframe");
   if (!kf || kf->type != JsonValue::Type::Bool) return fail("missing \"keyframe\"");
   r.keyframe = kf->boolean;
-  if (!get_int(v, "segment", i, err)) return fail(err);
-  r.segment = static_cast<int>(i);
+  if (!get_int_in(v, "segment", -1, kIntMax, r.segment, err)) return fail(err);
   if (!get_int(v, "ref", r.ref, err)) return fail(err);
-  if (!get_int(v, "matches", i, err)) return fail(err);
-  r.matches = static_cast<int>(i);
-  if (!get_int(v, "inliers", i, err)) return fail(err);
-  r.inliers = static_cast<int>(i);
-  if (v.find("features")) {
-    if (!get_int(v, "features", i, err)) return fail(err);
-    r.features = static_cast<int>(i);
-  }
+  if (!get_int_in(v, "matches", 0, kIntMax, r.matches, err)) return fail(err);
+  if (!get_int_in(v, "inliers", 0, kIntMax, r.inliers, err)) return fail(err);
+  if (v.find("features") && !get_int_in(v, "features", 0, kIntMax, r.features, err)) return fail(err);
   if (const JsonValue* rms = v.find("rms")) {
     if (rms->type != JsonValue::Type::Number || !std::isfinite(rms->number) || rms->number < 0)
       return fail("\"rms\" is not a non-negative number");
     r.rms = rms->number;
   }
   if (const JsonValue* m = v.find("model"); m && m->type == JsonValue::Type::String) r.model = m->string;
+  if (const JsonValue* rec = v.find("recovered")) {
+    if (rec->type != JsonValue::Type::Bool) return fail("\"recovered\" is not a boolean");
+    r.recovered = rec->boolean;
+  }
+  if (v.find("lost_run") && !get_int_in(v, "lost_run", 0, kIntMax, r.lost_run, err)) return fail(err);
   if (!get_matrix(v, "H_ref", r.H_ref, err) || !get_matrix(v, "H_world", r.H_world, err)) return fail(err);
   if (r.status != FrameStatus::Lost && (!r.H_ref || !r.H_world)) return fail("registered frame without H");
   out = r;
@@ -183,9 +201,9 @@ std::vector<TrajectoryRecord> read_trajectory(const std::string& path) {
 
 TrajectoryWriter::~TrajectoryWriter() { close(); }
 
-void TrajectoryWriter::open(const std::string& path) {
+void TrajectoryWriter::open(const std::string& path, bool append) {
   close();
-  file_ = std::fopen(path.c_str(), "w");
+  file_ = std::fopen(path.c_str(), append ? "a" : "w");
   if (!file_) throw std::runtime_error("cannot create trajectory file " + path + ": " + std::strerror(errno));
   path_ = path;
 }

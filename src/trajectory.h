@@ -25,6 +25,8 @@ struct TrajectoryRecord {
   int inliers = 0;
   double rms = 0.0;                       // inlier RMS reprojection error, px
   std::string model;                      // rigid, similarity, affine, homography
+  bool recovered = false;                 // registered again after a loss (see FrameResult)
+  int lost_run = 0;                       // lost frames just before this one
   std::optional<std::array<double, 9>> H_ref;    // row-major; none when lost
   std::optional<std::array<double, 9>> H_world;  // row-major; none when lost
 };
@@ -50,8 +52,9 @@ class TrajectoryWriter {
   TrajectoryWriter(const TrajectoryWriter&) = delete;
   TrajectoryWriter& operator=(const TrajectoryWriter&) = delete;
 
-  // Creates (truncates) the file; throws std::runtime_error when it cannot.
-  void open(const std::string& path);
+  // Creates (truncates) the file, or with `append` adds to its end (a run
+  // continued after a restart); throws std::runtime_error when it cannot.
+  void open(const std::string& path, bool append = false);
   bool is_open() const { return file_ != nullptr; }
   // Appends one line and flushes it to the operating system.
   void write(const TrajectoryRecord& r);

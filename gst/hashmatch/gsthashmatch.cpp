@@ -7,9 +7,21 @@
  * hash tables (the seed paper's M tables over 8-bit descriptor slices), a
  * model is fitted by RANSAC, and the frame's place in the mosaic is attached
  * as a #GstAeroTransformMeta. A frame becomes the new keyframe when it covers
- * less than `keyframe-overlap` of the reference or its inliers run low. After
- * a failure the next frames are retried against earlier keyframes; after
- * several failures a new segment starts.
+ * less than `keyframe-overlap` of the reference or its inliers run low.
+ *
+ * A frame the reference cannot register is tried against the most recent
+ * keyframes, then re-localised among all kept keyframes (their descriptors
+ * and hash tables, not pixels): a hit, even in an earlier segment, rejoins
+ * that segment in its own world frame. After several frames that fail, a new
+ * segment starts. Loss, recovery and new segments are posted on the bus as
+ * element messages "aeromosaic-tracking" (event "lost", "recovered" or
+ * "new-segment", frame, segment, lost-frames), and marked in the trajectory
+ * (`status`, `recovered`, `lost_run`).
+ *
+ * Stopping and starting again (NULL, then PLAYING) continues the same
+ * flight: frame numbers go on, earlier keyframes stay, and the trajectory
+ * file is appended to. Changing a matching setting or `trajectory-location`
+ * in between starts afresh (a new trajectory file is truncated).
  *
  * Reads: #GstAeroFeaturesMeta (required: a buffer without it is an error).
  * Writes: #GstAeroTransformMeta; with `trajectory-location`, one JSON line per
@@ -23,6 +35,7 @@
  */
 #include "gsthashmatch.h"
 
+#include <cmath>
 #include <cstring>
 #include <exception>
 #include <memory>
@@ -67,12 +80,25 @@ struct State {
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
   std::string trajectory_location;
   bool need_update = true;
-  // Streaming state.
+  // Streaming state; the tracker outlives a stop (see start()).
+  std::string run_key;  // the settings the tracker was made with
   std::unique_ptr<aeromosaic::Tracker> tracker;
   aeromosaic::TrajectoryWriter trajectory;
   aeromosaic::Features features;
   std::int64_t frame = 0;
+  bool lost = false;  // the last frame was lost
+  int base_width = 0, base_height = 0;  // frame size registration works in
+  aeromosaic::FrameResult scaled;        // a result mapped back to another frame size
 };
+
+// The settings a tracker is made from, as text: equal keys, same tracker.
+std::string run_key(const aeromosaic::TrackerOptions& o, const std::string& trajectory) {
+  return std::to_string(o.matcher.n_tables) + "/" + std::to_string(o.matcher.max_distance) + "/" +
+         std::to_string(o.matcher.ratio) + "/" + std::to_string(static_cast<int>(o.ransac.model)) + "/" +
+         std::to_string(o.auto_homography) + "/" + std::to_string(o.ransac.threshold) + "/" +
+         std::to_string(o.min_inliers) + "/" + std::to_string(o.keyframe_overlap) + "/" +
+         std::to_string(static_cast<int>(o.backend)) + "/" + trajectory;
+}
 
 aeromosaic::Backend to_engine(GstAeroBackend b) {
   switch (b) {
@@ -185,9 +211,21 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   const std::string location = st.trajectory_location;
   st.need_update = false;
   GST_OBJECT_UNLOCK(self);
-  st.frame = 0;
+  // A restart with the same settings continues the flight.
+  const std::string key = run_key(options, location);
+  const bool resume = st.tracker && key == st.run_key;
+  if (resume) {
+    GST_INFO_OBJECT(self, "continuing after frame %" G_GINT64_FORMAT " with %zu keyframes", st.frame,
+                    st.tracker->keyframes_kept());
+  } else {
+    st.tracker.reset();
+    st.frame = 0;
+    st.lost = false;
+    st.base_width = st.base_height = 0;
+  }
+  st.run_key = key;
   try {
-    st.tracker = std::make_unique<aeromosaic::Tracker>(options);
+    if (!resume) st.tracker = std::make_unique<aeromosaic::Tracker>(options);
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid hashmatch settings: %s", e.what()), (nullptr));
     return FALSE;
@@ -197,7 +235,7 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   }
   if (!location.empty()) {
     try {
-      st.trajectory.open(location);
+      st.trajectory.open(location, resume);
     } catch (const std::exception& e) {
       GST_ELEMENT_ERROR(self, RESOURCE, OPEN_WRITE, ("Cannot write the trajectory file \"%s\"", location.c_str()),
                         ("%s", e.what()));
@@ -213,9 +251,41 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
 
 static gboolean gst_hash_match_stop(GstBaseTransform* trans) {
   GstHashMatch* self = GST_HASH_MATCH(trans);
+  // The tracker stays for a restart; the trajectory has every line flushed.
   self->state->trajectory.close();
-  self->state->tracker.reset();
   return TRUE;
+}
+
+static void post_tracking_event(GstHashMatch* self, const char* event, const aeromosaic::FrameResult& r) {
+  gst_element_post_message(
+      GST_ELEMENT(self),
+      gst_message_new_element(GST_OBJECT(self),
+                              gst_structure_new("aeromosaic-tracking", "event", G_TYPE_STRING, event, "frame",
+                                                G_TYPE_INT64, static_cast<gint64>(r.frame), "segment", G_TYPE_INT,
+                                                r.segment, "lost-frames", G_TYPE_INT, r.lost_run, nullptr)));
+}
+
+// Transitions of tracking, on the bus: always posted (they are rare).
+static void post_tracking_events(GstHashMatch* self, const aeromosaic::FrameResult& r) {
+  State& st = *self->state;
+  const bool lost = r.status == aeromosaic::FrameStatus::Lost;
+  if (lost && !st.lost && st.frame > 0) {
+    GST_INFO_OBJECT(self, "tracking lost at frame %" G_GINT64_FORMAT, r.frame);
+    post_tracking_event(self, "lost", r);
+  } else if (r.status == aeromosaic::FrameStatus::NewSegment && r.segment > 0) {
+    GST_ELEMENT_WARNING(self, STREAM, FAILED,
+                        ("Tracking was lost: frame %" G_GINT64_FORMAT " starts segment %d", r.frame, r.segment),
+                        ("after %d frames that could not be registered, none of them found among the kept keyframes",
+                         r.lost_run));
+    post_tracking_event(self, "new-segment", r);
+  } else if (r.recovered) {
+    GST_ELEMENT_INFO(self, STREAM, FAILED,
+                     ("Tracking recovered at frame %" G_GINT64_FORMAT " (segment %d) after %d lost frames", r.frame,
+                      r.segment, r.lost_run),
+                     (nullptr));
+    post_tracking_event(self, "recovered", r);
+  }
+  st.lost = lost;
 }
 
 static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
@@ -241,13 +311,30 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
 
   // The meta's arrays into the engine's features (reused storage).
   aeromosaic::Features& f = st.features;
-  f.width = static_cast<int>(fm->width);
-  f.height = static_cast<int>(fm->height);
   f.resize(fm->n_features);
   if (fm->n_features) {
     std::memcpy(static_cast<void*>(f.keypoints.data()), fm->keypoints, sizeof(GstAeroKeypoint) * fm->n_features);
     std::memcpy(f.descriptor_words.data(), fm->descriptors, GST_AERO_DESCRIPTOR_BYTES * fm->n_features);
   }
+  // Registration works at the first frame's size: a stream whose resolution
+  // changes (caps renegotiated mid-flight) has its keypoints rescaled to it,
+  // and the transforms come back in the frame's own pixels.
+  if (st.base_width == 0 || fm->width == 0 || fm->height == 0) {
+    st.base_width = static_cast<int>(fm->width);
+    st.base_height = static_cast<int>(fm->height);
+  }
+  const double sx = fm->width ? double(st.base_width) / fm->width : 1.0;
+  const double sy = fm->height ? double(st.base_height) / fm->height : 1.0;
+  if (sx != 1.0 || sy != 1.0) {
+    GST_LOG_OBJECT(self, "frame %ux%u registered at %dx%d", fm->width, fm->height, st.base_width, st.base_height);
+    for (aeromosaic::Keypoint& k : f.keypoints) {
+      k.x = static_cast<float>(k.x * sx);
+      k.y = static_cast<float>(k.y * sy);
+      k.size = static_cast<float>(k.size * std::sqrt(sx * sy));
+    }
+  }
+  f.width = st.base_width;
+  f.height = st.base_height;
   const aeromosaic::FrameResult* r = nullptr;
   try {
     r = &st.tracker->process(st.frame, f);
@@ -267,6 +354,15 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   tm->height = fm->height;
   tm->n_matches = static_cast<guint>(r->matches);
   tm->n_inliers = static_cast<guint>(r->inliers);
+  if (sx != 1.0 || sy != 1.0) {
+    // Frame px -> registration px first. The result is the tracker's, so a
+    // copy: the trajectory and the messages below report the same numbers.
+    st.scaled = *r;
+    const Eigen::Matrix3d S = Eigen::Vector3d(sx, sy, 1.0).asDiagonal();
+    st.scaled.H_ref = r->H_ref * S;
+    st.scaled.H_world = r->H_world * S;
+    r = &st.scaled;
+  }
   for (int i = 0; i < 9; ++i) {
     tm->H_ref[i] = r->H_ref(i / 3, i % 3);
     tm->H_world[i] = r->H_world(i / 3, i % 3);
@@ -284,17 +380,16 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   }
   if (r->status == aeromosaic::FrameStatus::Lost) {
     GST_DEBUG_OBJECT(self, "frame %" G_GINT64_FORMAT " lost (%d matches, %d inliers)", r->frame, r->matches, r->inliers);
-  } else if (r->status == aeromosaic::FrameStatus::NewSegment && r->segment > 0) {
-    GST_ELEMENT_WARNING(self, STREAM, FAILED, ("Tracking was lost: frame %" G_GINT64_FORMAT " starts segment %d", r->frame, r->segment),
-                        ("after consecutive frames that could not be registered"));
   }
+  post_tracking_events(self, *r);
   if (post) {
     GstStructure* s = gst_structure_new("aeromosaic-transform", "frame", G_TYPE_UINT64, tm->frame_id,
                                         "pts", G_TYPE_UINT64, static_cast<guint64>(pts),
                                         "status", G_TYPE_STRING, aeromosaic::to_string(r->status),
                                         "keyframe", G_TYPE_BOOLEAN, r->keyframe, "segment", G_TYPE_INT, r->segment,
                                         "ref", G_TYPE_INT64, static_cast<gint64>(r->ref),
-                                        "matches", G_TYPE_INT, r->matches, "inliers", G_TYPE_INT, r->inliers, nullptr);
+                                        "matches", G_TYPE_INT, r->matches, "inliers", G_TYPE_INT, r->inliers,
+                                        "recovered", G_TYPE_BOOLEAN, r->recovered, nullptr);
     set_matrix_field(s, "H_ref", *r, r->H_ref);
     set_matrix_field(s, "H_world", *r, r->H_world);
     gst_element_post_message(GST_ELEMENT(self), gst_message_new_element(GST_OBJECT(self), s));
