@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -61,6 +62,39 @@ std::string read_text(const std::string& path) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// The closing check of every row: `lines` trajectory lines numbered from 0,
+// the text before `checkpoint` unchanged, and a mosaic whose first segment
+// starts with the flight's frame 0 where its sidecar puts it.
+void check_outputs(const std::string& traj, const std::string& mosaic, const std::string& checkpoint, int lines) {
+  const std::string text = read_text(traj);
+  EXPECT_EQ(text.compare(0, checkpoint.size(), checkpoint), 0) << "the trajectory before the fault changed";
+  const auto records = read_trajectory(traj);
+  EXPECT_EQ(static_cast<int>(records.size()), lines);
+  for (std::size_t i = 0; i < records.size(); ++i) EXPECT_EQ(records[i].frame, std::int64_t(i));
+  const cv::Mat m = cv::imread(mosaic, cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(m.empty()) << "no mosaic written";
+  JsonValue side;
+  ASSERT_TRUE(parse_json(read_text(mosaic + ".json"), side));
+  const JsonValue* segs = side.find("segments");
+  ASSERT_TRUE(segs && !segs->array.empty());
+  const JsonValue& s0 = segs->array.front();
+  ASSERT_EQ(s0.find("id")->number, 0);
+  const int ox = int(std::lround(s0.find("offset")->array[0].number));
+  const int oy = int(std::lround(s0.find("offset")->array[1].number));
+  ASSERT_GE(ox, 0);
+  ASSERT_GE(oy, 0);
+  ASSERT_LE(ox + kW, m.cols);
+  ASSERT_LE(oy + kH, m.rows);
+  // Frame 0 is segment 0's world frame: it sits at the offset, blended with
+  // its overlapping neighbours but the same ground.
+  cv::Mat bgr;
+  cv::cvtColor(m(cv::Rect(ox, oy, kW, kH)), bgr, cv::COLOR_BGRA2BGR);
+  cv::Mat diff;
+  cv::absdiff(bgr, flight().frames[0], diff);
+  const cv::Scalar mean = cv::mean(diff);
+  EXPECT_LT((mean[0] + mean[1] + mean[2]) / 3.0, 8.0) << "frame 0 is not where the sidecar puts it";
 }
 
 struct BusMessage {
@@ -150,37 +184,9 @@ class Rig {
     return false;
   }
 
-  // The closing check of every row: one trajectory line per frame pushed,
-  // the lines before the checkpoint unchanged, and a mosaic whose first
-  // segment starts with the flight's frame 0. Call after EOS or teardown.
+  // The closing check of every row (check_outputs). Call after EOS or teardown.
   void closing_check(int expected_lines = -1) {
-    const std::string text = read_text(trajectory_path());
-    EXPECT_EQ(text.compare(0, checkpoint_.size(), checkpoint_), 0) << "the trajectory before the fault changed";
-    const auto records = trajectory();
-    EXPECT_EQ(static_cast<int>(records.size()), expected_lines < 0 ? pushed_ : expected_lines);
-    for (std::size_t i = 0; i < records.size(); ++i) EXPECT_EQ(records[i].frame, std::int64_t(i));
-    const cv::Mat m = cv::imread(mosaic_path(), cv::IMREAD_UNCHANGED);
-    ASSERT_FALSE(m.empty()) << "no mosaic written";
-    JsonValue side;
-    ASSERT_TRUE(parse_json(read_text(mosaic_path() + ".json"), side));
-    const JsonValue* segs = side.find("segments");
-    ASSERT_TRUE(segs && !segs->array.empty());
-    const JsonValue& s0 = segs->array.front();
-    ASSERT_EQ(s0.find("id")->number, 0);
-    const int ox = int(std::lround(s0.find("offset")->array[0].number));
-    const int oy = int(std::lround(s0.find("offset")->array[1].number));
-    ASSERT_GE(ox, 0);
-    ASSERT_GE(oy, 0);
-    ASSERT_LE(ox + kW, m.cols);
-    ASSERT_LE(oy + kH, m.rows);
-    // Frame 0 is segment 0's world frame: it sits at the offset, blended
-    // with its overlapping neighbours but the same ground.
-    cv::Mat bgr;
-    cv::cvtColor(m(cv::Rect(ox, oy, kW, kH)), bgr, cv::COLOR_BGRA2BGR);
-    cv::Mat diff;
-    cv::absdiff(bgr, flight().frames[0], diff);
-    const cv::Scalar mean = cv::mean(diff);
-    EXPECT_LT((mean[0] + mean[1] + mean[2]) / 3.0, 8.0) << "frame 0 is not where the sidecar puts it";
+    check_outputs(trajectory_path(), mosaic_path(), checkpoint_, expected_lines < 0 ? pushed_ : expected_lines);
   }
 
  private:
@@ -366,6 +372,67 @@ TEST(Faults, ABufferWithoutFeaturesIsAnErrorAndKeepsWhatWasDone) {
   EXPECT_TRUE(rig.said(GST_MESSAGE_ERROR, "orbextract"));
   rig.teardown();  // the application stops the pipeline on the error
   rig.closing_check(6);
+}
+
+// Runs a launch line to EOS or error; returns the error text ("" at EOS).
+std::string run_pipeline(const std::string& launch) {
+  GError* err = nullptr;
+  GstElement* p = gst_parse_launch(launch.c_str(), &err);
+  EXPECT_NE(p, nullptr) << (err ? err->message : "");
+  if (!p) return "no pipeline";
+  EXPECT_NE(gst_element_set_state(p, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
+  GstBus* bus = gst_element_get_bus(p);
+  GstMessage* m = gst_bus_timed_pop_filtered(bus, 120 * GST_SECOND,
+                                             static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
+  std::string text = m ? "" : "timed out";
+  if (m && GST_MESSAGE_TYPE(m) == GST_MESSAGE_ERROR) {
+    GError* e = nullptr;
+    gst_message_parse_error(m, &e, nullptr);
+    text = e ? e->message : "error";
+    g_clear_error(&e);
+  }
+  if (m) gst_message_unref(m);
+  gst_object_unref(bus);
+  gst_element_set_state(p, GST_STATE_NULL);  // the stop writes what the EOS did not
+  gst_object_unref(p);
+  return text;
+}
+
+// Rows 11-12: a JPEG sequence with a truncated file and two corrupted ones
+// (real headers, noise for image data). jpegdec (1.22) decodes the truncated
+// one with its missing part grey, drops one corrupted file and decodes the
+// other into garbage, and after the error also drops the last frames of the
+// stream: upstream losses this test allows. Everything that reaches hashmatch
+// has its line, the flight goes on in segment 0, the mosaic is intact.
+TEST(Faults, TruncatedAndCorruptedFilesUpstream) {
+  const std::string dir = temp_dir("files");
+  char name[64];
+  for (int i = 0; i < 20; ++i) {
+    std::snprintf(name, sizeof name, "/f_%05d.jpg", i);
+    cv::imwrite(dir + name, flight().frames[static_cast<std::size_t>(i)], {cv::IMWRITE_JPEG_QUALITY, 90});
+  }
+  const std::string truncated = dir + "/f_00008.jpg";
+  std::filesystem::resize_file(truncated, std::filesystem::file_size(truncated) / 2);
+  std::mt19937 rng(7);
+  for (const char* corrupted : {"/f_00012.jpg", "/f_00013.jpg"}) {
+    std::string bytes = read_text(dir + corrupted);
+    for (std::size_t i = 700; i < bytes.size(); ++i) bytes[i] = static_cast<char>(rng() & 0xff);
+    std::ofstream(dir + corrupted, std::ios::binary | std::ios::trunc) << bytes;
+  }
+  const std::string traj = dir + "/t.jsonl", loc = dir + "/m.png";
+  EXPECT_EQ(run_pipeline("multifilesrc location=" + dir +
+                         "/f_%05d.jpg stop-index=19 caps=image/jpeg,framerate=30/1 ! jpegdec ! videoconvert ! "
+                         "orbextract ! hashmatch trajectory-location=" + traj +
+                         " ! mosaicstitch stitch-mode=all location=" + loc + " ! fakesink"),
+            "");
+  const auto t = read_trajectory(traj);
+  ASSERT_GE(t.size(), 14u);
+  ASSERT_LE(t.size(), 19u) << "the corrupted file that cannot be decoded is dropped";
+  for (std::size_t i = 1; i < t.size(); ++i) EXPECT_GT(*t[i].pts, *t[i - 1].pts);
+  EXPECT_EQ(t.back().status, FrameStatus::Ok) << "the flight goes on after them";
+  EXPECT_EQ(t.back().segment, 0);
+  check_outputs(traj, loc, "", static_cast<int>(t.size()));
+  std::filesystem::remove_all(dir);
 }
 
 // Row 13: a flushing seek back along a recording: the frames after it are
