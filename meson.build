@@ -7,6 +7,16 @@ project('gst-aeromosaic', 'c', 'cpp',
 
 cxx = meson.get_compiler('cpp')
 
+# Fuzzing builds (tests/fuzz): libFuzzer comes with clang; the coverage
+# instrumentation goes into all the code the fuzz targets reach.
+fuzzing = get_option('fuzzing').enabled()
+if fuzzing
+  if cxx.get_id() != 'clang'
+    error('fuzzing=enabled needs clang: CC=clang CXX=clang++ meson setup ...')
+  endif
+  add_project_arguments('-fsanitize=fuzzer-no-link', language: ['c', 'cpp'])
+endif
+
 opencv_dep = dependency('opencv4', version: '>= 4.5').as_system()
 eigen_dep = dependency('eigen3', version: '>= 3.3').as_system()
 threads_dep = dependency('threads')
@@ -29,4 +39,5 @@ summary({
   'CUDA backends': cuda_enabled,
   'CUDA architectures': cuda_enabled ? get_option('cuda-arch') : '-',
   'GStreamer plugin': gst_plugin_built,
+  'Fuzzing': fuzzing,
 }, section: 'gst-aeromosaic')

@@ -1,7 +1,9 @@
 #include "flight.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -284,32 +286,45 @@ void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>
   write_text_atomic(path, s.str());
 }
 
-std::vector<Eigen::Matrix3d> read_truth_csv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot open " + path);
+std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std::string& name) {
+  std::istringstream in(text);
   std::string line;
   std::getline(in, line);  // header
   std::vector<Eigen::Matrix3d> out;
   for (int n = 2; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
-    std::istringstream ls(line);
-    std::string cell;
+    const std::string where = name + ":" + std::to_string(n) + ": ";
     std::vector<double> v;
-    while (std::getline(ls, cell, ',')) {
-      try {
-        v.push_back(std::stod(cell));
-      } catch (const std::exception&) {
-        throw std::runtime_error(path + ":" + std::to_string(n) + ": not a number: " + cell);
-      }
+    std::size_t start = 0;
+    while (start <= line.size()) {
+      const std::size_t comma = std::min(line.find(',', start), line.size());
+      const std::string cell = line.substr(start, comma - start);
+      char* end = nullptr;
+      errno = 0;
+      const double d = std::strtod(cell.c_str(), &end);
+      if (cell.empty() || end != cell.c_str() + cell.size() || errno == ERANGE || !std::isfinite(d))
+        throw std::runtime_error(where + "not a finite number: \"" + cell + "\"");
+      v.push_back(d);
+      if (v.size() > 10) break;
+      start = comma + 1;
     }
-    if (v.size() != 10 || static_cast<std::size_t>(v[0]) != out.size())
-      throw std::runtime_error(path + ":" + std::to_string(n) + ": expected frame index and 9 numbers");
+    if (v.size() != 10) throw std::runtime_error(where + "expected frame index and 9 numbers");
+    if (v[0] != double(out.size())) throw std::runtime_error(where + "frame index is not " + std::to_string(out.size()));
     Eigen::Matrix3d H;
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) H(r, c) = v[static_cast<std::size_t>(1 + r * 3 + c)];
     out.push_back(H);
   }
   return out;
+}
+
+std::vector<Eigen::Matrix3d> read_truth_csv(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot open " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse_truth_csv(text.str(), path);
 }
 
 }  // namespace aeromosaic

@@ -65,5 +65,7 @@ double corner_error(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B, int widt
 // Ground truth CSV: "frame,h00,...,h22" with H frame px -> map px, row-major.
 void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>& truth);
 std::vector<Eigen::Matrix3d> read_truth_csv(const std::string& path);  // throws std::runtime_error
+// The same from the file's text; errors name `name` and the line.
+std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std::string& name);
 
 }  // namespace aeromosaic

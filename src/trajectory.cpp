@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include "json.h"
@@ -184,19 +185,29 @@ bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::
   return true;
 }
 
-std::vector<TrajectoryRecord> read_trajectory(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot open trajectory " + path);
+std::vector<TrajectoryRecord> parse_trajectory(const std::string& text, const std::string& name) {
   std::vector<TrajectoryRecord> out;
-  std::string line, err;
-  for (int n = 1; std::getline(in, line); ++n) {
+  std::string err;
+  std::size_t start = 0;
+  for (int n = 1; start < text.size(); ++n) {
+    const std::size_t nl = std::min(text.find('\n', start), text.size());
+    std::string line = text.substr(start, nl - start);
+    start = nl + 1;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
     TrajectoryRecord r;
-    if (!parse_trajectory_line(line, r, &err))
-      throw std::runtime_error(path + ":" + std::to_string(n) + ": " + err);
+    if (!parse_trajectory_line(line, r, &err)) throw std::runtime_error(name + ":" + std::to_string(n) + ": " + err);
     out.push_back(r);
   }
   return out;
+}
+
+std::vector<TrajectoryRecord> read_trajectory(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot open trajectory " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse_trajectory(text.str(), path);
 }
 
 TrajectoryWriter::~TrajectoryWriter() { close(); }

@@ -44,6 +44,8 @@ std::string to_json_line(const TrajectoryRecord& r);
 bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::string* error = nullptr);
 // Reads a whole file; throws std::runtime_error naming the first bad line.
 std::vector<TrajectoryRecord> read_trajectory(const std::string& path);
+// The same from the file's text; errors name `name` and the line.
+std::vector<TrajectoryRecord> parse_trajectory(const std::string& text, const std::string& name);
 
 class TrajectoryWriter {
  public:

@@ -1,4 +1,8 @@
 # Unit tests (GoogleTest) for the engine and GstHarness tests for the elements.
+subdir('fuzz')
+if fuzzing
+  subdir_done()  # a fuzzing build runs the fuzzers only
+endif
 gtest_dep = dependency('gtest', main: true, required: get_option('tests'))
 if not gtest_dep.found()
   subdir_done()

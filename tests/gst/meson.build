@@ -21,3 +21,18 @@ gst_env.set('GST_DEBUG', '*:1')
 # (-Db_sanitize=address,undefined) load the instrumented plugin.
 gst_env.set('GST_REGISTRY_FORK', 'no')
 test('elements', element_tests, env: gst_env, timeout: 600, protocol: 'gtest', depends: gst_plugin)
+
+# A NULL -> PLAYING -> NULL cycle under valgrind: definite leaks fail the test
+# (GLib's and GStreamer's one-time type and registry allocations stay
+# "reachable" or "possibly lost", which valgrind does not count as errors).
+cycle = executable('state-cycle', 'cycle.cpp',
+  dependencies: [aeromosaic_dep, gst_dep, gst_app_dep, gst_video_dep],
+  link_language: 'cpp')
+valgrind = find_program('valgrind', required: false)
+if valgrind.found() and get_option('b_sanitize') == 'none'
+  test('valgrind-state-cycle', valgrind,
+    args: ['--leak-check=full', '--errors-for-leak-kinds=definite', '--error-exitcode=1',
+           '--suppressions=' + meson.current_source_dir() / 'valgrind.supp', '--gen-suppressions=all',
+           cycle, meson.current_build_dir()],
+    env: gst_env, suite: 'valgrind', timeout: 1200, depends: gst_plugin)
+endif

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# run_fuzzer.sh FUZZER WORK_DIR CORPUS_DIR SECONDS: fuzzes for SECONDS from
+# the corpus, new inputs and any crash kept in WORK_DIR.
+set -euo pipefail
+fuzzer=$1 work=$2 corpus=$3 seconds=$4
+mkdir -p "$work"
+exec "$fuzzer" "$work" "$corpus" -max_total_time="$seconds" -max_len=65536 -timeout=10 \
+  -artifact_prefix="$work/" -print_final_stats=1
