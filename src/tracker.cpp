@@ -297,7 +297,11 @@ void Tracker::refine_keyframe(Keyframe& kf, const Features& f) {
   const auto t0 = std::chrono::steady_clock::now();
   const bool ok = est.estimate(world_src_, world_dst_, fit_h_);
   result_.estimate_ms += ms_since(t0);
-  if (!ok || fit_h_.n_inliers < options_.min_inliers) return;
+  // A correction of drift is small: a refit that moves the keyframe further
+  // than the anchors' tolerance is a wrong fit, and the chained placement stays.
+  if (!ok || fit_h_.n_inliers < options_.min_inliers || !plausible_step(ref_->H_world.inverse() * fit_h_.H, f) ||
+      corner_error(fit_h_.H, kf.H_world, f.width, f.height) > tolerance)
+    return;
   kf.H_world = fit_h_.H;
   result_.H_world = fit_h_.H;
   result_.H_ref = ref_->H_world.inverse() * fit_h_.H;

@@ -36,3 +36,13 @@ if valgrind.found() and get_option('b_sanitize') == 'none'
            cycle, meson.current_build_dir()],
     env: gst_env, suite: 'valgrind', timeout: 1200, depends: gst_plugin)
 endif
+
+# The soak: 10,000 rendered frames with memory sampled through the run
+# (docs/reliability.md has its figures, pipelines/soak.sh makes them).
+soak = executable('aeromosaic-soak', 'soak.cpp',
+  dependencies: [aeromosaic_dep, gst_dep, gst_app_dep],
+  link_language: 'cpp')
+if get_option('b_sanitize') == 'none'
+  test('soak', soak, args: ['--frames', '10000', '--out', meson.current_build_dir() / 'soak-output'],
+    env: gst_env, suite: 'soak', timeout: 1800, depends: gst_plugin)
+endif
