@@ -8,7 +8,9 @@ packages=(meson ninja-build pkg-config g++ libopencv-dev libeigen3-dev
   libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
 if [ "${1:-}" = "--tests" ]; then
-  packages+=(libgtest-dev)
+  # GoogleTest; valgrind for the state-cycle test; clang with its runtime
+  # (libFuzzer, sanitizers) for the fuzzing build; python3 for the summary.
+  packages+=(libgtest-dev valgrind clang libclang-rt-14-dev python3)
 fi
 
 missing=()

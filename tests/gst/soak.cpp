@@ -18,6 +18,9 @@
 #include <gst/app/gstappsrc.h>
 #include <gst/gst.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "canvas.h"
 
 #include "flight.h"
 #include "trajectory.h"
@@ -40,12 +43,66 @@ struct Options {
   int window = 500;
   std::string out = "soak-output";
   std::string csv;
+  std::string plot;
 };
 
 void usage() {
   std::fprintf(stderr,
                "usage: aeromosaic-soak [--frames N] [--size WxH] [--memory-limit MIB] [--tile-size PX]\n"
-               "         [--max-rss-growth MIB] [--window N] [--out DIR] [--csv FILE]\n");
+               "         [--max-rss-growth MIB] [--window N] [--out DIR] [--csv FILE] [--plot FILE.png]\n");
+}
+
+struct Sample {
+  int frame;
+  double rss, canvas, ms;
+};
+
+// Resident memory and canvas memory (left axis, MiB) and time per frame
+// (right axis, ms) over the flight.
+void plot(const std::vector<Sample>& samples, double limit_mib, const std::string& title, const std::string& path) {
+  const int W = 960, H = 480, L = 70, R = 70, T = 60, B = 50;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  double mmax = limit_mib, tmax = 0;
+  for (const Sample& s : samples) {
+    mmax = std::max(mmax, s.rss);
+    tmax = std::max(tmax, s.ms);
+  }
+  mmax *= 1.15;
+  tmax *= 1.5;
+  const double fmax = samples.empty() ? 1 : samples.back().frame;
+  auto X = [&](double f) { return int(L + (W - L - R) * f / fmax); };
+  auto Y = [&](double v, double top) { return int(H - B - (H - B - T) * v / top); };
+  cv::putText(img, title, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, {0, 0, 0}, 1);
+  cv::line(img, {L, H - B}, {W - R, H - B}, {0, 0, 0}, 1);
+  cv::line(img, {L, T}, {L, H - B}, {0, 0, 0}, 1);
+  cv::line(img, {W - R, T}, {W - R, H - B}, {0, 0, 0}, 1);
+  for (int k = 0; k <= 4; ++k) {
+    const int y = Y(mmax * k / 4, mmax);
+    cv::putText(img, cv::format("%.0f", mmax * k / 4), {8, y + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1);
+    cv::putText(img, cv::format("%.0f", tmax * k / 4), {W - R + 8, y + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1);
+    const int x = X(fmax * k / 4);
+    cv::putText(img, cv::format("%.0f", fmax * k / 4), {x - 15, H - B + 20}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1);
+  }
+  cv::putText(img, "frame", {W / 2 - 20, H - 10}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1);
+  const cv::Scalar rss{200, 80, 40}, canvas{40, 160, 40}, ms{40, 40, 200}, lim{150, 150, 150};
+  cv::line(img, {L, Y(limit_mib, mmax)}, {W - R, Y(limit_mib, mmax)}, lim, 1, cv::LINE_AA);
+  for (std::size_t i = 1; i < samples.size(); ++i) {
+    const Sample &a = samples[i - 1], &b = samples[i];
+    cv::line(img, {X(a.frame), Y(a.rss, mmax)}, {X(b.frame), Y(b.rss, mmax)}, rss, 2, cv::LINE_AA);
+    cv::line(img, {X(a.frame), Y(a.canvas, mmax)}, {X(b.frame), Y(b.canvas, mmax)}, canvas, 2, cv::LINE_AA);
+    cv::line(img, {X(a.frame), Y(a.ms, tmax)}, {X(b.frame), Y(b.ms, tmax)}, ms, 2, cv::LINE_AA);
+  }
+  const std::pair<const char*, cv::Scalar> legend[] = {{"resident memory, MiB (left)", rss},
+                                                       {"canvas tiles in memory, MiB (left)", canvas},
+                                                       {"memory-limit", lim},
+                                                       {"time per frame, ms (right)", ms}};
+  for (int i = 0; i < 4; ++i) {
+    cv::line(img, {L + 10 + 240 * (i % 2), 40 + 14 * (i / 2)}, {L + 30 + 240 * (i % 2), 40 + 14 * (i / 2)},
+             legend[i].second, 2);
+    cv::putText(img, legend[i].first, {L + 36 + 240 * (i % 2), 44 + 14 * (i / 2)}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
+                {0, 0, 0}, 1);
+  }
+  aeromosaic::write_image_atomic(path, img);
 }
 
 // Canvas figures from mosaicstitch's per-frame messages.
@@ -78,6 +135,7 @@ int main(int argc, char** argv) {
     else if (a == "--window") o.window = std::atoi(next());
     else if (a == "--out") o.out = next();
     else if (a == "--csv") o.csv = next();
+    else if (a == "--plot") o.plot = next();
     else return usage(), 2;
   }
   if (o.frames < 10 || o.window < 1 || o.memory_limit_mib < 1) return usage(), 2;
@@ -136,6 +194,7 @@ int main(int argc, char** argv) {
     }
   };
 
+  std::vector<Sample> samples;
   double rss_base = 0.0, rss_max = 0.0, first_ms = 0.0, last_ms = 0.0, canvas_max = 0.0;
   const std::size_t limit_bytes = static_cast<std::size_t>(o.memory_limit_mib) << 20;
   auto t0 = std::chrono::steady_clock::now();
@@ -156,6 +215,7 @@ int main(int argc, char** argv) {
       if ((i + 1) <= o.frames / 10 + o.window) rss_base = rss;  // after warm-up: keyframes, index, tiles
       rss_max = std::max(rss_max, rss);
       if (first_ms == 0.0) first_ms = ms;
+      samples.push_back({i + 1, rss, cmib, ms});
       last_ms = ms;
       std::printf("frame %6d/%d: rss %7.1f MiB, canvas %5.1f MiB (%llu tiles, %llu on disk), %d segments, %.2f ms/frame\n",
                   i + 1, o.frames, rss, cmib, static_cast<unsigned long long>(canvas.tiles),
@@ -202,6 +262,11 @@ int main(int argc, char** argv) {
               o.frames, o.width, o.height, lines, lost, static_cast<long long>(canvas.frames), canvas.segments, rss_base,
               rss_max, growth, canvas_max, o.memory_limit_mib, static_cast<unsigned long long>(canvas.tiles),
               static_cast<unsigned long long>(canvas.spilled), first_ms, last_ms, mosaic_written ? "true" : "false");
+  if (!o.plot.empty())
+    plot(samples, o.memory_limit_mib,
+         cv::format("aeromosaic-soak: %d frames of %dx%d, memory-limit %d MiB", o.frames, o.width, o.height,
+                    o.memory_limit_mib),
+         o.plot);
   if (lines != static_cast<std::size_t>(o.frames)) {
     std::fprintf(stderr, "%zu trajectory lines for %d frames\n", lines, o.frames);
     failed = true;
