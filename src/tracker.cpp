@@ -234,7 +234,10 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
       // A disagreement of more than 5 % of the frame diagonal is not camera
       // tilt but the homography bending to parallax (tree canopy, buildings).
       const double disagreement = fitted ? corner_error(fit_.H, fit_h_.H, f.width, f.height) : 0.0;
-      const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98;
+      // With few inliers a homography bends to the noise of its points (a
+      // pixel at the corners from noise alone): it must rest on at least
+      // twice the inliers a frame needs before it replaces a good fit.
+      const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98 && fit_h_.n_inliers >= 2 * options_.min_inliers;
       const bool plausible = disagreement < 0.05 * std::hypot(f.width, f.height) && plausible_step(fit_h_.H, f);
       if (plausible && (!fitted || (keeps && disagreement > 1.0))) {
         std::swap(fit_, fit_h_);

@@ -429,7 +429,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
 
   g_object_class_install_property(gobject_class, PROP_LOCATION,
       g_param_spec_string("location", "Location",
-                          "File for the full-resolution mosaic written at EOS: .png (with alpha), .tif/.tiff or "
+                          "File for the full-resolution mosaic, written at EOS and when stopped: .png (with alpha), .tif/.tiff or "
                           ".jpg, plus <location>.json with the segment layout (none when unset)",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
