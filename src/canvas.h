@@ -99,7 +99,12 @@ class Canvas {
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
     std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
-  static std::int64_t key(std::int64_t tx, std::int64_t ty) { return (ty << 32) ^ (tx & 0xffffffff); }
+  // Tile indices fit 32 bits (warp() refuses frames beyond): ty in the high
+  // word, tx in the low one, shifted as unsigned (a negative shift is undefined).
+  static std::int64_t key(std::int64_t tx, std::int64_t ty) {
+    return static_cast<std::int64_t>((static_cast<std::uint64_t>(ty) << 32) ^
+                                     (static_cast<std::uint64_t>(tx) & 0xffffffffULL));
+  }
   static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
   static std::int64_t key_y(std::int64_t k) { return k >> 32; }
   Tile* tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);

@@ -32,7 +32,7 @@ void HashTables::build(DescriptorView d, int n_tables) {
     p[kKeys] = sum;
     // Scatter: entries land in ascending index order inside each bucket.
     std::copy(p, p + kKeys, cursor_.begin());
-    std::uint32_t* out = &indices_[static_cast<std::size_t>(t) * n_];
+    std::uint32_t* out = indices_.data() + static_cast<std::size_t>(t) * n_;  // n_ may be 0
     for (std::size_t i = 0; i < n_; ++i) out[cursor_[key(d[i], t)]++] = static_cast<std::uint32_t>(i);
   }
 }

@@ -30,9 +30,10 @@ class HashTables {
 
   int n_tables() const { return n_tables_; }
   std::size_t size() const { return n_; }
-  const std::uint32_t* histogram(int t) const { return &histogram_[static_cast<std::size_t>(t) * kKeys]; }
-  const std::uint32_t* offsets(int t) const { return &offsets_[static_cast<std::size_t>(t) * kOffsets]; }
-  const std::uint32_t* indices(int t) const { return &indices_[static_cast<std::size_t>(t) * n_]; }
+  const std::uint32_t* histogram(int t) const { return histogram_.data() + static_cast<std::size_t>(t) * kKeys; }
+  const std::uint32_t* offsets(int t) const { return offsets_.data() + static_cast<std::size_t>(t) * kOffsets; }
+  // A pointer, never a reference into an empty vector (n_ may be 0).
+  const std::uint32_t* indices(int t) const { return indices_.data() + static_cast<std::size_t>(t) * n_; }
 
  private:
   int n_tables_ = 0;
