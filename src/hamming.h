@@ -4,11 +4,7 @@
 #include <cstdint>
 
 // Host and device: the CUDA kernels keep their candidates with the same code.
-#ifdef __CUDACC__
-#define AEROMOSAIC_HOST_DEVICE __host__ __device__
-#else
-#define AEROMOSAIC_HOST_DEVICE
-#endif
+#include "host_device.h"
 
 namespace aeromosaic {
 

@@ -5,6 +5,7 @@ engine_sources = files(
   'canvas.cpp',
   'estimate.cpp',
   'orb.cpp',
+  'orb_portable.cpp',
   'flight.cpp',
   'hash_tables.cpp',
   'json.cpp',

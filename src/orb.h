@@ -70,4 +70,9 @@ class FeatureExtractor {
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options,
                                                          Backend backend = Backend::Auto);
 
+// ORB with every stage our own (orb_core.h: FAST-9, Harris, intensity
+// centroid, rotated BRIEF) instead of cv::ORB, on the CPU: the reference for
+// the CUDA extractor, which runs the same stage functions.
+std::unique_ptr<FeatureExtractor> make_portable_orb_extractor(const OrbOptions& options);
+
 }  // namespace aeromosaic

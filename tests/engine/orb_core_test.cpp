@@ -1,0 +1,165 @@
+// The portable ORB stages against cv::ORB and cv::FAST on the same pixels,
+// and the portable extractor against the cv::ORB one on a rendered flight.
+#include "orb_core.h"
+
+#include <set>
+#include <utility>
+
+#include <gtest/gtest.h>
+#include <opencv2/features2d.hpp>
+
+#include "metrics.h"
+#include "orb.h"
+#include "orb_pattern.h"
+#include "test_util.h"
+#include "tracker.h"
+#include "trajectory.h"
+
+namespace aeromosaic {
+namespace {
+
+orb::Plane plane(const cv::Mat& m) { return {m.data, m.cols, m.rows, static_cast<int>(m.step[0])}; }
+
+cv::Mat gray_crop(int x, int y, int w, int h) { return testing::to_gray(testing::terrain()(cv::Rect(x, y, w, h))); }
+
+TEST(OrbCore, FastCornersAreCvFastCorners) {
+  for (int t : {7, 20, 40}) {
+    const cv::Mat g = gray_crop(200, 300, 320, 240);
+    std::vector<cv::KeyPoint> kps;
+    cv::FAST(g, kps, t, false);
+    std::set<std::pair<int, int>> theirs, ours;
+    for (const auto& k : kps) theirs.insert({int(k.pt.x), int(k.pt.y)});
+    const orb::Plane p = plane(g);
+    for (int y = 3; y < g.rows - 3; ++y)
+      for (int x = 3; x < g.cols - 3; ++x)
+        if (orb::fast_score(p, x, y, t) > 0) ours.insert({x, y});
+    EXPECT_GT(ours.size(), 50u) << "threshold " << t;
+    EXPECT_EQ(ours, theirs) << "threshold " << t;
+  }
+}
+
+// Level-0 keypoints of cv::ORB with its Harris responses, angles and
+// descriptors, for the stage-by-stage comparisons.
+struct Reference {
+  cv::Mat gray;
+  std::vector<cv::KeyPoint> keypoints;
+  cv::Mat descriptors;
+};
+
+const Reference& reference() {
+  static const Reference r = [] {
+    Reference out;
+    out.gray = gray_crop(600, 500, 640, 480);
+    auto orb = cv::ORB::create(1500, 1.2f, 1, 31, 0, 2, cv::ORB::HARRIS_SCORE, 31, 20);
+    orb->detectAndCompute(out.gray, cv::noArray(), out.keypoints, out.descriptors);
+    return out;
+  }();
+  return r;
+}
+
+TEST(OrbCore, HarrisResponsesAreCvOrbs) {
+  const Reference& r = reference();
+  ASSERT_GT(r.keypoints.size(), 500u);
+  for (const auto& k : r.keypoints) {
+    const float ours = orb::harris_response(plane(r.gray), int(k.pt.x), int(k.pt.y));
+    EXPECT_NEAR(ours, k.response, 1e-4 * std::abs(k.response) + 1e-12) << k.pt;
+  }
+}
+
+TEST(OrbCore, IntensityCentroidAnglesAreCvOrbs) {
+  const Reference& r = reference();
+  const orb::CircleRows rows = orb::make_circle_rows();
+  for (const auto& k : r.keypoints) {
+    const float ours = orb::ic_angle(plane(r.gray), int(k.pt.x), int(k.pt.y), rows);
+    float d = std::abs(ours - k.angle);
+    d = std::min(d, 360.0f - d);
+    EXPECT_LT(d, 0.5f) << k.pt << " (cv::ORB's atan2 is an approximation)";
+  }
+}
+
+// The learned pattern, rotation and sampling: the same bits as cv::ORB on the
+// same keypoint and angle (a pair whose rotated point sits on a rounding
+// boundary may round the other way: allowed for one bit in a few hundred).
+TEST(OrbCore, RotatedBriefIsCvOrbsBitForBit) {
+  const Reference& r = reference();
+  // Smoothed as cv::ORB smooths its pyramid: in place, inside a bordered
+  // copy (OpenCV's in-place blur of a view differs from a plain blur by one
+  // grey level here and there, which would flip comparisons).
+  cv::Mat ext;
+  cv::copyMakeBorder(r.gray, ext, 32, 32, 32, 32, cv::BORDER_REFLECT_101 + cv::BORDER_ISOLATED);
+  cv::Mat smooth = ext(cv::Rect(32, 32, r.gray.cols, r.gray.rows));
+  cv::GaussianBlur(smooth, smooth, cv::Size(7, 7), 2, 2, cv::BORDER_REFLECT_101);
+  std::size_t identical = 0, differing_bits = 0;
+  std::vector<int> per_pair(256, 0);
+  std::uint8_t ours[32];
+  for (std::size_t i = 0; i < r.keypoints.size(); ++i) {
+    const cv::KeyPoint& k = r.keypoints[i];
+    orb::rbrief(plane(smooth), int(k.pt.x), int(k.pt.y), k.angle, orb::kBriefPattern, ours);
+    int bits = 0;
+    for (int b = 0; b < 32; ++b) {
+      const int x = ours[b] ^ r.descriptors.at<std::uint8_t>(int(i), b);
+      bits += __builtin_popcount(x);
+      for (int k = 0; k < 8; ++k)
+        if (x >> k & 1) ++per_pair[b * 8 + k];
+    }
+    identical += bits == 0;
+    differing_bits += static_cast<std::size_t>(bits);
+  }
+  for (int j = 0; j < 256; ++j)
+    EXPECT_LT(per_pair[j], 10) << "pair " << j << " differs often: its coordinates are wrong";
+  std::printf("[ rbrief ] %zu of %zu descriptors identical\n", identical, r.keypoints.size());
+  EXPECT_GE(double(identical), 0.99 * double(r.keypoints.size()));
+  EXPECT_LT(double(differing_bits) / double(r.keypoints.size() * 256), 1e-3);
+}
+
+// The whole portable extractor against the cv::ORB one: a rendered flight
+// registered with each, accuracy against the truth within 10 %.
+TEST(PortableOrb, RegistersAFlightAsWellAsCvOrb) {
+  const int w = 640, h = 360;
+  FlightOptions fo;
+  fo.path = FlightPath::Lawnmower;
+  fo.frames = 60;
+  fo.width = w;
+  fo.height = h;
+  fo.step = 0.08;
+  fo.yaw_jitter_deg = 1.0;
+  const auto truth = plan_flight(fo, testing::terrain().cols, testing::terrain().rows);
+  OrbOptions oo;
+  oo.max_features = 1500;
+  double p95[2] = {0, 0}, matches[2] = {0, 0};
+  for (int variant = 0; variant < 2; ++variant) {
+    auto ex = variant == 0 ? make_feature_extractor(oo, Backend::Cpu) : make_portable_orb_extractor(oo);
+    Tracker tracker;
+    std::vector<TrajectoryRecord> records;
+    Features f;
+    cv::Mat frame;
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      render_frame(testing::terrain(), truth[i], w, h, frame);
+      const cv::Mat g = testing::to_gray(frame);
+      ex->extract(testing::gray_view(g), f);
+      if (variant == 1) {
+        ASSERT_GT(f.size(), 1000u) << "frame " << i;
+        for (const Keypoint& k : f.keypoints) {
+          ASSERT_GE(k.x, 0.f);
+          ASSERT_LT(k.x, float(w));
+          ASSERT_GE(k.angle, 0.f);
+          ASSERT_LT(k.angle, 360.f);
+        }
+      }
+      const FrameResult& r = tracker.process(static_cast<std::int64_t>(i), f);
+      matches[variant] += r.inliers;
+      records.push_back(make_record(r, std::nullopt));
+    }
+    const AccuracyReport a = evaluate(records, truth, w, h);
+    std::printf("[ %s ] %s, %.0f inliers per frame\n", variant ? "portable" : "cv::ORB", to_json(a).c_str(),
+                matches[variant] / double(truth.size()));
+    EXPECT_DOUBLE_EQ(a.registered_fraction, 1.0);
+    EXPECT_EQ(a.segments, 1);
+    p95[variant] = a.local_p95;
+  }
+  EXPECT_LE(p95[1], 1.1 * p95[0] + 0.05) << "local p95, px";
+  EXPECT_GE(matches[1], 0.9 * matches[0]) << "inliers";
+}
+
+}  // namespace
+}  // namespace aeromosaic
