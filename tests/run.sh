@@ -41,7 +41,8 @@ logs+=(build/meson-logs/testlog.txt)
 if [ "$quick" = 0 ]; then
   # Sanitizer findings fail the run: UBSan stops at the first report, LSan
   # checks leaks at exit (suppressions: tests/lsan.supp).
-  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
+  # Full stacks on malloc: the LSan suppressions match frames inside GLib.
+  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:fast_unwind_on_malloc=0
   export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
   export LSAN_OPTIONS=suppressions=$root/tests/lsan.supp:print_suppressions=0
   configure build-sanitize -Dtests=enabled -Dcuda=disabled -Dbenchmarks=disabled \
