@@ -59,7 +59,8 @@ if [ "$quick" = 0 ]; then
     meson configure build-fuzz -Dfuzz-seconds="${FUZZ_SECONDS:-30}"
   fi
   ninja -C build-fuzz
-  meson test -C build-fuzz --print-errorlogs --suite fuzz || status=$?
+  # The parsers use no GLib: the fast unwinder keeps the fuzzers quick.
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 meson test -C build-fuzz --print-errorlogs --suite fuzz || status=$?
   logs+=(build-fuzz/meson-logs/testlog.txt)
   unset ASAN_OPTIONS UBSAN_OPTIONS LSAN_OPTIONS
 fi
