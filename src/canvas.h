@@ -75,7 +75,6 @@ class Canvas {
   // spilled tile (for the preview), at most memory_limit.
   std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
-  std::size_t spill_file_bytes() const { return static_cast<std::size_t>(slots_) * tile_bytes(); }
   bool limit_reached() const { return spilled_total_ > 0; }
 
   // Draws `region` (world px) scaled by `scale` with its top-left at `at`

@@ -45,12 +45,15 @@ std::int64_t Mosaic::height() const {
   return h;
 }
 
+Eigen::Vector2d Mosaic::offset_of(int id, const Segment& s) {
+  const Eigen::Vector2d o = origin(id);
+  return {o.x() - double(s.bounds.x0) + double(s.x), o.y() - double(s.bounds.y0)};
+}
+
 Eigen::Vector2d Mosaic::segment_offset(int segment) const {
   const auto l = layout();
   auto it = l.find(segment);
-  if (it == l.end()) return Eigen::Vector2d::Zero();
-  const Eigen::Vector2d o = origin(segment);
-  return {o.x() - double(it->second.bounds.x0) + double(it->second.x), o.y() - double(it->second.bounds.y0)};
+  return it == l.end() ? Eigen::Vector2d::Zero() : offset_of(segment, it->second);
 }
 
 WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world) {
@@ -117,7 +120,7 @@ std::string Mosaic::sidecar_json(const std::string& image_name, double scale, co
   j.key("tiles_spilled_to_disk").value(static_cast<std::int64_t>(canvas_.spilled_tiles()));
   j.key("segments").begin_array();
   for (const auto& kv : layout()) {
-    const Eigen::Vector2d off = segment_offset(kv.first);
+    const Eigen::Vector2d off = offset_of(kv.first, kv.second);
     j.begin_object();
     j.key("id").value(kv.first);
     // Full-resolution px of the segment's world origin (its first keyframe's

@@ -60,6 +60,8 @@ class Mosaic {
     std::int64_t x = 0;      // left edge in the output image
   };
   std::map<int, Segment> layout() const;
+  // Output-image px of the world origin of segment `id` laid out as `s`.
+  static Eigen::Vector2d offset_of(int id, const Segment& s);
   // Canvas px of a segment's world origin.
   static Eigen::Vector2d origin(int segment);
 

@@ -44,10 +44,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
   Backend backend() const override { return Backend::Cpu; }
 
   void extract(const GrayView& image, Features& out) override {
-    out.width = image.width;
-    out.height = image.height;
-    out.resize(0);
-    if (image.data == nullptr || image.width <= 0 || image.height <= 0) return;
+    if (!begin_features(image, out)) return;
     const cv::Mat gray(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.data),
                        image.stride);
     keypoints_.clear();

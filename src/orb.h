@@ -56,6 +56,15 @@ struct OrbOptions {
 // Throws std::invalid_argument with a readable message when an option is out of range.
 void validate(const OrbOptions& options);
 
+// Starts `out` for a frame of `image`: its size set, no features. Returns
+// false when the image has no pixels (nothing to extract).
+inline bool begin_features(const GrayView& image, Features& out) {
+  out.width = image.width;
+  out.height = image.height;
+  out.resize(0);
+  return image.data != nullptr && image.width > 0 && image.height > 0;
+}
+
 class FeatureExtractor {
  public:
   virtual ~FeatureExtractor() = default;

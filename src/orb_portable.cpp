@@ -31,10 +31,7 @@ class PortableOrbExtractor final : public FeatureExtractor {
   Backend backend() const override { return Backend::Cpu; }
 
   void extract(const GrayView& image, Features& out) override {
-    out.width = image.width;
-    out.height = image.height;
-    out.resize(0);
-    if (image.data == nullptr || image.width <= 0 || image.height <= 0) return;
+    if (!begin_features(image, out)) return;
     build_pyramid(image);
     detect();
     select();
