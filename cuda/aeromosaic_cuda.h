@@ -19,6 +19,8 @@ std::string device_name();
 #include <memory>
 #include <vector>
 
+#include "orb_select.h"
+
 namespace aeromosaic::cuda {
 
 // Two nearest distinct candidates of one query, ordered by (distance, index),
@@ -47,14 +49,16 @@ class DeviceMatcher {
   DeviceMatcher(const DeviceMatcher&) = delete;
   DeviceMatcher& operator=(const DeviceMatcher&) = delete;
 
-  // Uploads `n` train descriptors (4 words each) and, with n_tables > 0,
-  // builds the hash tables on the device. Throws std::runtime_error on a
-  // CUDA failure.
-  void train(const std::uint64_t* words, std::size_t n, int n_tables);
+  // Takes `n` train descriptors (4 words each; in device memory when
+  // `on_device`, e.g. a DeviceOrb's output, else uploaded) and, with
+  // n_tables > 0, builds the hash tables on the device. Throws
+  // std::runtime_error on a CUDA failure.
+  void train(const std::uint64_t* words, std::size_t n, int n_tables, bool on_device = false);
   // Nearest train candidates of each query through the hash tables.
-  void search_hash(const std::uint64_t* query, std::size_t n, std::vector<Nearest>& out);
+  void search_hash(const std::uint64_t* query, std::size_t n, std::vector<Nearest>& out, bool on_device = false);
   // Nearest train candidates of each query over all train descriptors.
-  void search_brute_force(const std::uint64_t* query, std::size_t n, std::vector<Nearest>& out);
+  void search_brute_force(const std::uint64_t* query, std::size_t n, std::vector<Nearest>& out,
+                          bool on_device = false);
   // The tables as built on the device (for tests): offsets M x 257, indices M x N.
   void download_tables(std::vector<std::uint32_t>& offsets, std::vector<std::uint32_t>& indices);
 
@@ -68,4 +72,72 @@ class DeviceMatcher {
   Timing timing_;
 };
 
+// ---- ORB on the device ----
+
+// Milliseconds of the last DeviceOrb frame: device time from CUDA events,
+// the host's selection from its clock.
+struct OrbTiming {
+  float upload_ms = 0;   // frame to the device (0 for a frame already there)
+  float pyramid_ms = 0;  // resampling and smoothing of every level
+  float detect_ms = 0;   // FAST, non-maximum suppression, Harris, per-level caps and the sort
+  float select_ms = 0;   // candidates to the host, the grid selection there
+  float describe_ms = 0; // orientation and rotated BRIEF, results to the host
+  float total_ms() const { return upload_ms + pyramid_ms + detect_ms + select_ms + describe_ms; }
+};
+
+// An 8-bit frame in device memory (pitch bytes per row), for input that is
+// already on the device.
+class DeviceFrame {
+ public:
+  DeviceFrame() = default;
+  ~DeviceFrame();
+  DeviceFrame(const DeviceFrame&) = delete;
+  DeviceFrame& operator=(const DeviceFrame&) = delete;
+  void upload(const std::uint8_t* host, int width, int height, std::size_t stride);
+  const std::uint8_t* data() const { return data_; }
+  std::size_t pitch() const { return pitch_; }
+
+ private:
+  std::uint8_t* data_ = nullptr;
+  std::size_t pitch_ = 0;
+  int width_ = 0, height_ = 0;
+};
+
+// The stages of orb_core.h as kernels over every level at once: the
+// pyramid (integer resampling and smoothing), FAST scores, 3x3 non-maximum
+// suppression with the Harris measure, each level's cap of its strongest
+// corners (a device radix sort), then, for the keypoints the host chose, the
+// intensity-centroid angle and rotated BRIEF, one warp per keypoint. Pixels
+// and descriptors are those of the portable CPU extractor.
+class DeviceOrb {
+ public:
+  DeviceOrb();
+  ~DeviceOrb();
+  DeviceOrb(const DeviceOrb&) = delete;
+  DeviceOrb& operator=(const DeviceOrb&) = delete;
+
+  // The capped candidates of every level of a frame, in `stronger` order
+  // (orb_select.h). `frame` is host memory, or device memory when
+  // `on_device`. Throws std::runtime_error on a CUDA failure.
+  void detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
+              int fast_threshold, int edge_threshold, std::vector<orb::Candidate>& sorted);
+  // Orientation and descriptors of `chosen` (candidates of the last detect):
+  // angles[i] and 4 descriptor words per keypoint on the host, and the
+  // descriptors also left in device memory (device_descriptors()).
+  void describe(const std::vector<orb::Candidate>& chosen, std::vector<float>& angles, std::uint64_t* words);
+  // The last describe's descriptors on the device (4 words per keypoint),
+  // valid until the next call.
+  const std::uint64_t* device_descriptors() const;
+  // Time spent in the host's selection, to be reported with the device times.
+  void add_select_ms(float ms) { timing_.select_ms += ms; }
+  const OrbTiming& timing() const { return timing_; }
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+  OrbTiming timing_;
+};
+
 }  // namespace aeromosaic::cuda
+

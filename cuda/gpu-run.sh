@@ -1,12 +1,54 @@
 #!/usr/bin/env bash
-# Runs on a GPU host from a bundle made by ../shared/gpu/bundle.sh: the GPU
-# equivalence tests and the matcher benchmark, logs under $OUT.
-#   cuda/gpu-run.sh BUNDLE.tar.xz
+# Runs on a GPU host from a bundle made by cuda/make-gpu-bundle.sh: the GPU
+# equivalence tests, the matcher and registration benchmarks, and the
+# elements' throughput through gst-launch at 2.7K, CPU against CUDA; logs
+# and tables under $OUT.
+#   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames]
 set -uo pipefail
 out=${OUT:-/tmp/gpu-out}
+frames=${2:-16}
+pframes=${3:-120}
 mkdir -p "$out" /tmp/b
 tar xf "$1" -C /tmp/b
 . /tmp/b/env.sh
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.sm,clocks.max.sm --format=csv | tee "$out/gpu.txt"
-/tmp/b/bin/engine-tests 2>&1 | tee "$out/engine-tests.log" | tail -25
-/tmp/b/bin/aeromosaic-bench-matcher 2>&1 | tee "$out/bench-matcher.md"
+status=0
+engine-tests --gtest_filter='Cuda*:Orb*:PortableOrb*' > "$out/engine-tests.log" 2>&1 || status=1
+grep -E '^\[ (rbrief|.*keypoints|CUDA ORB|cv::ORB|portable) \]|FAILED|PASSED|SKIPPED|Failure' "$out/engine-tests.log" | head -40
+aeromosaic-bench-matcher > "$out/bench-matcher.md" 2> "$out/bench-matcher.err" || status=1
+aeromosaic-bench-registration --frames "$frames" > "$out/bench-registration.md" 2> "$out/bench-registration.err" || status=1
+tail -3 "$out/bench-matcher.err" "$out/bench-registration.err"
+cat "$out/bench-matcher.md" "$out/bench-registration.md"
+
+# Pipelines: a rendered 2.7K flight as raw GRAY8 (decoding stays out of the
+# figure), through the elements on each backend.
+w=2704 h=1521
+aeromosaic-render-flight --out /tmp/flight --frames "$pframes" --size ${w}x${h} --format jpg --jpeg-quality 95 > /dev/null
+gst-launch-1.0 -q multifilesrc location=/tmp/flight/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec \
+  ! videoconvert ! video/x-raw,format=GRAY8 ! filesink location=/tmp/flight.gray || status=1
+src="filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1"
+run() {  # name, pipeline tail
+  local t0 t1
+  t0=$(date +%s.%N)
+  if gst-launch-1.0 -q $src ! $2 > "$out/pipeline-$1.log" 2>&1; then
+    t1=$(date +%s.%N)
+    awk -v n="$pframes" -v a="$t0" -v b="$t1" -v name="$1" 'BEGIN{printf "| %s | %d | %.2f | %.1f |\n", name, n, b-a, n/(b-a)}'
+  else
+    echo "| $1 | failed (see pipeline-$1.log) | | |"; status=1
+  fi
+}
+{
+  echo "### gst-launch-1.0 at 2.7K ($pframes frames, wall clock including start-up)"
+  echo
+  echo "| pipeline | frames | s | frames/s |"
+  echo "| --- | --- | --- | --- |"
+  run "cpu-extract-match" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
+  run "cuda-extract-match" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
+  run "cuda-extract-match-stitch" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch location=/tmp/m.png ! fakesink"
+  echo
+  echo "Accuracy of the two trajectories against the renderer's truth:"
+  echo
+  for b in cpu cuda; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
+} | tee "$out/pipelines.md"
+ls -la /tmp/m.png 2>/dev/null
+exit $status

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "aeromosaic_cuda.h"
+#include "cuda_util.cuh"
 #include "hamming.h"
 
 namespace aeromosaic::cuda {
@@ -16,10 +17,6 @@ namespace {
 constexpr int kKeys = 256;
 constexpr int kOffsets = 257;
 constexpr int kMaxTables = 32;
-
-void check(cudaError_t e, const char* what) {
-  if (e != cudaSuccess) throw std::runtime_error(std::string("CUDA ") + what + ": " + cudaGetErrorString(e));
-}
 
 // The CPU's Nearest2, so candidates are kept and ordered exactly alike.
 using Best2 = aeromosaic::Nearest2;
@@ -175,38 +172,6 @@ __global__ void search_bf_kernel(const ulonglong2* __restrict__ train, int n_tra
   if (q < n_query) out[q] = make_int4(best.index1, best.distance1, best.index2, best.distance2);
 }
 
-template <typename T>
-struct DeviceBuffer {
-  T* ptr = nullptr;
-  std::size_t cap = 0;
-  void reserve(std::size_t n) {
-    if (n <= cap) return;
-    if (ptr) cudaFree(ptr);
-    ptr = nullptr;
-    check(cudaMalloc(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMalloc");
-    cap = n;
-  }
-  ~DeviceBuffer() {
-    if (ptr) cudaFree(ptr);
-  }
-};
-
-template <typename T>
-struct PinnedBuffer {
-  T* ptr = nullptr;
-  std::size_t cap = 0;
-  void reserve(std::size_t n) {
-    if (n <= cap) return;
-    if (ptr) cudaFreeHost(ptr);
-    ptr = nullptr;
-    check(cudaMallocHost(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMallocHost");
-    cap = n;
-  }
-  ~PinnedBuffer() {
-    if (ptr) cudaFreeHost(ptr);
-  }
-};
-
 }  // namespace
 
 struct DeviceMatcher::Impl {
@@ -234,11 +199,17 @@ struct DeviceMatcher::Impl {
     cudaEventElapsedTime(&ms, ev[a], ev[b]);
     return ms;
   }
-  void upload_query(const std::uint64_t* q, std::size_t n) {
+  // Host words through the pinned staging buffer, device words directly.
+  void upload(DeviceBuffer<unsigned long long>& to, const std::uint64_t* words, std::size_t n, bool on_device) {
+    to.reserve(n * 4);
+    if (!n) return;
+    if (on_device) {
+      check(cudaMemcpyAsync(to.ptr, words, n * 32, cudaMemcpyDeviceToDevice, stream), "copy");
+      return;
+    }
     staging.reserve(n * 4);
-    std::copy(q, q + n * 4, staging.ptr);
-    query.reserve(n * 4);
-    check(cudaMemcpyAsync(query.ptr, staging.ptr, n * 32, cudaMemcpyHostToDevice, stream), "upload");
+    std::copy(words, words + n * 4, staging.ptr);
+    check(cudaMemcpyAsync(to.ptr, staging.ptr, n * 32, cudaMemcpyHostToDevice, stream), "upload");
   }
   void download(std::size_t n) {
     result_host.reserve(n);
@@ -259,16 +230,13 @@ DeviceMatcher::DeviceMatcher() : impl_(std::make_unique<Impl>()) {}
 DeviceMatcher::~DeviceMatcher() = default;
 std::size_t DeviceMatcher::train_size() const { return impl_->n_train; }
 
-void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m) {
+void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m, bool on_device) {
   Impl& d = *impl_;
   if (m < 0 || m > kMaxTables) throw std::invalid_argument("n_tables must be in [0, 32]");
   d.n_train = n;
   d.n_tables = m;
-  d.staging.reserve(n * 4);
-  std::copy(words, words + n * 4, d.staging.ptr);
-  d.train.reserve(n * 4);
   cudaEventRecord(d.ev[0], d.stream);
-  if (n) check(cudaMemcpyAsync(d.train.ptr, d.staging.ptr, n * 32, cudaMemcpyHostToDevice, d.stream), "upload");
+  d.upload(d.train, words, n, on_device);
   cudaEventRecord(d.ev[1], d.stream);
   if (m > 0) {
     d.hist.reserve(m * kKeys);
@@ -302,10 +270,10 @@ namespace {
 // Upload the queries, run `launch` on the stream, download the results, and
 // time each step with events: the part both searches share.
 template <typename Launch>
-Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out,
-                  Launch launch) {
+Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n, bool on_device,
+                  std::vector<Nearest>& out, Launch launch) {
   cudaEventRecord(d.ev[0], d.stream);
-  d.upload_query(q, n);
+  d.upload(d.query, q, n, on_device);
   d.result.reserve(std::max<std::size_t>(n, 1));
   cudaEventRecord(d.ev[1], d.stream);
   if (n) {
@@ -326,10 +294,10 @@ Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n,
 
 }  // namespace
 
-void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
+void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out, bool on_device) {
   Impl& d = *impl_;
   if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
-  timing_ = run_search(d, q, n, out, [&] {
+  timing_ = run_search(d, q, n, on_device, out, [&] {
     const int m = d.n_tables;
     const int Q = m <= 16 ? 64 : 32;  // Q x M threads per block, at most 1024
     const dim3 block(Q, m);
@@ -341,9 +309,10 @@ void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vect
   });
 }
 
-void DeviceMatcher::search_brute_force(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out) {
+void DeviceMatcher::search_brute_force(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out,
+                                       bool on_device) {
   Impl& d = *impl_;
-  timing_ = run_search(d, q, n, out, [&] {
+  timing_ = run_search(d, q, n, on_device, out, [&] {
     search_bf_kernel<<<static_cast<int>((n + 127) / 128), 128, 0, d.stream>>>(
         reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train),
         reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);

@@ -31,10 +31,13 @@ if not cudart.found()
   cuda_enabled = false
   subdir_done()
 endif
+# -fmad=false: no fused multiply-adds, so the float steps of orb_core.h (the
+# Harris measure, the pattern's rotation) round as on the host, and the device
+# computes the CPU's very keypoints and descriptors.
 nvcc_args = get_option('cuda-arch').split() + ['-std=c++17', '--expt-relaxed-constexpr',
-  '-Xcompiler=-fPIC']
+  '-Xcompiler=-fPIC', '-fmad=false']
 aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
-  files('device.cu', 'hash_matcher.cu'),
+  files('device.cu', 'hash_matcher.cu', 'orb_extractor.cu'),
   cuda_args: nvcc_args,
   include_directories: include_directories('../src'),
   pic: true)

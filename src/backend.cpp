@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "matcher.h"
+#include "orb.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
@@ -39,6 +40,10 @@ std::string cuda_unavailable_reason() {
 
 std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind, const MatcherOptions&) {
   throw std::runtime_error("CUDA matcher unavailable: " + cuda_unavailable_reason());
+}
+
+std::unique_ptr<FeatureExtractor> make_cuda_orb_extractor(const OrbOptions&) {
+  throw std::runtime_error("CUDA ORB extractor unavailable: " + cuda_unavailable_reason());
 }
 
 #endif

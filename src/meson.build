@@ -6,6 +6,7 @@ engine_sources = files(
   'estimate.cpp',
   'orb.cpp',
   'orb_portable.cpp',
+  'orb_select.cpp',
   'flight.cpp',
   'hash_tables.cpp',
   'json.cpp',
@@ -26,7 +27,7 @@ engine_deps = [opencv_dep, eigen_dep, threads_dep]
 engine_link = []
 if cuda_enabled
   engine_args += '-DAEROMOSAIC_HAVE_CUDA'
-  engine_sources += files('cuda_matcher.cpp')
+  engine_sources += files('cuda_matcher.cpp', 'cuda_orb.cpp')
   engine_link += aeromosaic_cuda_lib
   engine_deps += cuda_rt_dep
 endif
@@ -61,6 +62,9 @@ if not get_option('benchmarks').disabled()
 endif
 
 if not get_option('benchmarks').disabled()
+  executable('aeromosaic-bench-registration', 'tools/bench_registration.cpp',
+    dependencies: aeromosaic_dep,
+    link_language: 'cpp')
   executable('aeromosaic-bench', 'tools/bench_table.cpp',
     dependencies: aeromosaic_dep,
     link_language: 'cpp')

@@ -174,12 +174,11 @@ void validate(const OrbOptions& o) {
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options, Backend backend) {
   validate(options);
   switch (backend) {
-    case Backend::Cuda:
-      throw std::runtime_error(
-          "no CUDA ORB extractor in this build: use the CPU backend for feature extraction");
+    case Backend::Cuda: return make_cuda_orb_extractor(options);
     case Backend::Auto:
-    case Backend::Cpu:
+      if (cuda_available()) return make_cuda_orb_extractor(options);
       break;
+    case Backend::Cpu: break;
   }
   return std::make_unique<CpuOrbExtractor>(options);
 }

@@ -74,8 +74,10 @@ class FeatureExtractor {
   virtual Backend backend() const = 0;
 };
 
-// Throws std::invalid_argument for bad options and std::runtime_error when
-// the requested backend is not available.
+// Backend::Cpu is cv::ORB; Backend::Cuda the CUDA extractor; Backend::Auto
+// the CUDA one when available, else cv::ORB. Throws std::invalid_argument
+// for bad options and std::runtime_error when the requested backend is not
+// available.
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options,
                                                          Backend backend = Backend::Auto);
 
@@ -83,5 +85,10 @@ std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& optio
 // centroid, rotated BRIEF) instead of cv::ORB, on the CPU: the reference for
 // the CUDA extractor, which runs the same stage functions.
 std::unique_ptr<FeatureExtractor> make_portable_orb_extractor(const OrbOptions& options);
+
+// The portable extractor's stages on the GPU (cuda/orb_extractor.cu): the
+// same keypoints and descriptors. Throws std::runtime_error when the build
+// has no CUDA or no device is usable.
+std::unique_ptr<FeatureExtractor> make_cuda_orb_extractor(const OrbOptions& options);
 
 }  // namespace aeromosaic

@@ -105,26 +105,65 @@ inline CircleRows make_circle_rows() {
   return c;
 }
 
-// Orientation by intensity centroid: the angle, in degrees [0, 360), of the
-// vector from the keypoint to the centroid of its circular patch. Needs 15 px
-// of border.
-AEROMOSAIC_HOST_DEVICE inline float ic_angle(const Plane& p, int x, int y, const CircleRows& rows) {
-  const int R = CircleRows::kRadius;
-  int m10 = 0, m01 = 0;
-  for (int u = -R; u <= R; ++u) m10 += u * p.at(x + u, y);
-  for (int v = 1; v <= R; ++v) {
-    int vsum = 0;
-    const int d = rows.u[v];
-    for (int u = -d; u <= d; ++u) {
-      const int plus = p.at(x + u, y + v), minus = p.at(x + u, y - v);
-      vsum += plus - minus;
-      m10 += u * (plus + minus);
-    }
-    m01 += v * vsum;
+// One row of the intensity-centroid moments: row v (0 the centre row, else
+// rows +v and -v together) adds to m10 (sum of u I) and m01 (sum of v I).
+// Integer sums, so rows may be added in any order.
+AEROMOSAIC_HOST_DEVICE inline void ic_moments_row(const Plane& p, int x, int y, const CircleRows& rows, int v,
+                                                  int& m10, int& m01) {
+  const int d = rows.u[v];
+  if (v == 0) {
+    for (int u = -d; u <= d; ++u) m10 += u * p.at(x + u, y);
+    return;
   }
+  int vsum = 0;
+  for (int u = -d; u <= d; ++u) {
+    const int plus = p.at(x + u, y + v), minus = p.at(x + u, y - v);
+    vsum += plus - minus;
+    m10 += u * (plus + minus);
+  }
+  m01 += v * vsum;
+}
+
+// The centroid's direction in degrees [0, 360).
+AEROMOSAIC_HOST_DEVICE inline float ic_angle_from_moments(int m10, int m01) {
   float deg = atan2f(static_cast<float>(m01), static_cast<float>(m10)) * (180.0f / 3.14159265358979f);
   if (deg < 0) deg += 360.0f;
   return deg >= 360.0f ? 0.0f : deg;
+}
+
+// Orientation by intensity centroid: the angle, in degrees [0, 360), of the
+// vector from the keypoint to the centroid of its circular patch (radius 15,
+// rows.u[0] == 15). Needs 15 px of border.
+AEROMOSAIC_HOST_DEVICE inline float ic_angle(const Plane& p, int x, int y, const CircleRows& rows) {
+  int m10 = 0, m01 = 0;
+  for (int v = 0; v <= CircleRows::kRadius; ++v) ic_moments_row(p, x, y, rows, v, m10, m01);
+  return ic_angle_from_moments(m10, m01);
+}
+
+// Cosine and sine of the pattern's rotation: radians in float, cosine and
+// sine in double rounded to float, the rounding cv::ORB makes, so rotated
+// points land on the same pixels.
+struct Rotation {
+  float c, s;
+};
+AEROMOSAIC_HOST_DEVICE inline Rotation brief_rotation(float angle_deg) {
+  const float a = angle_deg * static_cast<float>(3.14159265358979323846 / 180.0);
+  return {static_cast<float>(cos(static_cast<double>(a))), static_cast<float>(sin(static_cast<double>(a)))};
+}
+
+// Byte i of the rotated BRIEF descriptor: pairs 8i .. 8i + 7 of `pattern`.
+AEROMOSAIC_HOST_DEVICE inline std::uint8_t rbrief_byte(const Plane& smooth, int x, int y, Rotation r,
+                                                       const std::int8_t* pattern, int i) {
+  int byte = 0;
+  for (int k = 0; k < 8; ++k) {
+    const std::int8_t* t = pattern + (i * 8 + k) * 4;
+    const int x1 = static_cast<int>(rintf(t[0] * r.c - t[1] * r.s));
+    const int y1 = static_cast<int>(rintf(t[0] * r.s + t[1] * r.c));
+    const int x2 = static_cast<int>(rintf(t[2] * r.c - t[3] * r.s));
+    const int y2 = static_cast<int>(rintf(t[2] * r.s + t[3] * r.c));
+    byte |= (smooth.at(x + x1, y + y1) < smooth.at(x + x2, y + y2)) << k;
+  }
+  return static_cast<std::uint8_t>(byte);
 }
 
 // Rotated BRIEF: 256 intensity comparisons of point pairs of `pattern` (4
@@ -133,23 +172,65 @@ AEROMOSAIC_HOST_DEVICE inline float ic_angle(const Plane& p, int x, int y, const
 // smoothed plane around (x, y). Needs 19 px of border.
 AEROMOSAIC_HOST_DEVICE inline void rbrief(const Plane& smooth, int x, int y, float angle_deg,
                                           const std::int8_t* pattern, std::uint8_t* out32) {
-  // Radians in float, cosine and sine in double rounded to float: the
-  // rounding cv::ORB makes, so rotated points land on the same pixels.
-  const float a = angle_deg * static_cast<float>(3.14159265358979323846 / 180.0);
-  const float ca = static_cast<float>(cos(static_cast<double>(a)));
-  const float sa = static_cast<float>(sin(static_cast<double>(a)));
-  for (int i = 0; i < 32; ++i) {
-    int byte = 0;
-    for (int k = 0; k < 8; ++k) {
-      const std::int8_t* t = pattern + (i * 8 + k) * 4;
-      const int x1 = static_cast<int>(rintf(t[0] * ca - t[1] * sa));
-      const int y1 = static_cast<int>(rintf(t[0] * sa + t[1] * ca));
-      const int x2 = static_cast<int>(rintf(t[2] * ca - t[3] * sa));
-      const int y2 = static_cast<int>(rintf(t[2] * sa + t[3] * ca));
-      byte |= (smooth.at(x + x1, y + y1) < smooth.at(x + x2, y + y2)) << k;
+  const Rotation r = brief_rotation(angle_deg);
+  for (int i = 0; i < 32; ++i) out32[i] = rbrief_byte(smooth, x, y, r, pattern, i);
+}
+
+// ---- The pyramid, in integers so every device computes the same pixels ----
+
+// Pixel (x, y) of a level of size dw x dh resampled bilinearly from `src`:
+// the level pixel's centre mapped onto src ((x + 0.5) sw / dw - 0.5, clamped
+// at the edges), weights in 1/2048ths as exact integer quotients.
+AEROMOSAIC_HOST_DEVICE inline std::uint8_t resize_pixel(const Plane& src, int dw, int dh, int x, int y) {
+  // Source coordinate times 2048: ((2x + 1) sw - dw) * 1024 / dw.
+  long long qx = ((2LL * x + 1) * src.width - dw) * 1024 / dw;
+  long long qy = ((2LL * y + 1) * src.height - dh) * 1024 / dh;
+  qx = qx < 0 ? 0 : qx;
+  qy = qy < 0 ? 0 : qy;
+  const int x0 = static_cast<int>(qx >> 11), y0 = static_cast<int>(qy >> 11);
+  const int wx = static_cast<int>(qx & 2047), wy = static_cast<int>(qy & 2047);
+  const int x1 = x0 + 1 < src.width ? x0 + 1 : src.width - 1;
+  const int y1 = y0 + 1 < src.height ? y0 + 1 : src.height - 1;
+  const int top = src.at(x0, y0) * (2048 - wx) + src.at(x1, y0) * wx;
+  const int bottom = src.at(x0, y1) * (2048 - wx) + src.at(x1, y1) * wx;
+  return static_cast<std::uint8_t>((top * (2048 - wy) + bottom * wy + (1 << 21)) >> 22);
+}
+
+// The descriptor's smoothing: a 7-tap Gaussian of sigma 2 (exp(-t^2 / 8)
+// for t = 0..3 normalised, in 1/256ths: 54, 49, 34, 18), separable, borders
+// reflected without repeating the edge pixel. A row pass to 16 bits, then a
+// column pass rounding back to 8 bits: exact integers.
+constexpr int kBlurRadius = 3;
+AEROMOSAIC_HOST_DEVICE inline int blur_tap(int t) { return t == 0 ? 54 : t == 1 ? 49 : t == 2 ? 34 : 18; }
+AEROMOSAIC_HOST_DEVICE inline int reflect101(int i, int n) { return i < 0 ? -i : (i >= n ? 2 * n - 2 - i : i); }
+
+AEROMOSAIC_HOST_DEVICE inline std::uint16_t blur_row_pixel(const Plane& p, int x, int y) {
+  int sum = 0;
+  for (int t = -kBlurRadius; t <= kBlurRadius; ++t) sum += blur_tap(t < 0 ? -t : t) * p.at(reflect101(x + t, p.width), y);
+  return static_cast<std::uint16_t>(sum);
+}
+
+// `rows`: the row pass, `pitch` elements per row, `height` rows.
+AEROMOSAIC_HOST_DEVICE inline std::uint8_t blur_column_pixel(const std::uint16_t* rows, int pitch, int height, int x,
+                                                             int y) {
+  int sum = 0;
+  for (int t = -kBlurRadius; t <= kBlurRadius; ++t)
+    sum += blur_tap(t < 0 ? -t : t) * rows[reflect101(y + t, height) * pitch + x];
+  return static_cast<std::uint8_t>((sum + (1 << 15)) >> 16);
+}
+
+// 3x3 non-maximum suppression on a score map (0: no corner): a local maximum,
+// and of equal neighbours the first in raster order.
+AEROMOSAIC_HOST_DEVICE inline bool local_maximum(const std::uint8_t* score, int pitch, int x, int y) {
+  const int s = score[y * pitch + x];
+  if (s == 0) return false;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      if (!dx && !dy) continue;
+      const int n = score[(y + dy) * pitch + (x + dx)];
+      if ((dy < 0 || (dy == 0 && dx < 0)) ? !(s > n) : !(s >= n)) return false;
     }
-    out32[i] = static_cast<std::uint8_t>(byte);
-  }
+  return true;
 }
 
 }  // namespace aeromosaic::orb

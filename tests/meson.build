@@ -22,6 +22,7 @@ engine_tests = executable('engine-tests',
   'engine/canvas_test.cpp',
   'engine/json_test.cpp',
   'engine/cuda_matcher_test.cpp',
+  'engine/cuda_orb_test.cpp',
   dependencies: [aeromosaic_dep, gtest_dep],
   link_language: 'cpp')
 test('engine', engine_tests, env: test_env, timeout: 600, protocol: 'gtest')

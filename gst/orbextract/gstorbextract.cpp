@@ -71,7 +71,7 @@ aeromosaic::Backend to_engine(GstAeroBackend b) {
   switch (b) {
     case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
     case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
-    default: return aeromosaic::Backend::Cpu;  // no CUDA extractor yet: auto means CPU
+    default: return aeromosaic::Backend::Auto;
   }
 }
 
@@ -145,8 +145,9 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
   if (!need && self->state->extractor) return TRUE;
   try {
     self->state->extractor = aeromosaic::make_feature_extractor(options, to_engine(backend));
-    GST_INFO_OBJECT(self, "ORB: %d features, %d levels x %.2f, FAST %d, grid %s", options.max_features,
-                    options.n_levels, options.scale_factor, options.fast_threshold, options.grid ? "on" : "off");
+    GST_INFO_OBJECT(self, "ORB on %s: %d features, %d levels x %.2f, FAST %d, grid %s",
+                    aeromosaic::to_string(self->state->extractor->backend()), options.max_features, options.n_levels,
+                    options.scale_factor, options.fast_threshold, options.grid ? "on" : "off");
     return TRUE;
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid orbextract settings: %s", e.what()), (nullptr));
@@ -248,7 +249,8 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                        kDefaults.min_fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where extraction runs (this version extracts on the CPU; cuda is an error at start)",
+                        "Where extraction runs: cpu is cv::ORB; cuda the CUDA extractor (an error at start without a "
+                        "CUDA build or device); auto is cuda when available, else cpu",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
 
   GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(VIDEO_FORMATS));

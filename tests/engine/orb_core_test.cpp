@@ -11,6 +11,7 @@
 #include "metrics.h"
 #include "orb.h"
 #include "orb_pattern.h"
+#include "flight_score.h"
 #include "test_util.h"
 #include "tracker.h"
 #include "trajectory.h"
@@ -115,50 +116,9 @@ TEST(OrbCore, RotatedBriefIsCvOrbsBitForBit) {
 // The whole portable extractor against the cv::ORB one: a rendered flight
 // registered with each, accuracy against the truth within 10 %.
 TEST(PortableOrb, RegistersAFlightAsWellAsCvOrb) {
-  const int w = 640, h = 360;
-  FlightOptions fo;
-  fo.path = FlightPath::Lawnmower;
-  fo.frames = 60;
-  fo.width = w;
-  fo.height = h;
-  fo.step = 0.08;
-  fo.yaw_jitter_deg = 1.0;
-  const auto truth = plan_flight(fo, testing::terrain().cols, testing::terrain().rows);
-  OrbOptions oo;
-  oo.max_features = 1500;
-  double p95[2] = {0, 0}, matches[2] = {0, 0};
-  for (int variant = 0; variant < 2; ++variant) {
-    auto ex = variant == 0 ? make_feature_extractor(oo, Backend::Cpu) : make_portable_orb_extractor(oo);
-    Tracker tracker;
-    std::vector<TrajectoryRecord> records;
-    Features f;
-    cv::Mat frame;
-    for (std::size_t i = 0; i < truth.size(); ++i) {
-      render_frame(testing::terrain(), truth[i], w, h, frame);
-      const cv::Mat g = testing::to_gray(frame);
-      ex->extract(testing::gray_view(g), f);
-      if (variant == 1) {
-        ASSERT_GT(f.size(), 1000u) << "frame " << i;
-        for (const Keypoint& k : f.keypoints) {
-          ASSERT_GE(k.x, 0.f);
-          ASSERT_LT(k.x, float(w));
-          ASSERT_GE(k.angle, 0.f);
-          ASSERT_LT(k.angle, 360.f);
-        }
-      }
-      const FrameResult& r = tracker.process(static_cast<std::int64_t>(i), f);
-      matches[variant] += r.inliers;
-      records.push_back(make_record(r, std::nullopt));
-    }
-    const AccuracyReport a = evaluate(records, truth, w, h);
-    std::printf("[ %s ] %s, %.0f inliers per frame\n", variant ? "portable" : "cv::ORB", to_json(a).c_str(),
-                matches[variant] / double(truth.size()));
-    EXPECT_DOUBLE_EQ(a.registered_fraction, 1.0);
-    EXPECT_EQ(a.segments, 1);
-    p95[variant] = a.local_p95;
-  }
-  EXPECT_LE(p95[1], 1.1 * p95[0] + 0.05) << "local p95, px";
-  EXPECT_GE(matches[1], 0.9 * matches[0]) << "inliers";
+  const testing::FlightScore cv = testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB");
+  const testing::FlightScore ours = testing::score_flight(make_portable_orb_extractor(testing::flight_orb_options()), "portable", 1000);
+  testing::expect_as_good(ours, cv);
 }
 
 }  // namespace

@@ -90,11 +90,12 @@ TEST(Orb, FeaturelessFramesGiveNothingAndDoNotCrash) {
   EXPECT_EQ(f.size(), 0u);
 }
 
-TEST(Orb, BadOptionsAndCudaAreClearErrors) {
+TEST(Orb, BadOptionsAreClearErrors) {
   OrbOptions o;
   o.scale_factor = 1.0f;
   EXPECT_THROW(make_feature_extractor(o, Backend::Cpu), std::invalid_argument);
-  EXPECT_THROW(make_feature_extractor(OrbOptions{}, Backend::Cuda), std::runtime_error);
+  EXPECT_THROW(make_feature_extractor(o, Backend::Cuda), std::invalid_argument);
+  EXPECT_THROW(make_portable_orb_extractor(o), std::invalid_argument);
 }
 
 TEST(Orb, BrightonFrameSpreadsOverTheFrame) {

@@ -1,0 +1,57 @@
+// What the CUDA backends share: error checks and buffers grown on demand.
+#pragma once
+
+#include <cuda_runtime.h>
+
+#include <algorithm>
+#include <cstddef>
+#include <stdexcept>
+#include <string>
+
+namespace aeromosaic::cuda {
+
+inline void check(cudaError_t e, const char* what) {
+  if (e != cudaSuccess) throw std::runtime_error(std::string("CUDA ") + what + ": " + cudaGetErrorString(e));
+}
+
+// Device memory of at least `n` elements, reallocated only to grow.
+template <typename T>
+struct DeviceBuffer {
+  T* ptr = nullptr;
+  std::size_t cap = 0;
+  DeviceBuffer() = default;
+  DeviceBuffer(const DeviceBuffer&) = delete;
+  DeviceBuffer& operator=(const DeviceBuffer&) = delete;
+  void reserve(std::size_t n) {
+    if (n <= cap) return;
+    if (ptr) cudaFree(ptr);
+    ptr = nullptr;
+    check(cudaMalloc(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMalloc");
+    cap = n;
+  }
+  ~DeviceBuffer() {
+    if (ptr) cudaFree(ptr);
+  }
+};
+
+// Page-locked host memory for asynchronous copies.
+template <typename T>
+struct PinnedBuffer {
+  T* ptr = nullptr;
+  std::size_t cap = 0;
+  PinnedBuffer() = default;
+  PinnedBuffer(const PinnedBuffer&) = delete;
+  PinnedBuffer& operator=(const PinnedBuffer&) = delete;
+  void reserve(std::size_t n) {
+    if (n <= cap) return;
+    if (ptr) cudaFreeHost(ptr);
+    ptr = nullptr;
+    check(cudaMallocHost(&ptr, std::max<std::size_t>(n, 1) * sizeof(T)), "cudaMallocHost");
+    cap = n;
+  }
+  ~PinnedBuffer() {
+    if (ptr) cudaFreeHost(ptr);
+  }
+};
+
+}  // namespace aeromosaic::cuda

@@ -1,0 +1,63 @@
+// The parts of the ORB extractors that are the same whatever computes the
+// pixels: the pyramid's geometry, each level's share of candidates, where a
+// level pixel lies in the frame, and the grid selection. The portable
+// extractor (orb_portable.cpp) and the CUDA one (cuda_orb.cpp) both use
+// them, so they differ only in where the stages of orb_core.h run.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "orb.h"
+
+namespace aeromosaic::orb {
+
+constexpr int kMaxLevels = 16;
+
+// The levels of a frame: level l is the frame at 1 / scale_factor^l, as long
+// as it keeps more than 2 edge_threshold + 1 pixels each way.
+struct Pyramid {
+  int levels = 0;
+  int width[kMaxLevels] = {};
+  int height[kMaxLevels] = {};
+  float scale[kMaxLevels] = {};  // frame pixels per level pixel
+  // Candidates kept per level before the selection: its geometric share of
+  // max_features (three times that with the grid on, for spares).
+  int cap[kMaxLevels] = {};
+  // Corners keep this far from a level's edges: edge_threshold, and never
+  // less than the 19 px that rotated BRIEF's pattern reaches.
+  int border = 0;
+};
+Pyramid plan_pyramid(const OrbOptions& options, int width, int height);
+
+// The lower of the two FAST thresholds: detection runs at it, the selection
+// tells weak corners from strong ones.
+int detection_threshold(const OrbOptions& options);
+
+// A corner found on a level.
+struct Candidate {
+  float x, y;      // frame pixels
+  int lx, ly;      // level pixels
+  int level;
+  int fast;        // FAST score
+  float response;  // Harris
+};
+Candidate make_candidate(const Pyramid& pyramid, int level, int lx, int ly, int fast, float response);
+
+// Stronger first: Harris response, then lower level, row, column.
+bool stronger(const Candidate& a, const Candidate& b);
+
+// The grid selection of the CPU path on candidates in `stronger` order: weak
+// corners (FAST score between the low and the normal threshold) only in cells
+// short of a quarter of their quota; then up to the quota per cell by
+// strength, the rest by strength, at most max_features; `chosen` comes out in
+// `stronger` order.
+void select_candidates(const OrbOptions& options, int width, int height, const std::vector<Candidate>& sorted,
+                       std::vector<Candidate>& chosen);
+
+// The keypoint of a chosen candidate with its orientation.
+inline Keypoint to_keypoint(const Pyramid& pyramid, const Candidate& c, float angle) {
+  return Keypoint{c.x, c.y, 31.0f * pyramid.scale[c.level], angle, c.response, c.level};
+}
+
+}  // namespace aeromosaic::orb

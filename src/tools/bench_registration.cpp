@@ -1,0 +1,312 @@
+// aeromosaic-bench-registration: the whole registration of a frame against
+// the previous one (ORB extraction, hash-table matching, RANSAC) at WVGA,
+// HD, 2.7K and UHD, every path in the same run, printed as Markdown.
+//
+//   aeromosaic-bench-registration [--quick] [--frames N]
+//
+// Frames are rendered from the procedural terrain along a lawnmower flight,
+// so every registration has a true answer; each path's median corner error
+// against it is printed beside its times. Paths:
+//   cv::ORB      cv::ORB, CPU hash tables, RANSAC (the CPU pipeline)
+//   portable     our ORB stages on the CPU, CPU hash tables, RANSAC (3
+//                registrations only: it is the reference, not a contender)
+//   CUDA         CUDA ORB from a host frame, CUDA hash tables, RANSAC
+//   CUDA, device frame and descriptors on the device: the frame is already
+//                in GPU memory (as from a hardware decoder), the descriptors
+//                go from the extractor to the matcher without the host
+// CPU stages are wall-clock medians; CUDA stages medians of CUDA-event
+// timings; "total" is the wall-clock median of the whole registration.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "backend.h"
+#include "estimate.h"
+#include "flight.h"
+#include "matcher.h"
+#include "nearest.h"
+#include "orb.h"
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+#include "aeromosaic_cuda.h"
+#include "cuda_orb.h"
+#endif
+
+using namespace aeromosaic;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+struct Resolution {
+  const char* name;
+  int width, height;
+};
+
+struct Frames {
+  std::vector<cv::Mat> gray;
+  std::vector<Eigen::Matrix3d> truth;  // frame -> map
+};
+
+Frames render(const cv::Mat& map, const Resolution& r, int n) {
+  FlightOptions fo;
+  fo.path = FlightPath::Lawnmower;
+  fo.frames = n;
+  fo.width = r.width;
+  fo.height = r.height;
+  fo.step = 0.06;
+  fo.yaw_jitter_deg = 1.0;
+  Frames f;
+  f.truth = plan_flight(fo, map.cols, map.rows);
+  cv::Mat bgr;
+  for (const auto& H : f.truth) {
+    render_frame(map, H, r.width, r.height, bgr);
+    cv::Mat g;
+    cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+    f.gray.push_back(g);
+  }
+  return f;
+}
+
+// Per-frame stage times of one path, and its accuracy.
+struct Stages {
+  std::vector<double> upload, extract, match, estimate, total, error;
+  std::vector<double> features, inliers;
+};
+
+struct Row {
+  std::string resolution, path;
+  double upload = 0, extract = 0, match = 0, estimate = 0, total = 0, error = 0, features = 0, inliers = 0;
+};
+
+Row summarize(const std::string& res, const std::string& path, const Stages& s) {
+  return {res, path, median(s.upload), median(s.extract), median(s.match), median(s.estimate), median(s.total),
+          median(s.error), median(s.features), median(s.inliers)};
+}
+
+// RANSAC on the matches of query (frame i) onto train (frame i - 1); the
+// corner error of the result against the true frame-to-frame transform.
+void estimate(const Features& query, const Features& train, const std::vector<Match>& matches,
+              const Eigen::Matrix3d& truth, RansacEstimator& ransac, Stages& s) {
+  const auto t = Clock::now();
+  std::vector<Eigen::Vector2d> src, dst;
+  src.reserve(matches.size());
+  dst.reserve(matches.size());
+  for (const Match& m : matches) {
+    const Keypoint &q = query.keypoints[static_cast<std::size_t>(m.query)], &r = train.keypoints[static_cast<std::size_t>(m.train)];
+    src.emplace_back(q.x, q.y);
+    dst.emplace_back(r.x, r.y);
+  }
+  RansacResult result;
+  ransac.estimate(src, dst, result);
+  s.estimate.push_back(ms_since(t));
+  s.inliers.push_back(result.n_inliers);
+  s.error.push_back(result.ok ? corner_error(result.H, truth, query.width, query.height) : 1e9);
+}
+
+MatcherOptions matcher_options() { return MatcherOptions{}; }
+
+// A CPU extractor with the CPU hash matcher.
+Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
+  Stages s;
+  auto matcher = make_matcher(MatcherKind::HashTables, matcher_options(), Backend::Cpu);
+  RansacEstimator ransac;
+  Features prev, cur;
+  ex.extract({f.gray[0].data, f.gray[0].cols, f.gray[0].rows, f.gray[0].step[0]}, prev);
+  matcher->train(prev.descriptors());
+  std::vector<Match> matches;
+  for (std::size_t i = 1; i < f.gray.size(); ++i) {
+    const cv::Mat& g = f.gray[i];
+    const auto t0 = Clock::now();
+    ex.extract({g.data, g.cols, g.rows, g.step[0]}, cur);
+    s.extract.push_back(ms_since(t0));
+    const auto t1 = Clock::now();
+    matcher->match(cur.descriptors(), matches);
+    s.match.push_back(ms_since(t1));
+    estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s);
+    s.total.push_back(ms_since(t0));
+    s.features.push_back(double(cur.size()));
+    // The current frame becomes the reference (every frame a keyframe).
+    const auto t2 = Clock::now();
+    matcher->train(cur.descriptors());
+    s.match.back() += ms_since(t2);
+    s.total.back() += ms_since(t2);
+    std::swap(prev, cur);
+  }
+  return s;
+}
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+
+// CUDA ORB and the CUDA hash matcher; with `resident` the frames are uploaded
+// before timing and the descriptors stay on the device.
+Stages run_cuda(const OrbOptions& oo, const Frames& f, bool resident) {
+  Stages s;
+  CudaOrb orb(oo);
+  cuda::DeviceMatcher matcher;
+  const MatcherOptions mo = matcher_options();
+  RansacEstimator ransac;
+  std::vector<std::unique_ptr<cuda::DeviceFrame>> on_device;
+  if (resident)
+    for (const cv::Mat& g : f.gray) {
+      on_device.push_back(std::make_unique<cuda::DeviceFrame>());
+      on_device.back()->upload(g.data, g.cols, g.rows, g.step[0]);
+    }
+  auto extract = [&](std::size_t i, Features& out) {
+    const cv::Mat& g = f.gray[i];
+    if (resident) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
+    else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
+  };
+  auto train = [&](const Features& x) {
+    if (resident) matcher.train(orb.device().device_descriptors(), x.size(), mo.n_tables, true);
+    else matcher.train(x.descriptor_words.data(), x.size(), mo.n_tables);
+  };
+  Features prev, cur;
+  extract(0, prev);
+  train(prev);
+  std::vector<cuda::Nearest> nearest;
+  std::vector<Nearest2> forward;
+  std::vector<Match> matches;
+  for (std::size_t i = 1; i < f.gray.size(); ++i) {
+    const auto t0 = Clock::now();
+    extract(i, cur);
+    const cuda::OrbTiming& ot = orb.device().timing();
+    s.upload.push_back(ot.upload_ms);
+    s.extract.push_back(ot.total_ms() - ot.upload_ms);
+    const auto t1 = Clock::now();
+    if (resident) matcher.search_hash(orb.device().device_descriptors(), cur.size(), nearest, true);
+    else matcher.search_hash(cur.descriptor_words.data(), cur.size(), nearest);
+    forward.resize(nearest.size());
+    for (std::size_t q = 0; q < nearest.size(); ++q)
+      forward[q] = Nearest2{nearest[q].index1, nearest[q].distance1, nearest[q].index2, nearest[q].distance2};
+    select_matches(forward, nullptr, mo, matches);
+    s.match.push_back(ms_since(t1));
+    estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s);
+    s.total.push_back(ms_since(t0));
+    s.features.push_back(double(cur.size()));
+    const auto t2 = Clock::now();
+    train(cur);
+    s.match.back() += ms_since(t2);
+    s.total.back() += ms_since(t2);
+    std::swap(prev, cur);
+  }
+  return s;
+}
+
+// The CUDA ORB stages of one resolution, medians over its frames.
+struct StageRow {
+  std::string resolution;
+  double upload, pyramid, detect, select, describe;
+};
+
+StageRow cuda_stages(const OrbOptions& oo, const Frames& f, const char* name) {
+  CudaOrb orb(oo);
+  Features out;
+  std::vector<double> u, p, d, s, b;
+  for (const cv::Mat& g : f.gray) {
+    orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
+    const cuda::OrbTiming& t = orb.device().timing();
+    u.push_back(t.upload_ms);
+    p.push_back(t.pyramid_ms);
+    d.push_back(t.detect_ms);
+    s.push_back(t.select_ms);
+    b.push_back(t.describe_ms);
+  }
+  return {name, median(u), median(p), median(d), median(s), median(b)};
+}
+
+#endif
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool quick = false;
+  int frames = 0;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--quick")) quick = true;
+    else if (!std::strcmp(argv[i], "--frames") && i + 1 < argc) frames = std::max(3, std::atoi(argv[++i]));
+    else {
+      std::fprintf(stderr, "usage: %s [--quick] [--frames N]\n", argv[0]);
+      return 2;
+    }
+  }
+  if (frames == 0) frames = quick ? 6 : 24;
+  const bool gpu = cuda_available();
+#ifdef AEROMOSAIC_HAVE_CUDA
+  std::printf("GPU: %s\n", gpu ? cuda::device_name().c_str() : cuda_unavailable_reason().c_str());
+#else
+  std::printf("GPU: %s\n", cuda_unavailable_reason().c_str());
+#endif
+  std::printf("%d frames per resolution, each registered against the one before (%d registrations)\n\n", frames,
+              frames - 1);
+  std::vector<Resolution> resolutions = {{"WVGA 800x480", 800, 480}, {"HD 1280x720", 1280, 720},
+                                         {"2.7K 2704x1521", 2704, 1521}, {"UHD 3840x2160", 3840, 2160}};
+  if (quick) resolutions.resize(2);
+  std::fprintf(stderr, "rendering the terrain...\n");
+  const cv::Mat map = make_terrain(TerrainOptions{7168, 7168, 7});
+  OrbOptions oo;  // defaults: 2000 features, 8 levels, 8x6 grid
+  std::vector<Row> rows;
+#ifdef AEROMOSAIC_HAVE_CUDA
+  std::vector<StageRow> stage_rows;
+#endif
+  for (const Resolution& r : resolutions) {
+    std::fprintf(stderr, "%s: rendering %d frames\n", r.name, frames);
+    const Frames f = render(map, r, frames);
+    auto cv_orb = make_feature_extractor(oo, Backend::Cpu);
+    std::fprintf(stderr, "%s: cv::ORB\n", r.name);
+    rows.push_back(summarize(r.name, "cv::ORB + CPU hash + RANSAC", run_cpu(*cv_orb, f)));
+    // The portable extractor is the CUDA one's reference, not a contender
+    // (one thread, no SIMD): a few registrations are enough.
+    auto portable = make_portable_orb_extractor(oo);
+    std::fprintf(stderr, "%s: portable\n", r.name);
+    Frames few = f;
+    few.gray.resize(std::min<std::size_t>(few.gray.size(), 4));
+    rows.push_back(summarize(r.name, "portable ORB + CPU hash + RANSAC", run_cpu(*portable, few)));
+#ifdef AEROMOSAIC_HAVE_CUDA
+    if (gpu) {
+      std::fprintf(stderr, "%s: CUDA\n", r.name);
+      run_cuda(oo, f, false);  // warm-up: module load, allocations
+      rows.push_back(summarize(r.name, "CUDA ORB + CUDA hash + RANSAC", run_cuda(oo, f, false)));
+      rows.push_back(summarize(r.name, "CUDA, frame and descriptors on the device", run_cuda(oo, f, true)));
+      stage_rows.push_back(cuda_stages(oo, f, r.name));
+    }
+#endif
+  }
+  std::printf("### Registration of one frame (ms, medians; speed-up: total against the cv::ORB row)\n\n");
+  std::printf("| resolution | path | upload | extract | match | estimate | total | frames/s | speed-up | features | "
+              "inliers | corner error px |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+  double base = 0;
+  for (const Row& r : rows) {
+    if (r.path.rfind("cv::ORB", 0) == 0) base = r.total;
+    std::printf("| %s | %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.0f | %.1fx | %.0f | %.0f | %.3f |\n",
+                r.resolution.c_str(), r.path.c_str(), r.upload, r.extract, r.match, r.estimate, r.total,
+                r.total > 0 ? 1000.0 / r.total : 0.0, r.total > 0 ? base / r.total : 0.0, r.features, r.inliers,
+                r.error);
+  }
+#ifdef AEROMOSAIC_HAVE_CUDA
+  if (!stage_rows.empty()) {
+    std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events; select: host clock)\n\n");
+    std::printf("| resolution | upload | pyramid | detect + caps | select (host) | describe + download |\n");
+    std::printf("| --- | --- | --- | --- | --- | --- |\n");
+    for (const StageRow& s : stage_rows)
+      std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f |\n", s.resolution.c_str(), s.upload, s.pyramid, s.detect,
+                  s.select, s.describe);
+  }
+#endif
+  if (!gpu) std::printf("\n(no CUDA rows: %s)\n", cuda_unavailable_reason().c_str());
+  return 0;
+}

@@ -1,0 +1,177 @@
+// The CUDA ORB extractor against the portable one, whose stages it runs:
+// the same keypoints, the same descriptors (a pattern point on a rounding
+// boundary of the angle may flip a bit), frames on the device alike, and a
+// flight registered as well as with cv::ORB. Skips without a GPU.
+#include <gtest/gtest.h>
+
+#include "backend.h"
+#include "flight_score.h"
+#include "orb.h"
+#include "test_util.h"
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+#include "aeromosaic_cuda.h"
+#include "cuda_orb.h"
+#endif
+
+namespace aeromosaic {
+namespace {
+
+#ifdef AEROMOSAIC_HAVE_CUDA
+
+#define SKIP_WITHOUT_GPU()                                                      \
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device: " << cuda_unavailable_reason()
+
+void expect_same_features(const Features& cpu, const Features& gpu, const char* what) {
+  ASSERT_EQ(cpu.size(), gpu.size()) << what;
+  ASSERT_GT(cpu.size(), 0u) << what;
+  std::size_t identical = 0, bits = 0;
+  for (std::size_t i = 0; i < cpu.size(); ++i) {
+    const Keypoint &a = cpu.keypoints[i], &b = gpu.keypoints[i];
+    ASSERT_EQ(a.x, b.x) << what << " keypoint " << i;
+    ASSERT_EQ(a.y, b.y) << what << " keypoint " << i;
+    ASSERT_EQ(a.octave, b.octave) << what << " keypoint " << i;
+    ASSERT_EQ(a.size, b.size) << what << " keypoint " << i;
+    ASSERT_EQ(a.response, b.response) << what << " keypoint " << i;
+    ASSERT_NEAR(a.angle, b.angle, 1e-3) << what << " keypoint " << i;
+    int d = 0;
+    for (int w = 0; w < kDescriptorWords; ++w)
+      d += __builtin_popcountll(cpu.descriptor_words[i * kDescriptorWords + w] ^ gpu.descriptor_words[i * kDescriptorWords + w]);
+    identical += d == 0;
+    bits += static_cast<std::size_t>(d);
+  }
+  std::printf("[ %s ] %zu keypoints, %zu descriptors identical\n", what, cpu.size(), identical);
+  EXPECT_GE(double(identical), 0.99 * double(cpu.size())) << what;
+  EXPECT_LT(double(bits) / double(cpu.size() * 256), 1e-3) << what;
+}
+
+struct Case {
+  const char* name;
+  int x, y, w, h;
+  OrbOptions options;
+};
+
+std::vector<Case> cases() {
+  std::vector<Case> c;
+  c.push_back({"640x360", 100, 200, 640, 360, {}});
+  c.push_back({"1001x563 odd", 900, 300, 1001, 563, {}});
+  c.push_back({"1920x1080", 200, 900, 1920, 1080, {}});
+  OrbOptions no_grid;
+  no_grid.grid = false;
+  no_grid.max_features = 5000;
+  c.push_back({"1280x720 no grid", 400, 100, 1280, 720, no_grid});
+  OrbOptions one_level;
+  one_level.n_levels = 1;
+  one_level.fast_threshold = 12;
+  c.push_back({"800x600 one level", 1500, 1500, 800, 600, one_level});
+  OrbOptions fine;
+  fine.scale_factor = 1.1f;
+  fine.n_levels = 12;
+  fine.max_features = 3000;
+  fine.grid_cols = 16;
+  fine.grid_rows = 9;
+  c.push_back({"1600x900 12 levels", 50, 50, 1600, 900, fine});
+  return c;
+}
+
+TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
+  SKIP_WITHOUT_GPU();
+  for (const Case& c : cases()) {
+    const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(c.x, c.y, c.w, c.h)));
+    Features cpu, gpu;
+    make_portable_orb_extractor(c.options)->extract(testing::gray_view(g), cpu);
+    auto ex = make_feature_extractor(c.options, Backend::Cuda);
+    ASSERT_EQ(ex->backend(), Backend::Cuda);
+    ex->extract(testing::gray_view(g), gpu);
+    expect_same_features(cpu, gpu, c.name);
+    // Again on the same extractor: buffers reused, the same result.
+    Features again;
+    ex->extract(testing::gray_view(g), again);
+    ASSERT_EQ(again.descriptor_words, gpu.descriptor_words) << c.name;
+  }
+}
+
+TEST(CudaOrb, RowStrideIsHonoured) {
+  SKIP_WITHOUT_GPU();
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 300, 1100, 700)));
+  cv::Mat wide(g.rows, g.cols + 37, CV_8UC1, cv::Scalar(0));
+  g.copyTo(wide(cv::Rect(0, 0, g.cols, g.rows)));
+  const GrayView padded{wide.data, g.cols, g.rows, wide.step[0]};
+  Features cpu, gpu;
+  make_portable_orb_extractor(OrbOptions{})->extract(testing::gray_view(g), cpu);
+  make_feature_extractor(OrbOptions{}, Backend::Cuda)->extract(padded, gpu);
+  expect_same_features(cpu, gpu, "stride");
+}
+
+// A frame already on the device gives the same features as from the host,
+// and the descriptors left on the device feed the CUDA matcher directly.
+TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
+  SKIP_WITHOUT_GPU();
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(700, 700, 1280, 720)));
+  CudaOrb orb{OrbOptions{}};
+  Features from_host, from_device;
+  orb.extract(g.data, g.cols, g.rows, g.step[0], false, from_host);
+  cuda::DeviceFrame frame;
+  frame.upload(g.data, g.cols, g.rows, g.step[0]);
+  orb.extract(frame.data(), g.cols, g.rows, frame.pitch(), true, from_device);
+  ASSERT_EQ(from_host.descriptor_words, from_device.descriptor_words);
+  ASSERT_EQ(from_host.size(), from_device.size());
+  for (std::size_t i = 0; i < from_host.size(); ++i) {
+    ASSERT_EQ(from_host.keypoints[i].x, from_device.keypoints[i].x);
+    ASSERT_EQ(from_host.keypoints[i].angle, from_device.keypoints[i].angle);
+  }
+  cuda::DeviceMatcher resident, uploaded;
+  resident.train(orb.device().device_descriptors(), from_device.size(), 8, true);
+  uploaded.train(from_device.descriptor_words.data(), from_device.size(), 8);
+  std::vector<std::uint32_t> o1, i1, o2, i2;
+  resident.download_tables(o1, i1);
+  uploaded.download_tables(o2, i2);
+  EXPECT_EQ(o1, o2);
+  EXPECT_EQ(i1, i2);
+  std::vector<cuda::Nearest> a, b;
+  resident.search_hash(orb.device().device_descriptors(), from_device.size(), a, true);
+  uploaded.search_hash(from_device.descriptor_words.data(), from_device.size(), b);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t q = 0; q < a.size(); ++q) {
+    ASSERT_EQ(a[q].index1, b[q].index1);
+    ASSERT_EQ(a[q].distance1, 0) << "a descriptor is its own nearest";
+  }
+}
+
+TEST(CudaOrb, FeaturelessAndTinyFramesGiveNothing) {
+  SKIP_WITHOUT_GPU();
+  auto ex = make_feature_extractor(OrbOptions{}, Backend::Cuda);
+  Features f;
+  const cv::Mat black(480, 640, CV_8UC1, cv::Scalar(0));
+  ex->extract(testing::gray_view(black), f);
+  EXPECT_EQ(f.size(), 0u);
+  const cv::Mat tiny = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 40, 30)));
+  ex->extract(testing::gray_view(tiny), f);
+  EXPECT_EQ(f.size(), 0u);
+  EXPECT_EQ(f.width, 40);
+  // And a textured frame after them still works.
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 640, 360)));
+  ex->extract(testing::gray_view(g), f);
+  EXPECT_GT(f.size(), 1000u);
+}
+
+TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
+  SKIP_WITHOUT_GPU();
+  const testing::FlightScore cv = testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB");
+  const testing::FlightScore ours =
+      testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cuda), "CUDA ORB", 1000);
+  testing::expect_as_good(ours, cv);
+}
+
+#endif  // AEROMOSAIC_HAVE_CUDA
+
+// Every build: without a device the CUDA extractor is a clear error and
+// auto falls back to the CPU.
+TEST(CudaOrb, WithoutADeviceCudaIsAClearErrorAndAutoIsCpu) {
+  if (cuda_available()) GTEST_SKIP() << "a CUDA device is present";
+  EXPECT_THROW(make_feature_extractor(OrbOptions{}, Backend::Cuda), std::runtime_error);
+  EXPECT_EQ(make_feature_extractor(OrbOptions{}, Backend::Auto)->backend(), Backend::Cpu);
+}
+
+}  // namespace
+}  // namespace aeromosaic
