@@ -82,20 +82,6 @@ __global__ void fast_kernel(Levels L, const std::uint8_t* pix, std::uint8_t* sco
   }
 }
 
-// Harris responses as unsigned keys that sort strongest first.
-__device__ __forceinline__ unsigned strongest_first(float r) {
-  const unsigned u = __float_as_uint(r);
-  const unsigned ascending = (u & 0x80000000u) ? ~u : (u | 0x80000000u);
-  return ~ascending;
-}
-float response_of(unsigned key) {
-  const unsigned ascending = ~key;
-  const unsigned u = (ascending & 0x80000000u) ? (ascending & 0x7fffffffu) : ~ascending;
-  float r;
-  std::memcpy(&r, &u, 4);
-  return r;
-}
-
 // Local maxima of the score with their Harris measure, appended in any
 // order as keys (level, strength, row, column) that sort by level first,
 // then as `stronger` orders candidates.
@@ -110,8 +96,7 @@ __global__ void corners_kernel(Levels L, const std::uint8_t* pix, const std::uin
     const float r = orb::harris_response(plane_of(L, pix, l), x, y);
     const int slot = atomicAdd(total, 1);
     if (slot >= capacity) continue;
-    keys[slot] = (static_cast<unsigned long long>(l) << 60) | (static_cast<unsigned long long>(strongest_first(r)) << 28) |
-                 (static_cast<unsigned long long>(y) << 14) | static_cast<unsigned long long>(x);
+    keys[slot] = orb::level_key(l, __float_as_uint(r), x, y);
     fast[slot] = s[y * L.pitch[l] + x];
     atomicAdd(&counts[l], 1);
   }
@@ -131,8 +116,7 @@ __global__ void keep_kernel(Runs R, const unsigned long long* keys, const std::u
     int l = 0;
     while (i >= R.out[l + 1]) ++l;
     const int src = R.start[l] + (i - R.out[l]);
-    const unsigned long long k = keys[src];
-    kept[i] = (((k >> 28) & 0xffffffffull) << 32) | (static_cast<unsigned long long>(l) << 28) | (k & 0xfffffffull);
+    kept[i] = orb::rank_key(keys[src]);
     kept_fast[i] = fast[src];
   }
 }
@@ -277,7 +261,7 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
   sorted.clear();
   timing_ = OrbTiming{};
   if (pyramid.levels == 0) return;
-  if (pyramid.width[0] >= (1 << 14) || pyramid.height[0] >= (1 << 14))
+  if (pyramid.width[0] >= orb::kMaxKeySide || pyramid.height[0] >= orb::kMaxKeySide)
     throw std::runtime_error("CUDA ORB takes frames under 16384 pixels each way");
   d.layout(pyramid);
   const Levels& L = d.levels;
@@ -347,11 +331,10 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
   check(cudaEventSynchronize(d.ev[3]), "candidates");
   sorted.reserve(static_cast<std::size_t>(n_kept));
   for (int i = 0; i < n_kept; ++i) {
-    const unsigned long long k = d.kept_host.ptr[i];
-    const int level = static_cast<int>((k >> 28) & 0xf), ly = static_cast<int>((k >> 14) & 0x3fff),
-              lx = static_cast<int>(k & 0x3fff);
-    sorted.push_back(orb::make_candidate(pyramid, level, lx, ly, d.kept_fast_host.ptr[i],
-                                         response_of(static_cast<unsigned>(k >> 32))));
+    const orb::KeyFields k = orb::decode_rank_key(d.kept_host.ptr[i]);
+    float response;
+    std::memcpy(&response, &k.response_bits, 4);
+    sorted.push_back(orb::make_candidate(pyramid, k.level, k.x, k.y, d.kept_fast_host.ptr[i], response));
   }
   timing_.upload_ms = d.elapsed(0, 1);
   timing_.pyramid_ms = d.elapsed(1, 2);

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "host_device.h"
 #include "orb.h"
 
 namespace aeromosaic::orb {
@@ -54,6 +55,37 @@ bool stronger(const Candidate& a, const Candidate& b);
 // `stronger` order.
 void select_candidates(const OrbOptions& options, int width, int height, const std::vector<Candidate>& sorted,
                        std::vector<Candidate>& chosen);
+
+// ---- Candidates as 64-bit sort keys (the CUDA extractor's radix sorts) ----
+// Harris responses as unsigned numbers that sort strongest first: the
+// float's bits made monotonic, then inverted.
+AEROMOSAIC_HOST_DEVICE inline std::uint32_t strongest_first(std::uint32_t float_bits) {
+  const std::uint32_t ascending = (float_bits & 0x80000000u) ? ~float_bits : (float_bits | 0x80000000u);
+  return ~ascending;
+}
+AEROMOSAIC_HOST_DEVICE inline std::uint32_t float_bits_of(std::uint32_t strongest_first_key) {
+  const std::uint32_t ascending = ~strongest_first_key;
+  return (ascending & 0x80000000u) ? (ascending & 0x7fffffffu) : ~ascending;
+}
+// Rows and columns take 14 bits: frames under 16384 pixels each way.
+constexpr int kMaxKeySide = 1 << 14;
+// (level, strength, row, column): sorted, each level's run in `stronger` order.
+AEROMOSAIC_HOST_DEVICE inline std::uint64_t level_key(int level, std::uint32_t response_bits, int x, int y) {
+  return (static_cast<std::uint64_t>(level) << 60) | (static_cast<std::uint64_t>(strongest_first(response_bits)) << 28) |
+         (static_cast<std::uint64_t>(y) << 14) | static_cast<std::uint64_t>(x);
+}
+// The same candidate as (strength, level, row, column): sorted, `stronger` order.
+AEROMOSAIC_HOST_DEVICE inline std::uint64_t rank_key(std::uint64_t level_key) {
+  return (((level_key >> 28) & 0xffffffffull) << 32) | ((level_key >> 60) << 28) | (level_key & 0xfffffffull);
+}
+struct KeyFields {
+  int level, x, y;
+  std::uint32_t response_bits;
+};
+AEROMOSAIC_HOST_DEVICE inline KeyFields decode_rank_key(std::uint64_t k) {
+  return {static_cast<int>((k >> 28) & 0xf), static_cast<int>(k & 0x3fff), static_cast<int>((k >> 14) & 0x3fff),
+          float_bits_of(static_cast<std::uint32_t>(k >> 32))};
+}
 
 // The keypoint of a chosen candidate with its orientation.
 inline Keypoint to_keypoint(const Pyramid& pyramid, const Candidate& c, float angle) {

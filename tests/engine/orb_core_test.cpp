@@ -2,6 +2,9 @@
 // and the portable extractor against the cv::ORB one on a rendered flight.
 #include "orb_core.h"
 
+#include <algorithm>
+#include <cstring>
+#include <random>
 #include <set>
 #include <utility>
 
@@ -11,6 +14,7 @@
 #include "metrics.h"
 #include "orb.h"
 #include "orb_pattern.h"
+#include "orb_select.h"
 #include "flight_score.h"
 #include "test_util.h"
 #include "tracker.h"
@@ -111,6 +115,48 @@ TEST(OrbCore, RotatedBriefIsCvOrbsBitForBit) {
   std::printf("[ rbrief ] %zu of %zu descriptors identical\n", identical, r.keypoints.size());
   EXPECT_GE(double(identical), 0.99 * double(r.keypoints.size()));
   EXPECT_LT(double(differing_bits) / double(r.keypoints.size() * 256), 1e-3);
+}
+
+// The CUDA extractor sorts candidates as 64-bit keys: sorted, they must give
+// each level's run and then the whole set in `stronger` order, and decode to
+// the same fields, for any responses (negative, zero, ties included).
+TEST(OrbSelect, SortKeysOrderCandidatesAsStrongerDoes) {
+  std::mt19937 rng(11);
+  std::vector<orb::Candidate> c;
+  const float some[] = {-3.5e-3f, -1e-9f, 0.0f, 1e-12f, 2.5e-4f, 2.5e-4f, 0.75f};
+  for (int i = 0; i < 5000; ++i) {
+    const float r = i % 3 ? std::uniform_real_distribution<float>(-1e-3f, 1e-2f)(rng) : some[rng() % 7];
+    c.push_back({0, 0, int(rng() % orb::kMaxKeySide), int(rng() % orb::kMaxKeySide), int(rng() % orb::kMaxLevels), 0, r});
+  }
+  auto bits = [](float f) {
+    std::uint32_t u;
+    std::memcpy(&u, &f, 4);
+    return u;
+  };
+  std::vector<std::pair<std::uint64_t, std::size_t>> by_level, by_rank;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const std::uint64_t k = orb::level_key(c[i].level, bits(c[i].response), c[i].lx, c[i].ly);
+    by_level.push_back({k, i});
+    by_rank.push_back({orb::rank_key(k), i});
+    const orb::KeyFields f = orb::decode_rank_key(orb::rank_key(k));
+    ASSERT_EQ(f.level, c[i].level);
+    ASSERT_EQ(f.x, c[i].lx);
+    ASSERT_EQ(f.y, c[i].ly);
+    ASSERT_EQ(f.response_bits, bits(c[i].response));
+  }
+  std::sort(by_level.begin(), by_level.end());
+  for (std::size_t i = 1; i < by_level.size(); ++i) {
+    const orb::Candidate &a = c[by_level[i - 1].second], &b = c[by_level[i].second];
+    ASSERT_LE(a.level, b.level);
+    if (a.level == b.level) ASSERT_FALSE(orb::stronger(b, a)) << i;
+  }
+  std::sort(by_rank.begin(), by_rank.end());
+  std::vector<orb::Candidate> expected = c;
+  std::stable_sort(expected.begin(), expected.end(), orb::stronger);
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const orb::Candidate& got = c[by_rank[i].second];
+    ASSERT_FALSE(orb::stronger(got, expected[i]) || orb::stronger(expected[i], got)) << i;
+  }
 }
 
 // The whole portable extractor against the cv::ORB one: a rendered flight
