@@ -54,4 +54,29 @@ struct PinnedBuffer {
   }
 };
 
+// A non-blocking stream with N events for timing its steps.
+template <int N>
+struct TimedStream {
+  cudaStream_t stream = nullptr;
+  cudaEvent_t ev[N] = {};
+  TimedStream() {
+    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
+    for (auto& e : ev) check(cudaEventCreate(&e), "event");
+  }
+  TimedStream(const TimedStream&) = delete;
+  TimedStream& operator=(const TimedStream&) = delete;
+  ~TimedStream() {
+    for (auto& e : ev)
+      if (e) cudaEventDestroy(e);
+    if (stream) cudaStreamDestroy(stream);
+  }
+  void record(int i) { cudaEventRecord(ev[i], stream); }
+  // Milliseconds between two recorded events.
+  float elapsed(int a, int b) const {
+    float ms = 0;
+    cudaEventElapsedTime(&ms, ev[a], ev[b]);
+    return ms;
+  }
+};
+
 }  // namespace aeromosaic::cuda

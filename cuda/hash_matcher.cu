@@ -174,9 +174,7 @@ __global__ void search_bf_kernel(const ulonglong2* __restrict__ train, int n_tra
 
 }  // namespace
 
-struct DeviceMatcher::Impl {
-  cudaStream_t stream = nullptr;
-  cudaEvent_t ev[5] = {};
+struct DeviceMatcher::Impl : TimedStream<5> {
   int n_tables = 0;
   std::size_t n_train = 0;
   DeviceBuffer<unsigned long long> train, query;
@@ -185,20 +183,6 @@ struct DeviceMatcher::Impl {
   PinnedBuffer<unsigned long long> staging;
   PinnedBuffer<int4> result_host;
 
-  Impl() {
-    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
-    for (auto& e : ev) check(cudaEventCreate(&e), "event");
-  }
-  ~Impl() {
-    for (auto& e : ev)
-      if (e) cudaEventDestroy(e);
-    if (stream) cudaStreamDestroy(stream);
-  }
-  float elapsed(int a, int b) const {
-    float ms = 0;
-    cudaEventElapsedTime(&ms, ev[a], ev[b]);
-    return ms;
-  }
   // Host words through the pinned staging buffer, device words directly.
   void upload(DeviceBuffer<unsigned long long>& to, const std::uint64_t* words, std::size_t n, bool on_device) {
     to.reserve(n * 4);
@@ -235,9 +219,9 @@ void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m, bool
   if (m < 0 || m > kMaxTables) throw std::invalid_argument("n_tables must be in [0, 32]");
   d.n_train = n;
   d.n_tables = m;
-  cudaEventRecord(d.ev[0], d.stream);
+  d.record(0);
   d.upload(d.train, words, n, on_device);
-  cudaEventRecord(d.ev[1], d.stream);
+  d.record(1);
   if (m > 0) {
     d.hist.reserve(m * kKeys);
     d.cursor.reserve(m * kKeys);
@@ -258,7 +242,7 @@ void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m, bool
     }
     check(cudaGetLastError(), "fill kernels");
   }
-  cudaEventRecord(d.ev[2], d.stream);
+  d.record(2);
   check(cudaEventSynchronize(d.ev[2]), "fill");
   timing_ = Timing{};
   timing_.upload_ms = d.elapsed(0, 1);
@@ -272,18 +256,18 @@ namespace {
 template <typename Launch>
 Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n, bool on_device,
                   std::vector<Nearest>& out, Launch launch) {
-  cudaEventRecord(d.ev[0], d.stream);
+  d.record(0);
   d.upload(d.query, q, n, on_device);
   d.result.reserve(std::max<std::size_t>(n, 1));
-  cudaEventRecord(d.ev[1], d.stream);
+  d.record(1);
   if (n) {
     launch();
     check(cudaGetLastError(), "search kernel");
   }
-  cudaEventRecord(d.ev[2], d.stream);
+  d.record(2);
   d.download(n);
-  cudaEventRecord(d.ev[3], d.stream);
-  cudaEventRecord(d.ev[4], d.stream);
+  d.record(3);
+  d.record(4);
   d.finish(n, out);
   Timing t;
   t.upload_ms = d.elapsed(0, 1);

@@ -172,9 +172,7 @@ void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::s
 
 // ---- DeviceOrb ----
 
-struct DeviceOrb::Impl {
-  cudaStream_t stream = nullptr;
-  cudaEvent_t ev[7] = {};
+struct DeviceOrb::Impl : TimedStream<6> {
   Levels levels;
   orb::CircleRows rows = orb::make_circle_rows();
   DeviceBuffer<std::uint8_t> pix, smooth, score, fast, fast_sorted, kept_fast, descriptors;
@@ -193,22 +191,10 @@ struct DeviceOrb::Impl {
   int capacity = 0, n_kept = 0, n_described = 0;
 
   Impl() {
-    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
-    for (auto& e : ev) check(cudaEventCreate(&e), "event");
     pattern.reserve(sizeof(orb::kBriefPattern));
     check(cudaMemcpy(pattern.ptr, orb::kBriefPattern, sizeof(orb::kBriefPattern), cudaMemcpyHostToDevice), "pattern");
     counters.reserve(kMaxLevels + 1);
     counters_host.reserve(kMaxLevels + 1);
-  }
-  ~Impl() {
-    for (auto& e : ev)
-      if (e) cudaEventDestroy(e);
-    if (stream) cudaStreamDestroy(stream);
-  }
-  float elapsed(int a, int b) const {
-    float ms = 0;
-    cudaEventElapsedTime(&ms, ev[a], ev[b]);
-    return ms;
   }
   void layout(const orb::Pyramid& p) {
     Levels L;
@@ -268,17 +254,17 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
   const int pixels = L.first[L.n];
   constexpr int T = 256;
 
-  cudaEventRecord(d.ev[0], d.stream);
+  d.record(0);
   check(cudaMemcpy2DAsync(d.pix.ptr, static_cast<std::size_t>(L.pitch[0]), frame, stride,
                           static_cast<std::size_t>(L.width[0]), static_cast<std::size_t>(L.height[0]),
                           on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice, d.stream),
         "frame upload");
-  cudaEventRecord(d.ev[1], d.stream);
+  d.record(1);
   if (L.n > 1) resize_kernel<<<blocks_for(pixels - L.first[1], T), T, 0, d.stream>>>(L, d.pix.ptr);
   blur_rows_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.blur_rows.ptr);
   blur_columns_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.blur_rows.ptr, d.smooth.ptr);
   check(cudaGetLastError(), "pyramid kernels");
-  cudaEventRecord(d.ev[2], d.stream);
+  d.record(2);
   check(cudaMemsetAsync(d.counters.ptr, 0, (kMaxLevels + 1) * sizeof(int), d.stream), "memset");
   fast_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.score.ptr, fast_threshold, border);
   corners_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.score.ptr, border, d.keys.ptr, d.fast.ptr,
@@ -327,7 +313,7 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
                           d.stream),
           "candidate scores");
   }
-  cudaEventRecord(d.ev[3], d.stream);
+  d.record(3);
   check(cudaEventSynchronize(d.ev[3]), "candidates");
   sorted.reserve(static_cast<std::size_t>(n_kept));
   for (int i = 0; i < n_kept; ++i) {
@@ -354,7 +340,7 @@ void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<
   d.angles.reserve(n);
   d.angles_host.reserve(n);
   d.descriptors_host.reserve(n * 32);
-  cudaEventRecord(d.ev[4], d.stream);
+  d.record(4);
   check(cudaMemcpyAsync(d.at.ptr, d.at_host.ptr, n * sizeof(int4), cudaMemcpyHostToDevice, d.stream), "keypoints");
   constexpr int T = 256;
   describe_kernel<<<static_cast<int>((n * 32 + T - 1) / T), T, 0, d.stream>>>(
@@ -364,7 +350,7 @@ void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<
   check(cudaMemcpyAsync(d.angles_host.ptr, d.angles.ptr, n * sizeof(float), cudaMemcpyDeviceToHost, d.stream), "angles");
   check(cudaMemcpyAsync(d.descriptors_host.ptr, d.descriptors.ptr, n * 32, cudaMemcpyDeviceToHost, d.stream),
         "descriptors");
-  cudaEventRecord(d.ev[5], d.stream);
+  d.record(5);
   check(cudaEventSynchronize(d.ev[5]), "describe");
   std::memcpy(angles.data(), d.angles_host.ptr, n * sizeof(float));
   std::memcpy(words, d.descriptors_host.ptr, n * 32);

@@ -19,9 +19,6 @@ namespace {
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 
-#define SKIP_WITHOUT_GPU()                                                      \
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device: " << cuda_unavailable_reason()
-
 std::vector<std::uint64_t> terrain_descriptors(int x, int y, int n) {
   OrbOptions o;
   o.max_features = n;

@@ -19,9 +19,6 @@ namespace {
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 
-#define SKIP_WITHOUT_GPU()                                                      \
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device: " << cuda_unavailable_reason()
-
 void expect_same_features(const Features& cpu, const Features& gpu, const char* what) {
   ASSERT_EQ(cpu.size(), gpu.size()) << what;
   ASSERT_GT(cpu.size(), 0u) << what;
