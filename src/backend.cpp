@@ -21,6 +21,8 @@ const char* to_string(Backend backend) {
   return "?";
 }
 
+Backend resolve(Backend backend) { return backend == Backend::Auto ? Backend::Cpu : backend; }
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 
 bool cuda_available() { return cuda::device_count() > 0; }

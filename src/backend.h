@@ -6,7 +6,7 @@
 namespace aeromosaic {
 
 enum class Backend {
-  Auto,  // CUDA when the build has it and a device is present, else CPU
+  Auto,  // the default: see resolve()
   Cpu,
   Cuda,
 };
@@ -17,5 +17,9 @@ bool cuda_available();
 std::string cuda_unavailable_reason();
 
 const char* to_string(Backend backend);
+
+// The backend a request runs on: Auto is the CPU, as the CUDA backends have
+// not been verified on a GPU yet (docs/gpu.md); Cpu and Cuda are themselves.
+Backend resolve(Backend backend);
 
 }  // namespace aeromosaic

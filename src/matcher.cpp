@@ -135,8 +135,7 @@ std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind kind, const MatcherOption
 
 std::unique_ptr<Matcher> make_matcher(MatcherKind kind, const MatcherOptions& options, Backend backend) {
   validate(options);
-  if (backend == Backend::Cuda || (backend == Backend::Auto && cuda_available()))
-    return make_cuda_matcher(kind, options);
+  if (resolve(backend) == Backend::Cuda) return make_cuda_matcher(kind, options);
   if (kind == MatcherKind::BruteForce) return std::make_unique<BruteForceMatcher>(options);
   return std::make_unique<HashTableMatcher>(options);
 }

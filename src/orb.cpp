@@ -173,13 +173,7 @@ void validate(const OrbOptions& o) {
 
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options, Backend backend) {
   validate(options);
-  switch (backend) {
-    case Backend::Cuda: return make_cuda_orb_extractor(options);
-    case Backend::Auto:
-      if (cuda_available()) return make_cuda_orb_extractor(options);
-      break;
-    case Backend::Cpu: break;
-  }
+  if (resolve(backend) == Backend::Cuda) return make_cuda_orb_extractor(options);
   return std::make_unique<CpuOrbExtractor>(options);
 }
 

@@ -74,8 +74,8 @@ class FeatureExtractor {
   virtual Backend backend() const = 0;
 };
 
-// Backend::Cpu is cv::ORB; Backend::Cuda the CUDA extractor; Backend::Auto
-// the CUDA one when available, else cv::ORB. Throws std::invalid_argument
+// Backend::Cpu is cv::ORB, Backend::Cuda the CUDA extractor, Backend::Auto
+// as resolve() says. Throws std::invalid_argument
 // for bad options and std::runtime_error when the requested backend is not
 // available.
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options,

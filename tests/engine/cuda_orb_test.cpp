@@ -162,12 +162,12 @@ TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
 
 #endif  // AEROMOSAIC_HAVE_CUDA
 
-// Every build: without a device the CUDA extractor is a clear error and
-// auto falls back to the CPU.
-TEST(CudaOrb, WithoutADeviceCudaIsAClearErrorAndAutoIsCpu) {
+// Every build: auto is cv::ORB, and without a device the CUDA extractor is
+// a clear error.
+TEST(CudaOrb, AutoIsCpuAndCudaWithoutADeviceIsAClearError) {
+  EXPECT_EQ(make_feature_extractor(OrbOptions{}, Backend::Auto)->backend(), Backend::Cpu);
   if (cuda_available()) GTEST_SKIP() << "a CUDA device is present";
   EXPECT_THROW(make_feature_extractor(OrbOptions{}, Backend::Cuda), std::runtime_error);
-  EXPECT_EQ(make_feature_extractor(OrbOptions{}, Backend::Auto)->backend(), Backend::Cpu);
 }
 
 }  // namespace
