@@ -117,10 +117,11 @@ class DeviceOrb {
   DeviceOrb& operator=(const DeviceOrb&) = delete;
 
   // The capped candidates of every level of a frame, in `stronger` order
-  // (orb_select.h). `frame` is host memory, or device memory when
-  // `on_device`. Throws std::runtime_error on a CUDA failure.
+  // (orb_select.h), corners at least pyramid.border from the edges. `frame`
+  // is host memory, or device memory when `on_device`. Throws
+  // std::runtime_error on a CUDA failure.
   void detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
-              int fast_threshold, int edge_threshold, std::vector<orb::Candidate>& sorted);
+              int fast_threshold, std::vector<orb::Candidate>& sorted);
   // Orientation and descriptors of `chosen` (candidates of the last detect):
   // angles[i] and 4 descriptor words per keypoint on the host, and the
   // descriptors also left in device memory (device_descriptors()).

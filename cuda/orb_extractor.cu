@@ -188,7 +188,7 @@ struct DeviceOrb::Impl : TimedStream<6> {
   PinnedBuffer<std::uint8_t> kept_fast_host, descriptors_host;
   PinnedBuffer<int4> at_host;
   PinnedBuffer<float> angles_host;
-  int capacity = 0, n_kept = 0, n_described = 0;
+  int capacity = 0;
 
   Impl() {
     pattern.reserve(sizeof(orb::kBriefPattern));
@@ -242,8 +242,9 @@ const std::uint64_t* DeviceOrb::device_descriptors() const {
 }
 
 void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
-                       int fast_threshold, int border, std::vector<orb::Candidate>& sorted) {
+                       int fast_threshold, std::vector<orb::Candidate>& sorted) {
   Impl& d = *impl_;
+  const int border = pyramid.border;
   sorted.clear();
   timing_ = OrbTiming{};
   if (pyramid.levels == 0) return;
@@ -287,7 +288,6 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
   }
   for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
   const int n_kept = R.out[L.n];
-  d.n_kept = n_kept;
   if (found > 0) {
     d.radix_sort([&](void* temp, std::size_t& bytes) {
       return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
@@ -331,7 +331,6 @@ void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<
   Impl& d = *impl_;
   const std::size_t n = chosen.size();
   angles.resize(n);
-  d.n_described = static_cast<int>(n);
   d.descriptors.reserve(n * 32);
   if (n == 0) return;
   d.at_host.reserve(n);

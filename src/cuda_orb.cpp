@@ -12,7 +12,7 @@ void CudaOrb::extract(const std::uint8_t* data, int width, int height, std::size
   const GrayView view{data, width, height, stride};
   if (!begin_features(view, out)) return;
   const orb::Pyramid pyramid = orb::plan_pyramid(options_, width, height);
-  device_.detect(data, stride, on_device, pyramid, orb::detection_threshold(options_), pyramid.border, sorted_);
+  device_.detect(data, stride, on_device, pyramid, orb::detection_threshold(options_), sorted_);
   const auto t0 = std::chrono::steady_clock::now();
   orb::select_candidates(options_, width, height, sorted_, chosen_);
   device_.add_select_ms(std::chrono::duration<float, std::milli>(std::chrono::steady_clock::now() - t0).count());
