@@ -126,9 +126,10 @@ class DeviceOrb {
   // angles[i] and 4 descriptor words per keypoint on the host, and the
   // descriptors also left in device memory (device_descriptors()).
   void describe(const std::vector<orb::Candidate>& chosen, std::vector<float>& angles, std::uint64_t* words);
-  // The last describe's descriptors on the device (4 words per keypoint),
-  // valid until the next call.
-  const std::uint64_t* device_descriptors() const;
+  // The last describe's descriptors on the device (4 words per keypoint), in
+  // a block of their own that stays valid while any holder keeps it; the
+  // next describe takes another. Complete when describe returns.
+  std::shared_ptr<const std::uint64_t> device_descriptors() const;
   // Time spent in the host's selection, to be reported with the device times.
   void add_select_ms(float ms) { timing_.select_ms += ms; }
   const OrbTiming& timing() const { return timing_; }

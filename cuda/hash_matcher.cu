@@ -257,11 +257,16 @@ template <typename Launch>
 Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n, bool on_device,
                   std::vector<Nearest>& out, Launch launch) {
   d.record(0);
-  d.upload(d.query, q, n, on_device);
+  // Device queries are searched where they are; host ones go through staging.
+  const unsigned long long* query = reinterpret_cast<const unsigned long long*>(q);
+  if (!on_device) {
+    d.upload(d.query, q, n, false);
+    query = d.query.ptr;
+  }
   d.result.reserve(std::max<std::size_t>(n, 1));
   d.record(1);
   if (n) {
-    launch();
+    launch(reinterpret_cast<const ulonglong2*>(query));
     check(cudaGetLastError(), "search kernel");
   }
   d.record(2);
@@ -281,7 +286,7 @@ Timing run_search(DeviceMatcher::Impl& d, const std::uint64_t* q, std::size_t n,
 void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out, bool on_device) {
   Impl& d = *impl_;
   if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
-  timing_ = run_search(d, q, n, on_device, out, [&] {
+  timing_ = run_search(d, q, n, on_device, out, [&](const ulonglong2* query) {
     const int m = d.n_tables;
     const int Q = m <= 16 ? 64 : 32;  // Q x M threads per block, at most 1024
     const dim3 block(Q, m);
@@ -289,17 +294,17 @@ void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vect
     const int blocks = static_cast<int>((n + Q - 1) / Q);
     search_hash_kernel<<<blocks, block, shmem, d.stream>>>(
         reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train), d.offsets.ptr, d.indices.ptr, m,
-        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+        query, static_cast<int>(n), d.result.ptr);
   });
 }
 
 void DeviceMatcher::search_brute_force(const std::uint64_t* q, std::size_t n, std::vector<Nearest>& out,
                                        bool on_device) {
   Impl& d = *impl_;
-  timing_ = run_search(d, q, n, on_device, out, [&] {
+  timing_ = run_search(d, q, n, on_device, out, [&](const ulonglong2* query) {
     search_bf_kernel<<<static_cast<int>((n + 127) / 128), 128, 0, d.stream>>>(
-        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train),
-        reinterpret_cast<const ulonglong2*>(d.query.ptr), static_cast<int>(n), d.result.ptr);
+        reinterpret_cast<const ulonglong2*>(d.train.ptr), static_cast<int>(d.n_train), query, static_cast<int>(n),
+        d.result.ptr);
   });
 }
 

@@ -7,6 +7,8 @@
 
 #include <algorithm>
 #include <cstring>
+#include <mutex>
+#include <utility>
 
 #include "aeromosaic_cuda.h"
 #include "cuda_util.cuh"
@@ -172,10 +174,52 @@ void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::s
 
 // ---- DeviceOrb ----
 
+namespace {
+
+// Device blocks for descriptors, one per frame while anyone holds it, then
+// back on the free list: frames in flight in a pipeline (a queue between
+// orbextract and hashmatch) each keep their own, and a long run reuses the
+// same few blocks. Released from whatever thread drops the last reference.
+struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
+  std::mutex mutex;
+  std::vector<std::pair<std::size_t, std::uint64_t*>> free;  // (capacity in descriptors, block)
+
+  ~DescriptorPool() {
+    for (auto& b : free) cudaFree(b.second);
+  }
+  std::shared_ptr<std::uint64_t> acquire(std::size_t n) {
+    std::pair<std::size_t, std::uint64_t*> block{0, nullptr};
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      const auto fits = std::find_if(free.begin(), free.end(), [n](const auto& b) { return b.first >= n; });
+      if (fits != free.end()) {
+        block = *fits;
+        free.erase(fits);
+      }
+    }
+    if (!block.second) {
+      block.first = std::max<std::size_t>(n, 2048);
+      void* p = nullptr;
+      check(cudaMalloc(&p, block.first * 32), "cudaMalloc descriptors");
+      block.second = static_cast<std::uint64_t*>(p);
+    }
+    auto self = shared_from_this();
+    const std::size_t cap = block.first;
+    return std::shared_ptr<std::uint64_t>(block.second, [self, cap](std::uint64_t* p) {
+      std::lock_guard<std::mutex> lock(self->mutex);
+      self->free.emplace_back(cap, p);
+    });
+  }
+};
+
+}  // namespace
+
 struct DeviceOrb::Impl : TimedStream<6> {
+  std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
+  std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
   orb::CircleRows rows = orb::make_circle_rows();
-  DeviceBuffer<std::uint8_t> pix, smooth, score, fast, fast_sorted, kept_fast, descriptors;
+  DeviceBuffer<std::uint8_t> pix, smooth, score, fast, fast_sorted, kept_fast;
   DeviceBuffer<std::uint16_t> blur_rows;
   DeviceBuffer<unsigned long long> keys, keys_sorted, kept, kept_sorted;
   DeviceBuffer<std::int8_t> pattern;
@@ -237,9 +281,7 @@ struct DeviceOrb::Impl : TimedStream<6> {
 DeviceOrb::DeviceOrb() : impl_(std::make_unique<Impl>()) {}
 DeviceOrb::~DeviceOrb() = default;
 
-const std::uint64_t* DeviceOrb::device_descriptors() const {
-  return reinterpret_cast<const std::uint64_t*>(impl_->descriptors.ptr);
-}
+std::shared_ptr<const std::uint64_t> DeviceOrb::device_descriptors() const { return impl_->descriptors; }
 
 void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
                        int fast_threshold, std::vector<orb::Candidate>& sorted) {
@@ -331,7 +373,7 @@ void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<
   Impl& d = *impl_;
   const std::size_t n = chosen.size();
   angles.resize(n);
-  d.descriptors.reserve(n * 32);
+  d.descriptors = d.pool->acquire(n);
   if (n == 0) return;
   d.at_host.reserve(n);
   for (std::size_t i = 0; i < n; ++i) d.at_host.ptr[i] = make_int4(chosen[i].lx, chosen[i].ly, chosen[i].level, 0);
@@ -344,10 +386,10 @@ void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<
   constexpr int T = 256;
   describe_kernel<<<static_cast<int>((n * 32 + T - 1) / T), T, 0, d.stream>>>(
       d.levels, d.pix.ptr, d.smooth.ptr, d.at.ptr, static_cast<int>(n), d.rows, d.pattern.ptr, d.angles.ptr,
-      d.descriptors.ptr);
+      reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
   check(cudaGetLastError(), "describe kernel");
   check(cudaMemcpyAsync(d.angles_host.ptr, d.angles.ptr, n * sizeof(float), cudaMemcpyDeviceToHost, d.stream), "angles");
-  check(cudaMemcpyAsync(d.descriptors_host.ptr, d.descriptors.ptr, n * 32, cudaMemcpyDeviceToHost, d.stream),
+  check(cudaMemcpyAsync(d.descriptors_host.ptr, d.descriptors.get(), n * 32, cudaMemcpyDeviceToHost, d.stream),
         "descriptors");
   d.record(5);
   check(cudaEventSynchronize(d.ev[5]), "describe");

@@ -21,6 +21,7 @@ plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
 gst_plugin = shared_library('gstaeromosaic',
   'plugin.cpp',
   'common/aeroenums.cpp',
+  'common/featuresmeta.cpp',
   'common/frameconvert.cpp',
   'orbextract/gstorbextract.cpp',
   'hashmatch/gsthashmatch.cpp',

@@ -28,16 +28,20 @@ class CudaMatcher final : public Matcher {
   Backend backend() const override { return Backend::Cuda; }
   std::size_t train_size() const override { return train_.size() / kDescriptorWords; }
 
+  // A view with a device copy is read there (no upload); the host words are
+  // still kept for the mutual check's reverse search.
   void train(DescriptorView train) override {
     train_.assign(train.words, train.words + train.count * kDescriptorWords);
-    device_.train(train_.data(), train.count, tables());
+    if (train.device) device_.train(train.device, train.count, tables(), true);
+    else device_.train(train_.data(), train.count, tables());
   }
 
   void match(DescriptorView query, std::vector<Match>& out) override {
     search(device_, query, raw_);
     to_nearest(raw_, forward_);
     if (options_.mutual) {
-      reverse_device_.train(query.words, query.count, tables());
+      if (query.device) reverse_device_.train(query.device, query.count, tables(), true);
+      else reverse_device_.train(query.words, query.count, tables());
       search(reverse_device_, {train_.data(), train_size()}, raw_);
       to_nearest(raw_, reverse_);
       select_matches(forward_, &reverse_, options_, out);
@@ -49,8 +53,10 @@ class CudaMatcher final : public Matcher {
  private:
   int tables() const { return kind_ == MatcherKind::HashTables ? options_.n_tables : 0; }
   void search(cuda::DeviceMatcher& d, DescriptorView q, std::vector<cuda::Nearest>& out) {
-    if (kind_ == MatcherKind::HashTables) d.search_hash(q.words, q.count, out);
-    else d.search_brute_force(q.words, q.count, out);
+    const bool on_device = q.device != nullptr;
+    const std::uint64_t* words = on_device ? q.device : q.words;
+    if (kind_ == MatcherKind::HashTables) d.search_hash(words, q.count, out, on_device);
+    else d.search_brute_force(words, q.count, out, on_device);
   }
 
   MatcherKind kind_;

@@ -18,6 +18,9 @@ void CudaOrb::extract(const std::uint8_t* data, int width, int height, std::size
   device_.add_select_ms(std::chrono::duration<float, std::milli>(std::chrono::steady_clock::now() - t0).count());
   out.resize(chosen_.size());
   device_.describe(chosen_, angles_, out.descriptor_words.data());
+  std::shared_ptr<const std::uint64_t> block = device_.device_descriptors();
+  out.device.words = block.get();
+  out.device.owner = std::move(block);
   for (std::size_t i = 0; i < chosen_.size(); ++i) out.keypoints[i] = orb::to_keypoint(pyramid, chosen_[i], angles_[i]);
 }
 

@@ -16,7 +16,7 @@ class CudaOrb {
   explicit CudaOrb(const OrbOptions& options);
   // Features of a frame in host memory, or in device memory when `on_device`
   // (then `data` is a device pointer, `stride` its pitch). The descriptors
-  // also stay on the device: device().device_descriptors().
+  // also stay on the device, in out.device (a block of this frame's own).
   void extract(const std::uint8_t* data, int width, int height, std::size_t stride, bool on_device, Features& out);
   cuda::DeviceOrb& device() { return device_; }
 

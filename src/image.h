@@ -22,9 +22,12 @@ inline constexpr int kDescriptorBytes = 32;
 inline constexpr int kDescriptorWords = 4;
 
 // A borrowed block of `count` descriptors, each 4 consecutive 64-bit words.
+// `device`, when set, is the same block in CUDA device memory: the CUDA
+// matcher reads it there instead of uploading `words`; CPU code ignores it.
 struct DescriptorView {
   const std::uint64_t* words = nullptr;
   std::size_t count = 0;
+  const std::uint64_t* device = nullptr;
 
   const std::uint64_t* operator[](std::size_t i) const { return words + i * kDescriptorWords; }
   const std::uint8_t* bytes() const { return reinterpret_cast<const std::uint8_t*>(words); }

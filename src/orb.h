@@ -21,19 +21,32 @@ struct Keypoint {
 };
 static_assert(sizeof(Keypoint) == 24, "Keypoint must stay 6 packed 32-bit fields");
 
+// A copy of a frame's descriptors in CUDA device memory (4 words per
+// keypoint), kept alive by `owner` for as long as anyone holds it.
+struct DeviceDescriptors {
+  const std::uint64_t* words = nullptr;
+  std::shared_ptr<const void> owner;
+};
+
 // The features of one frame: a flat keypoint array and one contiguous block of
 // N x 32-byte descriptors (stored as 64-bit words, so aligned for 64-bit loads).
+// The host block is always filled; `device` also holds them on the GPU when
+// they were computed there (the CUDA extractor) or handed over in device
+// memory (a features meta from orbextract backend=cuda).
 struct Features {
   int width = 0;   // frame size the features were computed at
   int height = 0;
   std::vector<Keypoint> keypoints;
   std::vector<std::uint64_t> descriptor_words;  // 4 words per keypoint
+  DeviceDescriptors device;
 
   std::size_t size() const { return keypoints.size(); }
-  DescriptorView descriptors() const { return {descriptor_words.data(), keypoints.size()}; }
+  DescriptorView descriptors() const { return {descriptor_words.data(), keypoints.size(), device.words}; }
+  // Sizes the arrays for `n` features; any device copy no longer applies.
   void resize(std::size_t n) {
     keypoints.resize(n);
     descriptor_words.resize(n * kDescriptorWords);
+    device = {};
   }
 };
 

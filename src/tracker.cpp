@@ -147,7 +147,11 @@ Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f,
   kf->H_world = H_world;
   place_dirty_ = true;
   const auto t0 = std::chrono::steady_clock::now();
-  kf->matcher->train(kf->features.descriptors());
+  // The keyframe keeps host descriptors only; a device copy of this frame's
+  // saves the CUDA matcher its upload.
+  DescriptorView train = kf->features.descriptors();
+  train.device = f.device.words;
+  kf->matcher->train(train);
   result_.index_ms += ms_since(t0);
   keyframes_.push_back(std::move(kf));
   return keyframes_.back().get();

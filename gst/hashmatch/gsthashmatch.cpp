@@ -44,7 +44,7 @@
 #include <gst/video/video.h>
 
 #include "common/aeroenums.h"
-#include "meta/aeromosaicmeta.h"
+#include "common/featuresmeta.h"
 #include "tracker.h"
 #include "trajectory.h"
 
@@ -309,13 +309,10 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   const bool post = st.post_messages;
   GST_OBJECT_UNLOCK(self);
 
-  // The meta's arrays into the engine's features (reused storage).
+  // The meta's arrays into the engine's features (reused storage), with the
+  // device copy of the descriptors borrowed for this frame.
   aeromosaic::Features& f = st.features;
-  f.resize(fm->n_features);
-  if (fm->n_features) {
-    std::memcpy(static_cast<void*>(f.keypoints.data()), fm->keypoints, sizeof(GstAeroKeypoint) * fm->n_features);
-    std::memcpy(f.descriptor_words.data(), fm->descriptors, GST_AERO_DESCRIPTOR_BYTES * fm->n_features);
-  }
+  aero_read_features(fm, f);
   // Registration works at the first frame's size: a stream whose resolution
   // changes (caps renegotiated mid-flight) has its keypoints rescaled to it,
   // and the transforms come back in the frame's own pixels.
@@ -338,7 +335,9 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   const aeromosaic::FrameResult* r = nullptr;
   try {
     r = &st.tracker->process(st.frame, f);
+    f.device = {};
   } catch (const std::exception& e) {
+    f.device = {};
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Registration failed: %s", e.what()), (nullptr));
     return GST_FLOW_ERROR;
   }

@@ -36,17 +36,67 @@ features_init (GstMeta * meta, gpointer params, GstBuffer * buffer)
   m->memory_type = GST_AERO_MEMORY_SYSTEM;
   m->device_descriptors = NULL;
   m->_storage = NULL;
+  m->_device_owner = NULL;
   memset (m->_reserved, 0, sizeof (m->_reserved));
   return TRUE;
 }
+
+/* What keeps a device copy alive, and how to share it. */
+typedef struct {
+  gpointer owner;
+  GBoxedCopyFunc ref;
+  GDestroyNotify unref;
+} DeviceOwner;
 
 static void
 features_free (GstMeta * meta, GstBuffer * buffer)
 {
   GstAeroFeaturesMeta *m = (GstAeroFeaturesMeta *) meta;
+  DeviceOwner *d = m->_device_owner;
   (void) buffer;
   g_free (m->_storage);
   m->_storage = NULL;
+  if (d) {
+    d->unref (d->owner);
+    g_free (d);
+    m->_device_owner = NULL;
+  }
+}
+
+void
+gst_aero_features_meta_set_device_descriptors (GstAeroFeaturesMeta * meta,
+    gpointer device_descriptors, gpointer owner, GBoxedCopyFunc owner_ref,
+    GDestroyNotify owner_unref)
+{
+  DeviceOwner *d;
+  g_return_if_fail (meta != NULL);
+  g_return_if_fail (device_descriptors != NULL && owner_ref != NULL
+      && owner_unref != NULL);
+  d = meta->_device_owner;
+  if (d)
+    d->unref (d->owner);
+  else
+    d = meta->_device_owner = g_new0 (DeviceOwner, 1);
+  d->owner = owner;
+  d->ref = owner_ref;
+  d->unref = owner_unref;
+  meta->device_descriptors = device_descriptors;
+  meta->memory_type = GST_AERO_MEMORY_CUDA;
+}
+
+/* A copy of src's features meta on dest, sharing its device copy. */
+static GstAeroFeaturesMeta *
+features_copy (GstBuffer * dest, const GstAeroFeaturesMeta * src, guint width,
+    guint height)
+{
+  const DeviceOwner *d = src->_device_owner;
+  GstAeroFeaturesMeta *dst = gst_buffer_add_aero_features_meta (dest,
+      src->frame_id, width, height, src->n_features, src->keypoints,
+      src->descriptors);
+  if (dst && d)
+    gst_aero_features_meta_set_device_descriptors (dst,
+        src->device_descriptors, d->ref (d->owner), d->ref, d->unref);
+  return dst;
 }
 
 /* One block: keypoints, then descriptors at a 64-byte boundary. */
@@ -75,8 +125,7 @@ features_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
     GstMetaTransformCopy *copy = data;
     if (copy->region)
       return FALSE;             /* a part of the buffer: features may not apply */
-    dst = gst_buffer_add_aero_features_meta (dest, src->frame_id, src->width,
-        src->height, src->n_features, src->keypoints, src->descriptors);
+    dst = features_copy (dest, src, src->width, src->height);
     return dst != NULL;
   }
   if (GST_VIDEO_META_TRANSFORM_IS_SCALE (type)) {
@@ -87,9 +136,8 @@ features_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
       return FALSE;
     sx = (gdouble) GST_VIDEO_INFO_WIDTH (t->out_info) / src->width;
     sy = (gdouble) GST_VIDEO_INFO_HEIGHT (t->out_info) / src->height;
-    dst = gst_buffer_add_aero_features_meta (dest, src->frame_id,
-        GST_VIDEO_INFO_WIDTH (t->out_info), GST_VIDEO_INFO_HEIGHT (t->out_info),
-        src->n_features, src->keypoints, src->descriptors);
+    dst = features_copy (dest, src, GST_VIDEO_INFO_WIDTH (t->out_info),
+        GST_VIDEO_INFO_HEIGHT (t->out_info));
     for (i = 0; i < dst->n_features; i++) {
       dst->keypoints[i].x = (gfloat) (src->keypoints[i].x * sx);
       dst->keypoints[i].y = (gfloat) (src->keypoints[i].y * sy);

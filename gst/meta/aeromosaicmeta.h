@@ -35,8 +35,8 @@ typedef struct {
 /**
  * GstAeroMemoryType:
  * @GST_AERO_MEMORY_SYSTEM: keypoints and descriptors are in system memory
- * @GST_AERO_MEMORY_CUDA: a device copy exists in @device_descriptors
- *     (system memory copies stay valid)
+ * @GST_AERO_MEMORY_CUDA: the descriptors are also in CUDA device memory, at
+ *     @device_descriptors (the system memory copy stays valid)
  */
 typedef enum {
   GST_AERO_MEMORY_SYSTEM = 0,
@@ -56,9 +56,14 @@ typedef enum {
  * @descriptors: contiguous block of @n_features x 32 bytes (ORB, 256 bits
  *     each), aligned to 64 bytes so it can be read as 64-bit words
  * @memory_type: where a further copy lives (see #GstAeroMemoryType)
- * @device_descriptors: device pointer when @memory_type is CUDA, else NULL
+ * @device_descriptors: when @memory_type is CUDA, the same @n_features x 32
+ *     bytes in device memory of the CUDA runtime's device 0 (its primary
+ *     context), valid as long as the meta; else NULL
  *
- * ORB features of one frame, attached by orbextract.
+ * ORB features of one frame, attached by orbextract. The system memory
+ * arrays are always filled; orbextract backend=cuda also leaves the
+ * descriptors on the device, where hashmatch backend=cuda reads them without
+ * an upload.
  */
 typedef struct {
   GstMeta meta;
@@ -75,7 +80,8 @@ typedef struct {
 
   /*< private >*/
   gpointer _storage;
-  gpointer _reserved[GST_PADDING];
+  gpointer _device_owner;
+  gpointer _reserved[GST_PADDING - 1];
 } GstAeroFeaturesMeta;
 
 /**
@@ -170,6 +176,23 @@ const GstMetaInfo *gst_aero_transform_meta_get_info (void);
 GstAeroFeaturesMeta *gst_buffer_add_aero_features_meta (GstBuffer * buffer,
     guint64 frame_id, guint width, guint height, guint n_features,
     const GstAeroKeypoint * keypoints, const guint8 * descriptors);
+
+/**
+ * gst_aero_features_meta_set_device_descriptors:
+ * @meta: a features meta
+ * @device_descriptors: a device copy of the meta's descriptors
+ *     (@n_features x 32 bytes, see #GstAeroFeaturesMeta)
+ * @owner: (transfer full): a reference to whatever keeps @device_descriptors
+ *     allocated; the meta drops it when freed
+ * @owner_ref: takes one more reference to @owner (a copied meta holds one)
+ * @owner_unref: drops a reference to @owner
+ *
+ * Records a device copy of the descriptors: @memory_type becomes CUDA. The
+ * copy is shared, not duplicated, when the buffer or the meta is copied.
+ */
+void gst_aero_features_meta_set_device_descriptors (GstAeroFeaturesMeta * meta,
+    gpointer device_descriptors, gpointer owner, GBoxedCopyFunc owner_ref,
+    GDestroyNotify owner_unref);
 
 #define gst_buffer_get_aero_features_meta(b) \
   ((GstAeroFeaturesMeta *) gst_buffer_get_meta ((b), GST_AERO_FEATURES_META_API_TYPE))

@@ -29,8 +29,8 @@
 #include <memory>
 
 #include "common/aeroenums.h"
+#include "common/featuresmeta.h"
 #include "common/frameconvert.h"
-#include "meta/aeromosaicmeta.h"
 #include "orb.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
@@ -192,10 +192,7 @@ static GstFlowReturn gst_orb_extract_transform_ip(GstBaseTransform* trans, GstBu
   }
   gst_video_frame_unmap(&frame);
   const aeromosaic::Features& f = self->state->features;
-  gst_buffer_add_aero_features_meta(buf, self->state->frame_id, static_cast<guint>(f.width),
-                                    static_cast<guint>(f.height), static_cast<guint>(f.size()),
-                                    reinterpret_cast<const GstAeroKeypoint*>(f.keypoints.data()),
-                                    reinterpret_cast<const guint8*>(f.descriptor_words.data()));
+  aero_attach_features(buf, self->state->frame_id, f);
   GST_LOG_OBJECT(self, "frame %" G_GUINT64_FORMAT ": %zu features", self->state->frame_id, f.size());
   ++self->state->frame_id;
   return GST_FLOW_OK;

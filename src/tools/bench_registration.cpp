@@ -11,15 +11,17 @@
 //   portable     our ORB stages on the CPU, CPU hash tables, RANSAC (3
 //                registrations only: it is the reference, not a contender)
 //   CUDA         CUDA ORB from a host frame, CUDA hash tables, RANSAC
-//   CUDA, device frame and descriptors on the device: the frame is already
-//                in GPU memory (as from a hardware decoder), the descriptors
-//                go from the extractor to the matcher without the host
-// CPU stages are wall-clock medians; CUDA stages medians of CUDA-event
-// timings; "total" is the wall-clock median of the whole registration.
+//   CUDA, device frame  as CUDA, the frame already in GPU memory (as from a
+//                hardware decoder)
+// Both CUDA rows hand the descriptors from extractor to matcher on the device.
+// Stages are wall-clock medians (a CUDA row's upload: CUDA events, taken
+// out of its extract); "total" is the wall-clock median of the whole
+// registration. The CUDA stage table splits the extractor by CUDA events.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -30,7 +32,6 @@
 #include "estimate.h"
 #include "flight.h"
 #include "matcher.h"
-#include "nearest.h"
 #include "orb.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
@@ -117,31 +118,32 @@ void estimate(const Features& query, const Features& train, const std::vector<Ma
   s.error.push_back(result.ok ? corner_error(result.H, truth, query.width, query.height) : 1e9);
 }
 
-MatcherOptions matcher_options() { return MatcherOptions{}; }
+// One registration loop for every path. `extract(i, out)` fills frame i's
+// features and returns the milliseconds of that call spent uploading the
+// frame (0 when nothing crosses); every frame becomes the reference of the
+// next (each is a keyframe).
+using Extract = std::function<double(std::size_t, Features&)>;
 
-// A CPU extractor with the CPU hash matcher.
-Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
+Stages run(const Extract& extract, Matcher& matcher, const Frames& f) {
   Stages s;
-  auto matcher = make_matcher(MatcherKind::HashTables, matcher_options(), Backend::Cpu);
   RansacEstimator ransac;
   Features prev, cur;
-  ex.extract({f.gray[0].data, f.gray[0].cols, f.gray[0].rows, f.gray[0].step[0]}, prev);
-  matcher->train(prev.descriptors());
+  extract(0, prev);
+  matcher.train(prev.descriptors());
   std::vector<Match> matches;
   for (std::size_t i = 1; i < f.gray.size(); ++i) {
-    const cv::Mat& g = f.gray[i];
     const auto t0 = Clock::now();
-    ex.extract({g.data, g.cols, g.rows, g.step[0]}, cur);
-    s.extract.push_back(ms_since(t0));
+    const double upload = extract(i, cur);
+    s.upload.push_back(upload);
+    s.extract.push_back(ms_since(t0) - upload);
     const auto t1 = Clock::now();
-    matcher->match(cur.descriptors(), matches);
+    matcher.match(cur.descriptors(), matches);
     s.match.push_back(ms_since(t1));
     estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s);
     s.total.push_back(ms_since(t0));
     s.features.push_back(double(cur.size()));
-    // The current frame becomes the reference (every frame a keyframe).
     const auto t2 = Clock::now();
-    matcher->train(cur.descriptors());
+    matcher.train(cur.descriptors());
     s.match.back() += ms_since(t2);
     s.total.back() += ms_since(t2);
     std::swap(prev, cur);
@@ -149,61 +151,40 @@ Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
   return s;
 }
 
+// A CPU extractor with the CPU hash matcher.
+Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
+  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cpu);
+  return run(
+      [&](std::size_t i, Features& out) {
+        const cv::Mat& g = f.gray[i];
+        ex.extract({g.data, g.cols, g.rows, g.step[0]}, out);
+        return 0.0;
+      },
+      *matcher, f);
+}
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 
 // CUDA ORB and the CUDA hash matcher; with `resident` the frames are uploaded
-// before timing and the descriptors stay on the device.
+// before timing, so only the descriptors' and keypoints' trips are left.
+// Either way the matcher reads the extractor's device copy of the descriptors.
 Stages run_cuda(const OrbOptions& oo, const Frames& f, bool resident) {
-  Stages s;
   CudaOrb orb(oo);
-  cuda::DeviceMatcher matcher;
-  const MatcherOptions mo = matcher_options();
-  RansacEstimator ransac;
+  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
   std::vector<std::unique_ptr<cuda::DeviceFrame>> on_device;
   if (resident)
     for (const cv::Mat& g : f.gray) {
       on_device.push_back(std::make_unique<cuda::DeviceFrame>());
       on_device.back()->upload(g.data, g.cols, g.rows, g.step[0]);
     }
-  auto extract = [&](std::size_t i, Features& out) {
-    const cv::Mat& g = f.gray[i];
-    if (resident) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
-    else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
-  };
-  auto train = [&](const Features& x) {
-    if (resident) matcher.train(orb.device().device_descriptors(), x.size(), mo.n_tables, true);
-    else matcher.train(x.descriptor_words.data(), x.size(), mo.n_tables);
-  };
-  Features prev, cur;
-  extract(0, prev);
-  train(prev);
-  std::vector<cuda::Nearest> nearest;
-  std::vector<Nearest2> forward;
-  std::vector<Match> matches;
-  for (std::size_t i = 1; i < f.gray.size(); ++i) {
-    const auto t0 = Clock::now();
-    extract(i, cur);
-    const cuda::OrbTiming& ot = orb.device().timing();
-    s.upload.push_back(ot.upload_ms);
-    s.extract.push_back(ot.total_ms() - ot.upload_ms);
-    const auto t1 = Clock::now();
-    if (resident) matcher.search_hash(orb.device().device_descriptors(), cur.size(), nearest, true);
-    else matcher.search_hash(cur.descriptor_words.data(), cur.size(), nearest);
-    forward.resize(nearest.size());
-    for (std::size_t q = 0; q < nearest.size(); ++q)
-      forward[q] = Nearest2{nearest[q].index1, nearest[q].distance1, nearest[q].index2, nearest[q].distance2};
-    select_matches(forward, nullptr, mo, matches);
-    s.match.push_back(ms_since(t1));
-    estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s);
-    s.total.push_back(ms_since(t0));
-    s.features.push_back(double(cur.size()));
-    const auto t2 = Clock::now();
-    train(cur);
-    s.match.back() += ms_since(t2);
-    s.total.back() += ms_since(t2);
-    std::swap(prev, cur);
-  }
-  return s;
+  return run(
+      [&](std::size_t i, Features& out) {
+        const cv::Mat& g = f.gray[i];
+        if (resident) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
+        else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
+        return double(orb.device().timing().upload_ms);
+      },
+      *matcher, f);
 }
 
 // The CUDA ORB stages of one resolution, medians over its frames.
@@ -280,7 +261,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s: CUDA\n", r.name);
       run_cuda(oo, f, false);  // warm-up: module load, allocations
       rows.push_back(summarize(r.name, "CUDA ORB + CUDA hash + RANSAC", run_cuda(oo, f, false)));
-      rows.push_back(summarize(r.name, "CUDA, frame and descriptors on the device", run_cuda(oo, f, true)));
+      rows.push_back(summarize(r.name, "CUDA, frame already on the device", run_cuda(oo, f, true)));
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif

@@ -118,7 +118,7 @@ TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
     ASSERT_EQ(from_host.keypoints[i].angle, from_device.keypoints[i].angle);
   }
   cuda::DeviceMatcher resident, uploaded;
-  resident.train(orb.device().device_descriptors(), from_device.size(), 8, true);
+  resident.train(orb.device().device_descriptors().get(), from_device.size(), 8, true);
   uploaded.train(from_device.descriptor_words.data(), from_device.size(), 8);
   std::vector<std::uint32_t> o1, i1, o2, i2;
   resident.download_tables(o1, i1);
@@ -126,7 +126,7 @@ TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
   EXPECT_EQ(o1, o2);
   EXPECT_EQ(i1, i2);
   std::vector<cuda::Nearest> a, b;
-  resident.search_hash(orb.device().device_descriptors(), from_device.size(), a, true);
+  resident.search_hash(orb.device().device_descriptors().get(), from_device.size(), a, true);
   uploaded.search_hash(from_device.descriptor_words.data(), from_device.size(), b);
   ASSERT_EQ(a.size(), b.size());
   for (std::size_t q = 0; q < a.size(); ++q) {

@@ -148,7 +148,9 @@ TEST(OrbSelect, SortKeysOrderCandidatesAsStrongerDoes) {
   for (std::size_t i = 1; i < by_level.size(); ++i) {
     const orb::Candidate &a = c[by_level[i - 1].second], &b = c[by_level[i].second];
     ASSERT_LE(a.level, b.level);
-    if (a.level == b.level) ASSERT_FALSE(orb::stronger(b, a)) << i;
+    if (a.level == b.level) {
+      ASSERT_FALSE(orb::stronger(b, a)) << i;
+    }
   }
   std::sort(by_rank.begin(), by_rank.end());
   std::vector<orb::Candidate> expected = c;

@@ -90,8 +90,58 @@ TEST(OrbExtract, RefusesUnsupportedCaps) {
   gst_harness_teardown(h);
 }
 
-TEST(OrbExtract, CudaBackendIsAClearErrorAtStart) {
-  EXPECT_NE(start_error("orbextract", "backend", 2).find("CUDA"), std::string::npos);
+// backend=cuda attaches the portable extractor's exact features with the
+// descriptors also on the device; without a GPU it is a clear error at start.
+TEST(OrbExtract, CudaBackendMatchesPortableOrFailsClearlyWithoutGpu) {
+  if (!cuda_available()) {
+    EXPECT_NE(start_error("orbextract", "backend", 2).find("CUDA"), std::string::npos);
+    GTEST_SKIP() << "no CUDA device: checked the error only";
+  }
+  const cv::Mat img = texture(640, 480);
+  GstHarness* h = gst_harness_new_parse("orbextract backend=cuda");
+  gst_harness_set_src_caps_str(h, caps_string("GRAY8", 640, 480).c_str());
+  GstBuffer* out = push_pull(h, img, "GRAY8");
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  cv::Mat gray;
+  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+  Features ref;
+  make_portable_orb_extractor(OrbOptions{})->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+  ASSERT_EQ(m->n_features, ref.size());
+  EXPECT_EQ(0, std::memcmp(m->keypoints, ref.keypoints.data(), ref.size() * sizeof(GstAeroKeypoint)));
+  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+  EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_CUDA);
+  EXPECT_NE(m->device_descriptors, nullptr);
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+// The transforms of a short flight through `launch` (H_world and match count per frame).
+std::vector<std::vector<double>> register_frames(const std::string& launch) {
+  std::vector<std::vector<double>> results;
+  GstHarness* h = gst_harness_new_parse(launch.c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  for (int i = 0; i < 6; ++i) {
+    GstBuffer* out = push_pull(h, texture(640, 480, 100 + 25 * i, 100 + 9 * i), "BGR");
+    GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+    EXPECT_NE(t, nullptr);
+    if (!t) break;
+    results.push_back(std::vector<double>(t->H_world, t->H_world + 9));
+    results.back().push_back(t->n_matches);
+    gst_buffer_unref(out);
+  }
+  gst_harness_teardown(h);
+  return results;
+}
+
+// Descriptors handed over on the device (a queue between, so frames are in
+// flight at once) register the frames exactly as the host copies do.
+TEST(HashMatch, DeviceDescriptorsRegisterAsTheHostCopiesDo) {
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  const auto device = register_frames("orbextract backend=cuda ! queue ! hashmatch backend=cuda");
+  const auto host = register_frames("orbextract backend=cuda ! hashmatch backend=cpu");
+  ASSERT_EQ(device.size(), 6u);
+  EXPECT_EQ(device, host);
 }
 
 TEST(Metas, SurviveQueueAndTee) {
@@ -106,6 +156,37 @@ TEST(Metas, SurviveQueueAndTee) {
   EXPECT_TRUE(t->is_keyframe);
   gst_buffer_unref(out);
   gst_harness_teardown(h);
+}
+
+// A stand-in for the device block's owner: counts its references.
+struct CountedOwner {
+  int refs = 1;
+};
+gpointer counted_ref(gpointer o) {
+  ++static_cast<CountedOwner*>(o)->refs;
+  return o;
+}
+void counted_unref(gpointer o) { --static_cast<CountedOwner*>(o)->refs; }
+
+TEST(Metas, DeviceCopyIsSharedByBufferCopiesAndReleasedWithTheLast) {
+  CountedOwner owner;
+  int device_block = 0;  // any address: the meta never dereferences it
+  GstBuffer* a = gst_buffer_new();
+  GstAeroFeaturesMeta* m = gst_buffer_add_aero_features_meta(a, 7, 64, 48, 3, nullptr, nullptr);
+  EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_SYSTEM);
+  gst_aero_features_meta_set_device_descriptors(m, &device_block, &owner, counted_ref, counted_unref);
+  EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_CUDA);
+  GstBuffer* b = gst_buffer_copy(a);
+  GstAeroFeaturesMeta* c = gst_buffer_get_aero_features_meta(b);
+  ASSERT_NE(c, nullptr);
+  EXPECT_EQ(c->memory_type, GST_AERO_MEMORY_CUDA);
+  EXPECT_EQ(c->device_descriptors, &device_block);
+  EXPECT_EQ(c->n_features, 3u);
+  EXPECT_EQ(owner.refs, 2);
+  gst_buffer_unref(a);
+  EXPECT_EQ(owner.refs, 1);
+  gst_buffer_unref(b);
+  EXPECT_EQ(owner.refs, 0);
 }
 
 TEST(Metas, VideoScaleRescalesKeypointsAndTransforms) {
@@ -137,22 +218,9 @@ TEST(HashMatch, CudaBackendMatchesCpuOrFailsClearlyWithoutGpu) {
     EXPECT_NE(start_error("hashmatch", "backend", 2).find("CUDA"), std::string::npos);
     GTEST_SKIP() << "no CUDA device: checked the error only";
   }
-  std::vector<std::vector<double>> results[2];
-  for (int backend : {1, 2}) {
-    const std::string launch = "orbextract ! hashmatch backend=" + std::to_string(backend);
-    GstHarness* h = gst_harness_new_parse(launch.c_str());
-    gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
-    for (int i = 0; i < 6; ++i) {
-      GstBuffer* out = push_pull(h, texture(640, 480, 100 + 25 * i, 100 + 9 * i), "BGR");
-      GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
-      ASSERT_NE(t, nullptr);
-      results[backend - 1].push_back(std::vector<double>(t->H_world, t->H_world + 9));
-      results[backend - 1].back().push_back(t->n_matches);
-      gst_buffer_unref(out);
-    }
-    gst_harness_teardown(h);
-  }
-  EXPECT_EQ(results[0], results[1]);
+  const auto cpu = register_frames("orbextract backend=cpu ! hashmatch backend=cpu");
+  ASSERT_EQ(cpu.size(), 6u);
+  EXPECT_EQ(register_frames("orbextract backend=cpu ! hashmatch backend=cuda"), cpu);
 }
 
 TEST(HashMatch, FrameWithoutFeaturesIsAnErrorNamingOrbextract) {
