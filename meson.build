@@ -39,5 +39,6 @@ summary({
   'CUDA backends': cuda_enabled,
   'CUDA architectures': cuda_enabled ? get_option('cuda-arch') : '-',
   'GStreamer plugin': gst_plugin_built,
+  'CUDA memory input (GstCuda)': gst_cuda_dep.found(),
   'Fuzzing': fuzzing,
 }, section: 'gst-aeromosaic')

@@ -94,10 +94,16 @@ class DeviceFrame {
   DeviceFrame(const DeviceFrame&) = delete;
   DeviceFrame& operator=(const DeviceFrame&) = delete;
   void upload(const std::uint8_t* host, int width, int height, std::size_t stride);
+  // The frame from device memory of another CUDA context (`context` is its
+  // CUcontext, e.g. GstCuda's): a device-to-device copy, the host never
+  // touches the pixels. Throws std::runtime_error when the copy fails.
+  void copy_from(const void* context, const std::uint8_t* device, std::size_t pitch, int width, int height);
   const std::uint8_t* data() const { return data_; }
   std::size_t pitch() const { return pitch_; }
 
  private:
+  void allocate(int width, int height);
+
   std::uint8_t* data_ = nullptr;
   std::size_t pitch_ = 0;
   int width_ = 0, height_ = 0;

@@ -28,11 +28,14 @@ w=2704 h=1521
 aeromosaic-render-flight --out /tmp/flight --frames "$pframes" --size ${w}x${h} --format jpg --jpeg-quality 95 > /dev/null
 gst-launch-1.0 -q multifilesrc location=/tmp/flight/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec \
   ! videoconvert ! video/x-raw,format=GRAY8 ! filesink location=/tmp/flight.gray || status=1
-src="filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1"
-run() {  # name, pipeline tail
+gst-launch-1.0 -q filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1 \
+  ! videoconvert ! video/x-raw,format=NV12 ! filesink location=/tmp/flight.nv12 || status=1
+gray="filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1"
+nv12="filesrc location=/tmp/flight.nv12 ! rawvideoparse format=nv12 width=$w height=$h framerate=30/1"
+run() {  # name, source, pipeline tail
   local t0 t1
   t0=$(date +%s.%N)
-  if gst-launch-1.0 -q $src ! $2 > "$out/pipeline-$1.log" 2>&1; then
+  if gst-launch-1.0 -q $2 ! $3 > "$out/pipeline-$1.log" 2>&1; then
     t1=$(date +%s.%N)
     awk -v n="$pframes" -v a="$t0" -v b="$t1" -v name="$1" 'BEGIN{printf "| %s | %d | %.2f | %.1f |\n", name, n, b-a, n/(b-a)}'
   else
@@ -44,13 +47,14 @@ run() {  # name, pipeline tail
   echo
   echo "| pipeline | frames | s | frames/s |"
   echo "| --- | --- | --- | --- |"
-  run "cpu-extract-match" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
-  run "cuda-extract-match" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
-  run "cuda-extract-match-stitch" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch location=/tmp/m.png ! fakesink"
+  run "cpu-extract-match" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
+  run "cuda-extract-match" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
+  run "cudaupload-nv12-cuda-extract-match" "$nv12" "cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cudamem.jsonl ! fakesink"
+  run "cuda-extract-match-stitch" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch location=/tmp/m.png ! fakesink"
   echo
-  echo "Accuracy of the two trajectories against the renderer's truth:"
+  echo "Accuracy of the trajectories against the renderer's truth:"
   echo
-  for b in cpu cuda; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
+  for b in cpu cuda cudamem; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
 } | tee "$out/pipelines.md"
 ls -la /tmp/m.png 2>/dev/null
 exit $status

@@ -1,6 +1,7 @@
 # CUDA backends: kernels in a static library; the host header exposes no CUDA
 # types, so the engine and the elements build with the host compiler alone.
 cuda_inc = include_directories('.')
+cuda_toolkit_include = ''
 if not cuda_enabled
   subdir_done()
 endif
@@ -31,6 +32,12 @@ if not cudart.found()
   cuda_enabled = false
   subdir_done()
 endif
+# The toolkit's headers, for host code that includes cuda.h (GstCuda's headers).
+foreach r : cuda_roots
+  if cuda_toolkit_include == '' and fs.exists(r / 'include' / 'cuda.h')
+    cuda_toolkit_include = r / 'include'
+  endif
+endforeach
 # -fmad=false: no fused multiply-adds, so the float steps of orb_core.h (the
 # Harris measure, the pattern's rotation) round as on the host, and the device
 # computes the CPU's very keypoints and descriptors.

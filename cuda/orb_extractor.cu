@@ -1,6 +1,8 @@
 // ORB on the device: the stages of orb_core.h as kernels, every pyramid
 // level in one launch per stage, so a frame costs a fixed handful of
 // launches whatever its level count.
+#include <cuda.h>
+#include <cudaTypedefs.h>
 #include <cuda_runtime.h>
 
 #include <cub/device/device_radix_sort.cuh>
@@ -8,6 +10,7 @@
 #include <algorithm>
 #include <cstring>
 #include <mutex>
+#include <string>
 #include <utility>
 
 #include "aeromosaic_cuda.h"
@@ -154,22 +157,84 @@ DeviceFrame::~DeviceFrame() {
   if (data_) cudaFree(data_);
 }
 
+void DeviceFrame::allocate(int width, int height) {
+  if (width == width_ && height == height_) return;
+  if (data_) cudaFree(data_);
+  data_ = nullptr;
+  width_ = height_ = 0;
+  void* p = nullptr;
+  check(cudaMallocPitch(&p, &pitch_, static_cast<std::size_t>(width), static_cast<std::size_t>(height)), "cudaMallocPitch");
+  data_ = static_cast<std::uint8_t*>(p);
+  width_ = width;
+  height_ = height;
+}
+
 void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::size_t stride) {
-  if (width != width_ || height != height_) {
-    if (data_) cudaFree(data_);
-    data_ = nullptr;
-    void* p = nullptr;
-    check(cudaMallocPitch(&p, &pitch_, static_cast<std::size_t>(width), static_cast<std::size_t>(height)), "cudaMallocPitch");
-    data_ = static_cast<std::uint8_t*>(p);
-    width_ = width;
-    height_ = height;
-  }
+  allocate(width, height);
   check(cudaMemcpy2D(data_, pitch_, host, stride, static_cast<std::size_t>(width), static_cast<std::size_t>(height),
                      cudaMemcpyHostToDevice),
         "frame upload");
   // A copy from pageable memory may return before its DMA ends; the
   // extractor's stream does not wait on the default one.
   check(cudaStreamSynchronize(nullptr), "frame upload");
+}
+
+namespace {
+
+// The two driver calls a copy between contexts needs, from the driver the
+// runtime loaded (the library links no libcuda of its own).
+struct PeerCopy {
+  PFN_cuMemcpy3DPeer_v4000 copy = nullptr;
+  CUcontext primary = nullptr;  // the runtime's context on the current device
+
+  PeerCopy() {
+    cudaDriverEntryPointQueryResult found;
+    PFN_cuDevicePrimaryCtxRetain_v7000 retain = nullptr;
+    PFN_cuDeviceGet_v2000 get = nullptr;
+    check(cudaGetDriverEntryPointByVersion("cuMemcpy3DPeer", reinterpret_cast<void**>(&copy), 4000, cudaEnableDefault,
+                                           &found),
+          "cuMemcpy3DPeer");
+    check(cudaGetDriverEntryPointByVersion("cuDevicePrimaryCtxRetain", reinterpret_cast<void**>(&retain), 7000,
+                                           cudaEnableDefault, &found),
+          "cuDevicePrimaryCtxRetain");
+    check(cudaGetDriverEntryPointByVersion("cuDeviceGet", reinterpret_cast<void**>(&get), 2000, cudaEnableDefault,
+                                           &found),
+          "cuDeviceGet");
+    if (!copy || !retain || !get) throw std::runtime_error("CUDA driver lacks cuMemcpy3DPeer");
+    int ordinal = 0;
+    check(cudaGetDevice(&ordinal), "cudaGetDevice");
+    CUdevice device = 0;
+    if (get(&device, ordinal) != CUDA_SUCCESS || retain(&primary, device) != CUDA_SUCCESS)
+      throw std::runtime_error("CUDA: cannot reach the runtime's primary context");
+  }
+};
+
+const PeerCopy& peer_copy() {
+  static const PeerCopy p;
+  return p;
+}
+
+}  // namespace
+
+void DeviceFrame::copy_from(const void* context, const std::uint8_t* device, std::size_t pitch, int width, int height) {
+  const PeerCopy& peer = peer_copy();
+  allocate(width, height);
+  CUDA_MEMCPY3D_PEER c = {};
+  c.srcMemoryType = CU_MEMORYTYPE_DEVICE;
+  c.srcDevice = reinterpret_cast<CUdeviceptr>(device);
+  c.srcContext = static_cast<CUcontext>(const_cast<void*>(context));
+  c.srcPitch = pitch;
+  c.srcHeight = static_cast<std::size_t>(height);
+  c.dstMemoryType = CU_MEMORYTYPE_DEVICE;
+  c.dstDevice = reinterpret_cast<CUdeviceptr>(data_);
+  c.dstContext = peer.primary;
+  c.dstPitch = pitch_;
+  c.dstHeight = static_cast<std::size_t>(height);
+  c.WidthInBytes = static_cast<std::size_t>(width);
+  c.Height = static_cast<std::size_t>(height);
+  c.Depth = 1;
+  const CUresult r = peer.copy(&c);
+  if (r != CUDA_SUCCESS) throw std::runtime_error("CUDA frame copy between contexts failed (CUresult " + std::to_string(r) + ")");
 }
 
 // ---- DeviceOrb ----

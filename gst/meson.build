@@ -17,6 +17,20 @@ pkg.generate(meta_lib,
   subdirs: 'gstreamer-1.0',
   requires: ['gstreamer-1.0', 'gstreamer-video-1.0'])
 
+# video/x-raw(memory:CUDAMemory) input through GstCuda, in CUDA builds where
+# gst-plugins-bad's CUDA library (libgstreamer-plugins-bad1.0-dev) is present.
+plugin_args = ['-DAEROMOSAIC_VERSION="@0@"'.format(meson.project_version()), '-DPACKAGE="gst-aeromosaic"']
+gst_cuda_dep = dependency('', required: false)
+if cuda_enabled and cuda_toolkit_include != ''
+  gst_cuda_lib_dep = dependency('gstreamer-cuda-1.0', version: '>= 1.22', required: false)
+  if gst_cuda_lib_dep.found()
+    # Its headers include the toolkit's cuda.h and warn unless the unstable
+    # API is asked for by name.
+    gst_cuda_dep = declare_dependency(dependencies: gst_cuda_lib_dep,
+      compile_args: ['-DAEROMOSAIC_HAVE_GSTCUDA', '-DGST_USE_UNSTABLE_API', '-isystem', cuda_toolkit_include])
+  endif
+endif
+
 plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
 gst_plugin = shared_library('gstaeromosaic',
   'plugin.cpp',
@@ -26,8 +40,8 @@ gst_plugin = shared_library('gstaeromosaic',
   'orbextract/gstorbextract.cpp',
   'hashmatch/gsthashmatch.cpp',
   'mosaicstitch/gstmosaicstitch.cpp',
-  cpp_args: ['-DAEROMOSAIC_VERSION="@0@"'.format(meson.project_version()), '-DPACKAGE="gst-aeromosaic"'],
-  dependencies: [aeromosaic_dep, meta_dep, gst_base_dep],
+  cpp_args: plugin_args,
+  dependencies: [aeromosaic_dep, meta_dep, gst_base_dep, gst_cuda_dep],
   link_language: 'cpp',
   install: true,
   install_dir: plugins_install_dir)

@@ -33,9 +33,20 @@ class CudaOrbExtractor final : public FeatureExtractor {
   void extract(const GrayView& image, Features& out) override {
     orb_.extract(image.data, image.width, image.height, image.stride, false, out);
   }
+  // A frame of the runtime's own context is read where it is; one of another
+  // context is first copied on the device into memory of ours.
+  void extract_device(const GrayView& image, const void* context, Features& out) override {
+    if (!context || !image.data || image.width <= 0 || image.height <= 0) {
+      orb_.extract(image.data, image.width, image.height, image.stride, true, out);
+      return;
+    }
+    frame_.copy_from(context, image.data, image.stride, image.width, image.height);
+    orb_.extract(frame_.data(), image.width, image.height, frame_.pitch(), true, out);
+  }
 
  private:
   CudaOrb orb_;
+  cuda::DeviceFrame frame_;
 };
 
 }  // namespace

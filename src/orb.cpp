@@ -171,6 +171,11 @@ void validate(const OrbOptions& o) {
   check_range("min-fast-threshold", o.min_fast_threshold, 1, 255);
 }
 
+void FeatureExtractor::extract_device(const GrayView&, const void*, Features&) {
+  throw std::logic_error(std::string("a frame in CUDA memory needs the CUDA extractor, not the ") + to_string(backend()) +
+                         " one");
+}
+
 std::unique_ptr<FeatureExtractor> make_feature_extractor(const OrbOptions& options, Backend backend) {
   validate(options);
   if (resolve(backend) == Backend::Cuda) return make_cuda_orb_extractor(options);

@@ -27,6 +27,12 @@
 #include <cstring>
 #include <exception>
 #include <memory>
+#include <stdexcept>
+
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+#include <gst/cuda/gstcudacontext.h>
+#include <gst/cuda/gstcudamemory.h>
+#endif
 
 #include "common/aeroenums.h"
 #include "common/featuresmeta.h"
@@ -65,6 +71,7 @@ struct State {
   aeromosaic::Features features;
   aeromosaic::gst::FrameConverter converter;
   guint64 frame_id = 0;
+  bool cuda_input = false;                   // the caps say memory:CUDAMemory
 };
 
 aeromosaic::Backend to_engine(GstAeroBackend b) {
@@ -83,6 +90,8 @@ struct _GstOrbExtract {
 };
 
 #define VIDEO_FORMATS "{ GRAY8, NV12, NV21, I420, YV12, Y42B, Y444, RGB, BGR, RGBx, BGRx, RGBA, BGRA }"
+// In CUDA memory: formats whose first plane is the luma the extractor reads.
+#define LUMA_FORMATS "{ GRAY8, NV12, NV21, I420, YV12, Y42B, Y444 }"
 
 G_DEFINE_TYPE_WITH_CODE(GstOrbExtract, gst_orb_extract, GST_TYPE_VIDEO_FILTER,
                         GST_DEBUG_CATEGORY_INIT(gst_orb_extract_debug, "orbextract", 0,
@@ -173,27 +182,97 @@ static gboolean gst_orb_extract_stop(GstBaseTransform* trans) {
   return TRUE;
 }
 
-static GstFlowReturn gst_orb_extract_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
-  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
-  GstVideoFilter* filter = GST_VIDEO_FILTER(trans);
-  if (!gst_orb_extract_update(self)) return GST_FLOW_ERROR;
+// Whether the first structure of `caps` carries memory:CUDAMemory.
+static bool has_cuda_memory(GstCaps* caps) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  GstCapsFeatures* f = gst_caps_get_size(caps) ? gst_caps_get_features(caps, 0) : nullptr;
+  return f && gst_caps_features_contains(f, GST_CAPS_FEATURE_MEMORY_CUDA_MEMORY);
+#else
+  (void)caps;
+  return false;
+#endif
+}
+
+static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps, GstVideoInfo*, GstCaps*,
+                                         GstVideoInfo*) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(filter);
+  self->state->cuda_input = has_cuda_memory(incaps);
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  if (self->state->cuda_input) gst_cuda_memory_init_once();
+#endif
+  return TRUE;
+}
+
+// CUDA memory stays where it is: upstream allocates its own CUDA pool, so
+// the query goes on downstream instead of getting a system-memory pool here.
+static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
+  GstCaps* caps = nullptr;
+  gst_query_parse_allocation(query, &caps, nullptr);
+  if (caps && has_cuda_memory(caps)) return gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(trans), query);
+  return GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
+}
+
+// The luma plane of a frame in CUDA memory, read on the device by the CUDA
+// extractor. Returns false (nothing done) when the buffer is not such a
+// frame or the extractor is not the CUDA one: the caller maps it to the host
+// (GstCuda downloads it).
+static bool extract_on_device(GstOrbExtract* self, GstBuffer* buf) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  State& st = *self->state;
+  GstMemory* mem = gst_buffer_n_memory(buf) ? gst_buffer_peek_memory(buf, 0) : nullptr;
+  if (!st.cuda_input || st.extractor->backend() != aeromosaic::Backend::Cuda || !mem || !gst_is_cuda_memory(mem))
+    return false;
   GstVideoFrame frame;
-  if (!gst_video_frame_map(&frame, &filter->in_info, buf, GST_MAP_READ)) {
-    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), ("gst_video_frame_map failed"));
-    return GST_FLOW_ERROR;
+  if (!gst_video_frame_map(&frame, &GST_VIDEO_FILTER(self)->in_info, buf,
+                           static_cast<GstMapFlags>(GST_MAP_READ | GST_MAP_CUDA)))
+    throw std::runtime_error("cannot map the CUDA frame");
+  const aeromosaic::GrayView luma{static_cast<const std::uint8_t*>(GST_VIDEO_FRAME_PLANE_DATA(&frame, 0)),
+                                  GST_VIDEO_FRAME_WIDTH(&frame), GST_VIDEO_FRAME_HEIGHT(&frame),
+                                  static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(&frame, 0))};
+  try {
+    st.extractor->extract_device(luma, gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context), st.features);
+  } catch (...) {
+    gst_video_frame_unmap(&frame);
+    throw;
   }
+  gst_video_frame_unmap(&frame);
+  return true;
+#else
+  (void)self;
+  (void)buf;
+  return false;
+#endif
+}
+
+// A frame in system memory (or CUDA memory for a CPU extractor, downloaded
+// by the map), as gray through the converter.
+static void extract_on_host(GstOrbExtract* self, GstBuffer* buf) {
+  GstVideoFrame frame;
+  if (!gst_video_frame_map(&frame, &GST_VIDEO_FILTER(self)->in_info, buf, GST_MAP_READ))
+    throw std::runtime_error("cannot read the video frame");
   try {
     const cv::Mat gray = self->state->converter.view(&frame, GST_VIDEO_FORMAT_GRAY8);
     self->state->extractor->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, self->state->features);
-  } catch (const std::exception& e) {
+  } catch (...) {
     gst_video_frame_unmap(&frame);
+    throw;
+  }
+  gst_video_frame_unmap(&frame);
+}
+
+static GstFlowReturn gst_orb_extract_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
+  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
+  if (!gst_orb_extract_update(self)) return GST_FLOW_ERROR;
+  try {
+    if (!extract_on_device(self, buf)) extract_on_host(self, buf);
+  } catch (const std::exception& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("ORB extraction failed: %s", e.what()), (nullptr));
     return GST_FLOW_ERROR;
   }
-  gst_video_frame_unmap(&frame);
   const aeromosaic::Features& f = self->state->features;
   aero_attach_features(buf, self->state->frame_id, f);
-  GST_LOG_OBJECT(self, "frame %" G_GUINT64_FORMAT ": %zu features", self->state->frame_id, f.size());
+  GST_LOG_OBJECT(self, "frame %" G_GUINT64_FORMAT ": %zu features%s", self->state->frame_id, f.size(),
+                 f.device.words ? " (descriptors also on the device)" : "");
   ++self->state->frame_id;
   return GST_FLOW_OK;
 }
@@ -251,6 +330,10 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
 
   GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(VIDEO_FORMATS));
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  gst_caps_append(caps, gst_caps_from_string(
+                            GST_VIDEO_CAPS_MAKE_WITH_FEATURES(GST_CAPS_FEATURE_MEMORY_CUDA_MEMORY, LUMA_FORMATS)));
+#endif
   gst_element_class_add_pad_template(element_class, gst_pad_template_new("sink", GST_PAD_SINK, GST_PAD_ALWAYS, caps));
   gst_element_class_add_pad_template(element_class, gst_pad_template_new("src", GST_PAD_SRC, GST_PAD_ALWAYS, caps));
   gst_caps_unref(caps);
@@ -261,6 +344,8 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
   trans_class->start = GST_DEBUG_FUNCPTR(gst_orb_extract_start);
   trans_class->stop = GST_DEBUG_FUNCPTR(gst_orb_extract_stop);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_orb_extract_transform_ip);
+  trans_class->propose_allocation = GST_DEBUG_FUNCPTR(gst_orb_extract_propose_allocation);
+  GST_VIDEO_FILTER_CLASS(klass)->set_info = GST_DEBUG_FUNCPTR(gst_orb_extract_set_info);
   trans_class->passthrough_on_same_caps = FALSE;
   trans_class->transform_ip_on_passthrough = FALSE;
   gst_type_mark_as_plugin_api(GST_TYPE_AERO_BACKEND, static_cast<GstPluginAPIFlags>(0));

@@ -116,6 +116,37 @@ TEST(OrbExtract, CudaBackendMatchesPortableOrFailsClearlyWithoutGpu) {
   gst_harness_teardown(h);
 }
 
+// Frames in CUDA memory (cudaupload, from GStreamer's nvcodec plugin) are
+// read on the device by backend=cuda and downloaded by GstCuda for
+// backend=cpu: either way the features are those of system memory input.
+TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  GstElementFactory* upload = gst_element_factory_find("cudaupload");
+  if (!upload) GTEST_SKIP() << "no cudaupload element (GStreamer's nvcodec plugin)";
+  gst_object_unref(upload);
+  const cv::Mat img = texture(637, 401);  // odd width: the device pitch differs from the width
+  cv::Mat gray;
+  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+  for (const char* backend : {"cuda", "cpu"}) {
+    Features ref;
+    auto extractor = std::string(backend) == "cuda" ? make_portable_orb_extractor(OrbOptions{})
+                                                    : make_feature_extractor(OrbOptions{}, Backend::Cpu);
+    extractor->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+    const std::string launch = std::string("cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=") + backend;
+    GstHarness* h = gst_harness_new_parse(launch.c_str());
+    gst_harness_set_src_caps_str(h, caps_string("NV12", 637, 401).c_str());
+    GstBuffer* out = push_pull(h, img, "NV12");
+    ASSERT_NE(out, nullptr) << backend;
+    GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+    ASSERT_NE(m, nullptr) << backend;
+    ASSERT_EQ(m->n_features, ref.size()) << backend;
+    EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32)) << backend;
+    EXPECT_EQ(m->memory_type, std::string(backend) == "cuda" ? GST_AERO_MEMORY_CUDA : GST_AERO_MEMORY_SYSTEM);
+    gst_buffer_unref(out);
+    gst_harness_teardown(h);
+  }
+}
+
 // The transforms of a short flight through `launch` (H_world and match count per frame).
 std::vector<std::vector<double>> register_frames(const std::string& launch) {
   std::vector<std::vector<double>> results;

@@ -30,7 +30,7 @@ inline GstBuffer* buffer_from(const cv::Mat& bgr, const GstVideoInfo* info) {
   GstVideoFrame f;
   EXPECT_TRUE(gst_video_frame_map(&f, info, buf, GST_MAP_WRITE));
   const GstVideoFormat fmt = GST_VIDEO_INFO_FORMAT(info);
-  if (fmt == GST_VIDEO_FORMAT_GRAY8 || fmt == GST_VIDEO_FORMAT_I420) {
+  if (fmt == GST_VIDEO_FORMAT_GRAY8 || fmt == GST_VIDEO_FORMAT_I420 || fmt == GST_VIDEO_FORMAT_NV12) {
     cv::Mat g;
     cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
     cv::Mat y(bgr.rows, bgr.cols, CV_8UC1, GST_VIDEO_FRAME_PLANE_DATA(&f, 0), GST_VIDEO_FRAME_PLANE_STRIDE(&f, 0));
