@@ -1,6 +1,7 @@
 // Host interface of the CUDA backends: plain C++, no CUDA types.
 #pragma once
 
+#include <cstddef>
 #include <string>
 
 namespace aeromosaic::cuda {
@@ -11,6 +12,8 @@ int device_count();
 std::string device_error();
 // Name and compute capability of device 0, e.g. "NVIDIA H100 80GB HBM3 (sm_90)".
 std::string device_name();
+// Bytes of device 0's memory in use, by every process (0 without a device).
+std::size_t device_memory_used();
 
 }  // namespace aeromosaic::cuda
 

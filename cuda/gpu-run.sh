@@ -3,11 +3,14 @@
 # equivalence tests, the matcher and registration benchmarks, and the
 # elements' throughput through gst-launch at 2.7K, CPU against CUDA; logs
 # and tables under $OUT.
-#   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames]
+#   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames] [soak frames]
+# The soak (last, 0 = none) runs the elements on the GPU for that many frames
+# with resident and device memory sampled (soak.md, soak.csv).
 set -uo pipefail
 out=${OUT:-/tmp/gpu-out}
 frames=${2:-16}
 pframes=${3:-120}
+sframes=${4:-0}
 mkdir -p "$out" /tmp/b
 tar xf "$1" -C /tmp/b
 . /tmp/b/env.sh
@@ -57,4 +60,9 @@ run() {  # name, source, pipeline tail
   for b in cpu cuda cudamem; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
 } | tee "$out/pipelines.md"
 ls -la /tmp/m.png 2>/dev/null
+if [ "$sframes" -gt 0 ]; then
+  aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" > /tmp/soak.log 2>&1 || status=1
+  { echo "### aeromosaic-soak --backend cuda --frames $sframes"; echo; echo '```'; tail -4 /tmp/soak.log; echo '```'; } \
+    | tee "$out/soak.md"
+fi
 exit $status

@@ -16,10 +16,12 @@ if [ ! -f build-gpu/build.ninja ]; then
 fi
 ninja -C build-gpu
 stage=$(mktemp -d)
-bash "$bundler" "$stage" build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/src/aeromosaic-bench-matcher \
+bash "$bundler" "$stage" build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests \
+  build-gpu/tests/gst/aeromosaic-soak build-gpu/src/aeromosaic-bench-matcher \
   build-gpu/src/aeromosaic-bench-registration build-gpu/src/aeromosaic-render-flight \
   build-gpu/src/aeromosaic-metrics build-gpu/gst/libgstaeromosaic.so
-cp build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/src/aeromosaic-bench-matcher build-gpu/src/aeromosaic-bench-registration \
+cp build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/tests/gst/aeromosaic-soak \
+  build-gpu/src/aeromosaic-bench-matcher build-gpu/src/aeromosaic-bench-registration \
   build-gpu/src/aeromosaic-render-flight build-gpu/src/aeromosaic-metrics "$stage/bin/"
 mkdir -p .gpu
 # The carried folder must stay under 64 MiB: the strongest xz setting.

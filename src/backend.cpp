@@ -27,6 +27,8 @@ Backend resolve(Backend backend) { return backend == Backend::Auto ? Backend::Cp
 
 bool cuda_available() { return cuda::device_count() > 0; }
 
+std::size_t cuda_memory_used() { return cuda_available() ? cuda::device_memory_used() : 0; }
+
 std::string cuda_unavailable_reason() {
   if (cuda_available()) return "";
   return "no usable CUDA device: " + cuda::device_error();
@@ -35,6 +37,8 @@ std::string cuda_unavailable_reason() {
 #else
 
 bool cuda_available() { return false; }
+
+std::size_t cuda_memory_used() { return 0; }
 
 std::string cuda_unavailable_reason() {
   return "this build has no CUDA backends (configure with -Dcuda=enabled where nvcc is installed)";

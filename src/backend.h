@@ -1,6 +1,7 @@
 // Which implementation of a stage runs.
 #pragma once
 
+#include <cstddef>
 #include <string>
 
 namespace aeromosaic {
@@ -15,6 +16,10 @@ enum class Backend {
 bool cuda_available();
 // Human-readable reason why CUDA is not available ("" when it is).
 std::string cuda_unavailable_reason();
+
+// Bytes of the CUDA device's memory in use (by every process on it), for
+// soak runs to watch; 0 without CUDA.
+std::size_t cuda_memory_used();
 
 const char* to_string(Backend backend);
 

@@ -3,8 +3,11 @@
 // mosaicstitch ! fakesink, with the process's resident memory, the canvas's
 // memory and spill, and the processing time sampled through the run.
 //
-// Exit status 1 when a bound fails: resident memory growing by more than
-// --max-rss-growth MiB after the first tenth of the run, the canvas above its
+// With --backend cuda, extraction and matching run on the GPU and the
+// device's memory in use is sampled too, under the same growth bound.
+//
+// Exit status 1 when a bound fails: resident memory (or device memory)
+// growing by more than --max-rss-growth MiB after the first tenth of the run, the canvas above its
 // memory limit, a missing trajectory line or mosaic, or a pipeline error.
 // The per-window times are reported (never asserted: machines are noisy).
 #include <chrono>
@@ -20,6 +23,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "backend.h"
 #include "canvas.h"
 
 #include "flight.h"
@@ -44,12 +48,14 @@ struct Options {
   std::string out = "soak-output";
   std::string csv;
   std::string plot;
+  std::string backend = "cpu";
 };
 
 void usage() {
   std::fprintf(stderr,
                "usage: aeromosaic-soak [--frames N] [--size WxH] [--memory-limit MIB] [--tile-size PX]\n"
-               "         [--max-rss-growth MIB] [--window N] [--out DIR] [--csv FILE] [--plot FILE.png]\n");
+               "         [--max-rss-growth MIB] [--window N] [--out DIR] [--csv FILE] [--plot FILE.png]\n"
+               "         [--backend cpu|cuda]\n");
 }
 
 struct Sample {
@@ -136,9 +142,17 @@ int main(int argc, char** argv) {
     else if (a == "--out") o.out = next();
     else if (a == "--csv") o.csv = next();
     else if (a == "--plot") o.plot = next();
+    else if (a == "--backend") o.backend = next();
     else return usage(), 2;
   }
-  if (o.frames < 10 || o.window < 1 || o.memory_limit_mib < 1) return usage(), 2;
+  if (o.frames < 10 || o.window < 1 || o.memory_limit_mib < 1 || (o.backend != "cpu" && o.backend != "cuda"))
+    return usage(), 2;
+  const bool gpu = o.backend == "cuda";
+  if (gpu && !aeromosaic::cuda_available()) {
+    std::fprintf(stderr, "--backend cuda: %s\n", aeromosaic::cuda_unavailable_reason().c_str());
+    return 1;
+  }
+  auto device_mib = [] { return double(aeromosaic::cuda_memory_used()) / (1 << 20); };
   if (std::system(("mkdir -p '" + o.out + "'").c_str()) != 0) return 2;
 
   const cv::Mat map = aeromosaic::make_terrain(aeromosaic::TerrainOptions{2048, 2048, 11});
@@ -155,7 +169,8 @@ int main(int argc, char** argv) {
   const std::string launch =
       "appsrc name=src format=time block=true max-buffers=4 caps=video/x-raw,format=BGR,width=" +
       std::to_string(o.width) + ",height=" + std::to_string(o.height) +
-      ",framerate=30/1 ! orbextract ! hashmatch trajectory-location=" + traj +
+      ",framerate=30/1 ! orbextract backend=" + o.backend + " ! hashmatch backend=" + o.backend +
+      " trajectory-location=" + traj +
       " ! mosaicstitch post-messages=true memory-limit=" + std::to_string(o.memory_limit_mib) +
       " tile-size=" + std::to_string(o.tile_size) + " location=" + mosaic + " ! fakesink";
   GError* err = nullptr;
@@ -169,7 +184,8 @@ int main(int argc, char** argv) {
   if (gst_element_set_state(p, GST_STATE_PLAYING) == GST_STATE_CHANGE_FAILURE) return 1;
 
   std::FILE* csv = o.csv.empty() ? nullptr : std::fopen(o.csv.c_str(), "w");
-  if (csv) std::fprintf(csv, "frame,rss_mib,canvas_mib,tiles,tiles_spilled,segments,ms_per_frame\n");
+  if (csv) std::fprintf(csv, "frame,rss_mib,canvas_mib,tiles,tiles_spilled,segments,ms_per_frame%s\n",
+                        gpu ? ",device_mib" : "");
   Canvas canvas;
   bool failed = false;
   auto poll_bus = [&]() {
@@ -196,6 +212,7 @@ int main(int argc, char** argv) {
 
   std::vector<Sample> samples;
   double rss_base = 0.0, rss_max = 0.0, first_ms = 0.0, last_ms = 0.0, canvas_max = 0.0;
+  double dev_base = 0.0, dev_max = 0.0;
   const std::size_t limit_bytes = static_cast<std::size_t>(o.memory_limit_mib) << 20;
   auto t0 = std::chrono::steady_clock::now();
   cv::Mat frame;
@@ -212,18 +229,27 @@ int main(int argc, char** argv) {
       const double rss = rss_mib();
       const double cmib = double(canvas.memory) / (1 << 20);
       canvas_max = std::max(canvas_max, cmib);
-      if ((i + 1) <= o.frames / 10 + o.window) rss_base = rss;  // after warm-up: keyframes, index, tiles
+      const double dev = gpu ? device_mib() : 0.0;
+      if ((i + 1) <= o.frames / 10 + o.window) {  // after warm-up: keyframes, index, tiles
+        rss_base = rss;
+        dev_base = dev;
+      }
       rss_max = std::max(rss_max, rss);
+      dev_max = std::max(dev_max, dev);
       if (first_ms == 0.0) first_ms = ms;
       samples.push_back({i + 1, rss, cmib, ms});
       last_ms = ms;
-      std::printf("frame %6d/%d: rss %7.1f MiB, canvas %5.1f MiB (%llu tiles, %llu on disk), %d segments, %.2f ms/frame\n",
+      std::printf("frame %6d/%d: rss %7.1f MiB, canvas %5.1f MiB (%llu tiles, %llu on disk), %d segments, %.2f ms/frame",
                   i + 1, o.frames, rss, cmib, static_cast<unsigned long long>(canvas.tiles),
                   static_cast<unsigned long long>(canvas.spilled), canvas.segments, ms);
+      if (gpu) std::printf(", device %.1f MiB", dev);
+      std::printf("\n");
       std::fflush(stdout);
       if (csv) {
-        std::fprintf(csv, "%d,%.1f,%.2f,%llu,%llu,%d,%.3f\n", i + 1, rss, cmib, static_cast<unsigned long long>(canvas.tiles),
+        std::fprintf(csv, "%d,%.1f,%.2f,%llu,%llu,%d,%.3f", i + 1, rss, cmib, static_cast<unsigned long long>(canvas.tiles),
                      static_cast<unsigned long long>(canvas.spilled), canvas.segments, ms);
+        if (gpu) std::fprintf(csv, ",%.1f", dev);
+        std::fprintf(csv, "\n");
         std::fflush(csv);
       }
       if (canvas.memory > limit_bytes) {
@@ -258,10 +284,12 @@ int main(int argc, char** argv) {
   std::printf("{\"frames\":%d,\"size\":\"%dx%d\",\"trajectory_lines\":%zu,\"lost\":%zu,\"frames_stitched\":%lld,"
               "\"segments\":%d,\"rss_after_warmup_mib\":%.1f,\"rss_max_mib\":%.1f,\"rss_growth_mib\":%.1f,"
               "\"canvas_max_mib\":%.2f,\"memory_limit_mib\":%d,\"tiles\":%llu,\"tiles_on_disk\":%llu,"
-              "\"ms_per_frame_first_window\":%.3f,\"ms_per_frame_last_window\":%.3f,\"mosaic_written\":%s}\n",
+              "\"ms_per_frame_first_window\":%.3f,\"ms_per_frame_last_window\":%.3f,\"mosaic_written\":%s,"
+              "\"backend\":\"%s\",\"device_after_warmup_mib\":%.1f,\"device_max_mib\":%.1f}\n",
               o.frames, o.width, o.height, lines, lost, static_cast<long long>(canvas.frames), canvas.segments, rss_base,
               rss_max, growth, canvas_max, o.memory_limit_mib, static_cast<unsigned long long>(canvas.tiles),
-              static_cast<unsigned long long>(canvas.spilled), first_ms, last_ms, mosaic_written ? "true" : "false");
+              static_cast<unsigned long long>(canvas.spilled), first_ms, last_ms, mosaic_written ? "true" : "false",
+              o.backend.c_str(), dev_base, dev_max);
   if (!o.plot.empty())
     plot(samples, o.memory_limit_mib,
          cv::format("aeromosaic-soak: %d frames of %dx%d, memory-limit %d MiB", o.frames, o.width, o.height,
@@ -277,6 +305,11 @@ int main(int argc, char** argv) {
   }
   if (growth > o.max_rss_growth) {
     std::fprintf(stderr, "resident memory grew by %.1f MiB after warm-up (bound %.1f)\n", growth, o.max_rss_growth);
+    failed = true;
+  }
+  if (gpu && dev_max - dev_base > o.max_rss_growth) {
+    std::fprintf(stderr, "device memory grew by %.1f MiB after warm-up (bound %.1f)\n", dev_max - dev_base,
+                 o.max_rss_growth);
     failed = true;
   }
   gst_object_unref(bus);
