@@ -9,11 +9,23 @@ element_tests = executable('element-tests', 'elements_test.cpp', 'faults_test.cp
   dependencies: [aeromosaic_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep],
   link_language: 'cpp')
 
-# Hermetic plugin loading: only the system's own plugin folder and this
-# build's plugin, and a registry of this test's own.
+# Hermetic plugin loading: a folder of links to the few system plugins the
+# tests use (not every plugin installed: the tests load plugins in-process,
+# and a third-party plugin's start-up leaks would fail the sanitizer and
+# valgrind runs), this build's plugin, and a registry of the tests' own.
+# nvcodec (cudaupload) only in CUDA builds, for the CUDA-memory tests.
 gst_plugins_dir = gst_dep.get_variable(pkgconfig: 'pluginsdir')
+test_system_plugins = ['coreelements', 'app', 'videoconvertscale', 'videotestsrc', 'jpeg', 'multifile', 'png',
+  'typefindfunctions', 'rawparse']
+if cuda_enabled
+  test_system_plugins += 'nvcodec'
+endif
+test_plugins_dir = meson.current_build_dir() / 'system-plugins'
+run_command('sh', '-c', 'rm -rf "$1" && mkdir -p "$1" && dir=$1 src=$2 && shift 2 && for p; do ' +
+  'if [ -f "$src/libgst$p.so" ]; then ln -s "$src/libgst$p.so" "$dir/"; fi; done',
+  'sh', test_plugins_dir, gst_plugins_dir, test_system_plugins, check: true)
 gst_env = environment()
-gst_env.set('GST_PLUGIN_SYSTEM_PATH_1_0', gst_plugins_dir)
+gst_env.set('GST_PLUGIN_SYSTEM_PATH_1_0', test_plugins_dir)
 gst_env.set('GST_PLUGIN_PATH_1_0', plugin_dir)
 gst_env.set('GST_REGISTRY_1_0', meson.current_build_dir() / 'registry-elements.bin')
 gst_env.set('GST_DEBUG', '*:1')
