@@ -181,10 +181,12 @@ void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::s
 
 namespace {
 
-// The two driver calls a copy between contexts needs, from the driver the
+// The driver calls a copy between contexts needs, from the driver the
 // runtime loaded (the library links no libcuda of its own).
 struct PeerCopy {
   PFN_cuMemcpy3DPeer_v4000 copy = nullptr;
+  PFN_cuCtxPushCurrent_v4000 push = nullptr;
+  PFN_cuCtxPopCurrent_v4000 pop = nullptr;
   CUcontext primary = nullptr;  // the runtime's context on the current device
 
   PeerCopy() {
@@ -200,7 +202,13 @@ struct PeerCopy {
     check(cudaGetDriverEntryPointByVersion("cuDeviceGet", reinterpret_cast<void**>(&get), 2000, cudaEnableDefault,
                                            &found),
           "cuDeviceGet");
-    if (!copy || !retain || !get) throw std::runtime_error("CUDA driver lacks cuMemcpy3DPeer");
+    check(cudaGetDriverEntryPointByVersion("cuCtxPushCurrent", reinterpret_cast<void**>(&push), 4000,
+                                           cudaEnableDefault, &found),
+          "cuCtxPushCurrent");
+    check(cudaGetDriverEntryPointByVersion("cuCtxPopCurrent", reinterpret_cast<void**>(&pop), 4000, cudaEnableDefault,
+                                           &found),
+          "cuCtxPopCurrent");
+    if (!copy || !retain || !get || !push || !pop) throw std::runtime_error("CUDA driver lacks cuMemcpy3DPeer");
     int ordinal = 0;
     check(cudaGetDevice(&ordinal), "cudaGetDevice");
     CUdevice device = 0;
@@ -233,7 +241,12 @@ void DeviceFrame::copy_from(const void* context, const std::uint8_t* device, std
   c.WidthInBytes = static_cast<std::size_t>(width);
   c.Height = static_cast<std::size_t>(height);
   c.Depth = 1;
+  // With the runtime's context current for the call, whatever context the
+  // calling thread had (a GStreamer element's, say).
+  if (peer.push(peer.primary) != CUDA_SUCCESS) throw std::runtime_error("CUDA: cannot make the primary context current");
   const CUresult r = peer.copy(&c);
+  CUcontext popped = nullptr;
+  peer.pop(&popped);
   if (r != CUDA_SUCCESS) throw std::runtime_error("CUDA frame copy between contexts failed (CUresult " + std::to_string(r) + ")");
 }
 
@@ -263,7 +276,10 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
       }
     }
     if (!block.second) {
-      block.first = std::max<std::size_t>(n, 2048);
+      // Capacities are powers of two, so a run whose feature count varies
+      // keeps a few size classes, not a block per count seen.
+      block.first = 1024;
+      while (block.first < n) block.first *= 2;
       void* p = nullptr;
       check(cudaMalloc(&p, block.first * 32), "cudaMalloc descriptors");
       block.second = static_cast<std::uint64_t*>(p);
