@@ -190,25 +190,19 @@ struct PeerCopy {
   CUcontext primary = nullptr;  // the runtime's context on the current device
 
   PeerCopy() {
-    cudaDriverEntryPointQueryResult found;
     PFN_cuDevicePrimaryCtxRetain_v7000 retain = nullptr;
     PFN_cuDeviceGet_v2000 get = nullptr;
-    check(cudaGetDriverEntryPointByVersion("cuMemcpy3DPeer", reinterpret_cast<void**>(&copy), 4000, cudaEnableDefault,
-                                           &found),
-          "cuMemcpy3DPeer");
-    check(cudaGetDriverEntryPointByVersion("cuDevicePrimaryCtxRetain", reinterpret_cast<void**>(&retain), 7000,
-                                           cudaEnableDefault, &found),
-          "cuDevicePrimaryCtxRetain");
-    check(cudaGetDriverEntryPointByVersion("cuDeviceGet", reinterpret_cast<void**>(&get), 2000, cudaEnableDefault,
-                                           &found),
-          "cuDeviceGet");
-    check(cudaGetDriverEntryPointByVersion("cuCtxPushCurrent", reinterpret_cast<void**>(&push), 4000,
-                                           cudaEnableDefault, &found),
-          "cuCtxPushCurrent");
-    check(cudaGetDriverEntryPointByVersion("cuCtxPopCurrent", reinterpret_cast<void**>(&pop), 4000, cudaEnableDefault,
-                                           &found),
-          "cuCtxPopCurrent");
-    if (!copy || !retain || !get || !push || !pop) throw std::runtime_error("CUDA driver lacks cuMemcpy3DPeer");
+    auto entry = [](const char* name, unsigned version, auto& fn) {
+      cudaDriverEntryPointQueryResult found;
+      check(cudaGetDriverEntryPointByVersion(name, reinterpret_cast<void**>(&fn), version, cudaEnableDefault, &found),
+            name);
+      if (!fn) throw std::runtime_error(std::string("CUDA driver lacks ") + name);
+    };
+    entry("cuMemcpy3DPeer", 4000, copy);
+    entry("cuDevicePrimaryCtxRetain", 7000, retain);
+    entry("cuDeviceGet", 2000, get);
+    entry("cuCtxPushCurrent", 4000, push);
+    entry("cuCtxPopCurrent", 4000, pop);
     int ordinal = 0;
     check(cudaGetDevice(&ordinal), "cudaGetDevice");
     CUdevice device = 0;

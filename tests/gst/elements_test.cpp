@@ -24,6 +24,16 @@ namespace {
 
 using namespace gsttest;
 
+// The features `extractor` finds in the gray version of `bgr`: what
+// orbextract must attach for that frame.
+Features features_of(const cv::Mat& bgr, FeatureExtractor& extractor) {
+  cv::Mat gray;
+  cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
+  Features f;
+  extractor.extract({gray.data, gray.cols, gray.rows, gray.step[0]}, f);
+  return f;
+}
+
 TEST(OrbExtract, AttachesFeaturesAndPassesVideoUnchanged) {
   GstHarness* h = gst_harness_new("orbextract");
   const cv::Mat img = texture(640, 480);
@@ -72,10 +82,7 @@ TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   GstBuffer* out = push_pull(h, img, "I420");
   GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
   ASSERT_NE(m, nullptr);
-  cv::Mat gray;
-  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
-  Features ref;
-  make_feature_extractor(OrbOptions{}, Backend::Cpu)->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+  const Features ref = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Cpu));
   ASSERT_EQ(m->n_features, ref.size());
   EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
   gst_buffer_unref(out);
@@ -103,10 +110,7 @@ TEST(OrbExtract, CudaBackendMatchesPortableOrFailsClearlyWithoutGpu) {
   GstBuffer* out = push_pull(h, img, "GRAY8");
   GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
   ASSERT_NE(m, nullptr);
-  cv::Mat gray;
-  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
-  Features ref;
-  make_portable_orb_extractor(OrbOptions{})->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+  const Features ref = features_of(img, *make_portable_orb_extractor(OrbOptions{}));
   ASSERT_EQ(m->n_features, ref.size());
   EXPECT_EQ(0, std::memcmp(m->keypoints, ref.keypoints.data(), ref.size() * sizeof(GstAeroKeypoint)));
   EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
@@ -125,13 +129,10 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
   if (!upload) GTEST_SKIP() << "no cudaupload element (GStreamer's nvcodec plugin)";
   gst_object_unref(upload);
   const cv::Mat img = texture(637, 401);  // odd width: the device pitch differs from the width
-  cv::Mat gray;
-  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
   for (const char* backend : {"cuda", "cpu"}) {
-    Features ref;
-    auto extractor = std::string(backend) == "cuda" ? make_portable_orb_extractor(OrbOptions{})
-                                                    : make_feature_extractor(OrbOptions{}, Backend::Cpu);
-    extractor->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, ref);
+    const Features ref = features_of(img, *(std::string(backend) == "cuda"
+                                                ? make_portable_orb_extractor(OrbOptions{})
+                                                : make_feature_extractor(OrbOptions{}, Backend::Cpu)));
     const std::string launch = std::string("cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=") + backend;
     GstHarness* h = gst_harness_new_parse(launch.c_str());
     gst_harness_set_src_caps_str(h, caps_string("NV12", 637, 401).c_str());
