@@ -10,6 +10,11 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 bundler=${1:-$root/../shared/gpu/bundle.sh}
 [ -x "$bundler" ] || [ -f "$bundler" ] || { echo "no bundler at $bundler (see ../shared/gpu/README.md)" >&2; exit 1; }
+# GStreamer's nvcodec plugin (cudaupload, nvh264dec) travels too, for the
+# CUDA-memory tests and pipelines there.
+if ! dpkg-query -W -f='${Status}' gstreamer1.0-plugins-bad 2>/dev/null | grep -q "install ok installed"; then
+  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends gstreamer1.0-plugins-bad
+fi
 if [ ! -f build-gpu/build.ninja ]; then
   meson setup build-gpu -Dcuda=enabled -Dtests=enabled -Dbenchmarks=enabled \
     "-Dcuda-arch=-gencode=arch=compute_90,code=sm_90 -gencode=arch=compute_90,code=compute_90"

@@ -7,7 +7,12 @@
  * Video passes through unchanged (in place, memory is only read).
  *
  * Grayscale and planar or semi-planar YUV input is used as is (the luma plane,
- * with its stride); RGB input is converted to gray internally.
+ * with its stride); RGB input is converted to gray internally. In builds with
+ * GstCuda the luma formats are also taken in CUDA memory
+ * (video/x-raw(memory:CUDAMemory), from cudaupload or a hardware decoder):
+ * backend=cuda reads them on the device, backend=cpu has them downloaded.
+ * With backend=cuda the descriptors also stay on the device, recorded in the
+ * meta for hashmatch backend=cuda.
  *
  * With `grid` on (the default), the frame is cut into `grid-cols` x
  * `grid-rows` cells with an equal share of `max-features` each, and cells left
