@@ -203,7 +203,17 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
   GstOrbExtract* self = GST_ORB_EXTRACT(filter);
   self->state->cuda_input = has_cuda_memory(incaps);
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
-  if (self->state->cuda_input) gst_cuda_memory_init_once();
+  if (self->state->cuda_input) {
+    gst_cuda_memory_init_once();
+    GST_OBJECT_LOCK(self);
+    const GstAeroBackend backend = self->state->backend;
+    GST_OBJECT_UNLOCK(self);
+    if (aeromosaic::resolve(to_engine(backend)) != aeromosaic::Backend::Cuda)
+      GST_ELEMENT_WARNING(self, STREAM, FORMAT,
+                          ("orbextract on the CPU takes CUDA memory by downloading every frame: set backend=cuda to "
+                           "keep frames on the device"),
+                          (nullptr));
+  }
 #endif
   return TRUE;
 }

@@ -134,7 +134,7 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
                                                 ? make_portable_orb_extractor(OrbOptions{})
                                                 : make_feature_extractor(OrbOptions{}, Backend::Cpu)));
     const std::string launch = std::string("cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=") + backend;
-    GstHarness* h = gst_harness_new_parse(launch.c_str());
+    GstHarness* h = harness_with_bus(launch.c_str());
     gst_harness_set_src_caps_str(h, caps_string("NV12", 637, 401).c_str());
     GstBuffer* out = push_pull(h, img, "NV12");
     ASSERT_NE(out, nullptr) << backend;
@@ -143,6 +143,9 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
     ASSERT_EQ(m->n_features, ref.size()) << backend;
     EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32)) << backend;
     EXPECT_EQ(m->memory_type, std::string(backend) == "cuda" ? GST_AERO_MEMORY_CUDA : GST_AERO_MEMORY_SYSTEM);
+    // The CPU backend says that it downloads every frame; the CUDA one is silent.
+    const std::string warning = pop_error(h->element, GST_MESSAGE_WARNING);
+    EXPECT_EQ(warning.find("backend=cuda") != std::string::npos, std::string(backend) == "cpu") << warning;
     gst_buffer_unref(out);
     gst_harness_teardown(h);
   }
