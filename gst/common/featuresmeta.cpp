@@ -3,6 +3,9 @@
 #include <cstring>
 #include <memory>
 
+// Both directions copy keypoints as they are.
+static_assert(sizeof(GstAeroKeypoint) == sizeof(aeromosaic::Keypoint), "the meta carries the engine's keypoints");
+
 namespace {
 
 using Owner = std::shared_ptr<const void>;
@@ -24,7 +27,6 @@ GstAeroFeaturesMeta* aero_attach_features(GstBuffer* buf, guint64 frame_id, cons
 }
 
 void aero_read_features(const GstAeroFeaturesMeta* m, aeromosaic::Features& f) {
-  static_assert(sizeof(GstAeroKeypoint) == sizeof(aeromosaic::Keypoint), "the meta carries the engine's keypoints");
   f.width = static_cast<int>(m->width);
   f.height = static_cast<int>(m->height);
   f.resize(m->n_features);

@@ -36,7 +36,6 @@
 #include "gsthashmatch.h"
 
 #include <cmath>
-#include <cstring>
 #include <exception>
 #include <memory>
 #include <string>

@@ -29,7 +29,6 @@
  */
 #include "gstorbextract.h"
 
-#include <cstring>
 #include <exception>
 #include <memory>
 #include <stdexcept>
@@ -46,8 +45,6 @@
 
 GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
 #define GST_CAT_DEFAULT gst_orb_extract_debug
-
-static_assert(sizeof(GstAeroKeypoint) == sizeof(aeromosaic::Keypoint), "keypoint layouts must agree");
 
 namespace {
 
