@@ -53,13 +53,14 @@ run() {  # name, source, pipeline tail
   run "cpu-extract-match" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
   run "cuda-extract-match" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
   run "cudaupload-nv12-cuda-extract-match" "$nv12" "cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cudamem.jsonl ! fakesink"
-  run "cuda-extract-match-stitch" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch location=/tmp/m.png ! fakesink"
+  run "cpu-extract-match-stitch-all" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu ! mosaicstitch stitch-mode=all backend=cpu location=/tmp/m-cpu.png ! fakesink"
+  run "cuda-extract-match-stitch-all" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda.png ! fakesink"
   echo
   echo "Accuracy of the trajectories against the renderer's truth:"
   echo
   for b in cpu cuda cudamem; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
 } | tee "$out/pipelines.md"
-ls -la /tmp/m.png 2>/dev/null
+ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null
 if [ "$sframes" -gt 0 ]; then
   aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" > /tmp/soak.log 2>&1 || status=1
   { echo "### aeromosaic-soak --backend cuda --frames $sframes"; echo; echo '```'; tail -4 /tmp/soak.log; echo '```'; } \

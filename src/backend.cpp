@@ -5,6 +5,7 @@
 
 #include "matcher.h"
 #include "orb.h"
+#include "tile_device.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
@@ -50,6 +51,10 @@ std::unique_ptr<Matcher> make_cuda_matcher(MatcherKind, const MatcherOptions&) {
 
 std::unique_ptr<FeatureExtractor> make_cuda_orb_extractor(const OrbOptions&) {
   throw std::runtime_error("CUDA ORB extractor unavailable: " + cuda_unavailable_reason());
+}
+
+std::unique_ptr<TileDevice> make_cuda_tile_device(int, std::size_t) {
+  throw std::runtime_error("CUDA mosaic unavailable: " + cuda_unavailable_reason());
 }
 
 #endif

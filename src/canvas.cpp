@@ -11,8 +11,11 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <Eigen/LU>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "tile_device.h"
 
 namespace aeromosaic {
 
@@ -41,10 +44,18 @@ constexpr int kThumbDiv = 8;  // a spilled tile's thumbnail is 1/8 of its side
 
 }  // namespace
 
-Canvas::Canvas(const CanvasOptions& options) : options_(options) { validate(options_); }
+Canvas::Canvas(const CanvasOptions& options) : options_(options) {
+  validate(options_);
+  if (resolve(options_.backend) == Backend::Cuda)
+    device_ = make_cuda_tile_device(options_.tile_size, options_.device_memory_limit);
+}
 
 Canvas::~Canvas() {
   if (spill_fd_ >= 0) ::close(spill_fd_);
+}
+
+std::size_t Canvas::device_bytes() const {
+  return device_ ? std::size_t(device_->allocated()) * device_->bytes_per_tile() : 0;
 }
 
 std::size_t Canvas::tile_bytes() const {
@@ -104,7 +115,13 @@ void Canvas::pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight
     weight = &t.weight;
     return;
   }
-  load(t, read_color_, read_weight_);
+  if (t.device_slot >= 0) {
+    read_color_.create(options_.tile_size, options_.tile_size, CV_8UC3);
+    read_weight_.create(options_.tile_size, options_.tile_size, CV_32FC1);
+    device_->download(t.device_slot, {read_color_.data, read_weight_.ptr<float>()});
+  } else {
+    load(t, read_color_, read_weight_);
+  }
   color = &read_color_;
   weight = &read_weight_;
 }
@@ -189,42 +206,32 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
   const std::int64_t ty0 = floor_div(static_cast<std::int64_t>(std::floor(miny)), T);
   const std::int64_t ty1 = floor_div(static_cast<std::int64_t>(std::ceil(maxy)), T);
 
-  const cv::Mat& w = feather_weights(bgr.size());
-  cv::Mat Hcv(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
-
-  for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
-    for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
-      // Frame -> tile pixels: translate world by the tile origin.
-      cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T), 0, 1, -double(ty * T), 0, 0, 1);
-      const cv::Mat M = shift * Hcv;
-      cv::warpPerspective(w, warped_w_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-      double maxw = 0;
-      cv::minMaxLoc(warped_w_, nullptr, &maxw);
-      if (maxw <= 0.0) continue;  // the frame's box touches the tile, the frame does not
-      Tile* t = tile(tx, ty, stats);
-      ++stats.tiles_touched;
-      cv::warpPerspective(bgr, warped_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-      for (int y = 0; y < int(T); ++y) {
-        const float* nw = warped_w_.ptr<float>(y);
-        const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
-        float* ow = t->weight.ptr<float>(y);
-        cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y);
-        for (int x = 0; x < int(T); ++x) {
-          // Bilinear weights fade at the frame edge; below 0.5 the colour is
-          // mixed with the black border and is not used.
-          const float a = nw[x];
-          if (a < 0.5f) continue;
-          if (options_.blend == BlendMode::Overwrite || ow[x] <= 0.f) {
-            op[x] = np[x];
-            ow[x] = std::max(a, 1e-3f);
-          } else {
-            const float s = a / (a + ow[x]);
-            for (int c = 0; c < 3; ++c)
-              op[x][c] = cv::saturate_cast<std::uint8_t>(op[x][c] + s * (float(np[x][c]) - float(op[x][c])));
-            ow[x] = std::min(ow[x] + a, 1e6f);
-          }
+  if (device_) {
+    warp_on_device(bgr, H, stats);
+  } else {
+    const cv::Mat& w = feather_weights(bgr.size());
+    cv::Mat Hcv(3, 3, CV_64F);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
+    const bool overwrite = options_.blend == BlendMode::Overwrite;
+    for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
+      for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
+        // Frame -> tile pixels: translate world by the tile origin.
+        cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T), 0, 1, -double(ty * T), 0, 0, 1);
+        const cv::Mat M = shift * Hcv;
+        cv::warpPerspective(w, warped_w_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+        double maxw = 0;
+        cv::minMaxLoc(warped_w_, nullptr, &maxw);
+        if (maxw <= 0.0) continue;  // the frame's box touches the tile, the frame does not
+        Tile* t = tile(tx, ty, stats);
+        ++stats.tiles_touched;
+        cv::warpPerspective(bgr, warped_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+        for (int y = 0; y < int(T); ++y) {
+          const float* nw = warped_w_.ptr<float>(y);
+          const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
+          float* ow = t->weight.ptr<float>(y);
+          cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y);
+          for (int x = 0; x < int(T); ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
         }
       }
     }
@@ -237,13 +244,184 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
   return stats;
 }
 
+namespace {
+
+// Whether the convex quadrilateral (qx, qy) meets the rectangle [x0, x1] x
+// [y0, y1] that its bounding box already overlaps: no edge of the quad
+// separates them (separating axis theorem).
+bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y0, double x1, double y1) {
+  const double rx[4] = {x0, x1, x1, x0}, ry[4] = {y0, y0, y1, y1};
+  for (int i = 0; i < 4; ++i) {
+    const int j = (i + 1) % 4;
+    const double nx = qy[j] - qy[i], ny = qx[i] - qx[j];
+    double qmin = 1e300, qmax = -1e300, rmin = 1e300, rmax = -1e300;
+    for (int k = 0; k < 4; ++k) {
+      qmin = std::min(qmin, nx * qx[k] + ny * qy[k]);
+      qmax = std::max(qmax, nx * qx[k] + ny * qy[k]);
+      rmin = std::min(rmin, nx * rx[k] + ny * ry[k]);
+      rmax = std::max(rmax, nx * rx[k] + ny * ry[k]);
+    }
+    if (qmax < rmin || rmax < qmin) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+// The CUDA backend: the tiles the frame reaches are found on the host (a
+// tile pixel gets weight where its source point lies within a pixel of the
+// frame: the quad of the frame grown by one pixel meets the tile's pixel
+// centres), brought to the device, and drawn in one launch.
+void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats) {
+  const std::int64_t T = options_.tile_size;
+  double qx[4], qy[4], bx0 = 1e300, bx1 = -1e300, by0 = 1e300, by1 = -1e300;
+  const double cx[4] = {-1, double(bgr.cols), double(bgr.cols), -1};
+  const double cy[4] = {-1, -1, double(bgr.rows), double(bgr.rows)};
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
+    if (q.z() <= 1e-9 || !q.allFinite()) return;
+    qx[i] = q.x() / q.z();
+    qy[i] = q.y() / q.z();
+    bx0 = std::min(bx0, qx[i]);
+    bx1 = std::max(bx1, qx[i]);
+    by0 = std::min(by0, qy[i]);
+    by1 = std::max(by1, qy[i]);
+  }
+  const Eigen::Matrix3d Hinv = H.inverse();
+  std::vector<TileDevice::WarpJob> jobs;
+  const std::int64_t tx0 = floor_div(static_cast<std::int64_t>(std::floor(bx0)), T);
+  const std::int64_t ty0 = floor_div(static_cast<std::int64_t>(std::floor(by0)), T);
+  const std::int64_t tx1 = floor_div(static_cast<std::int64_t>(std::floor(bx1)), T);
+  const std::int64_t ty1 = floor_div(static_cast<std::int64_t>(std::floor(by1)), T);
+  for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
+    for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
+      const double X0 = double(tx * T), Y0 = double(ty * T);
+      if (bx1 < X0 || bx0 > X0 + double(T - 1) || by1 < Y0 || by0 > Y0 + double(T - 1)) continue;
+      if (!quad_meets_rect(qx, qy, X0, Y0, X0 + double(T - 1), Y0 + double(T - 1))) continue;
+      if (jobs.size() >= std::size_t(device_->capacity()))
+        throw std::runtime_error("a frame reaches more mosaic tiles than the device memory limit holds (" +
+                                 std::to_string(device_->capacity()) + " of " + std::to_string(T) +
+                                 " px): raise the device memory limit or the tile size");
+      const Tile* t = device_tile(tx, ty, stats);
+      ++stats.tiles_touched;
+      // Tile px -> frame px: H^-1 after moving tile px to world px.
+      Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+      shift(0, 2) = X0;
+      shift(1, 2) = Y0;
+      const Eigen::Matrix3d M = Hinv * shift;
+      TileDevice::WarpJob job;
+      job.slot = t->device_slot;
+      for (int i = 0; i < 9; ++i) job.to_frame[i] = M(i / 3, i % 3);
+      jobs.push_back(job);
+    }
+  }
+  device_->warp(bgr.data, bgr.step, bgr.cols, bgr.rows, jobs, options_.blend == BlendMode::Overwrite);
+}
+
+Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
+  auto it = tiles_.find(key(tx, ty));
+  Tile* t = it == tiles_.end() ? nullptr : &it->second;
+  if (t && t->device_slot >= 0) {
+    t->used = clock_;
+    return t;
+  }
+  if (free_device_slots_.empty() && device_slots_used_ >= device_->capacity()) evict_device_tile(stats);
+  int slot;
+  if (!free_device_slots_.empty()) {
+    slot = free_device_slots_.back();
+    free_device_slots_.pop_back();
+  } else {
+    slot = device_slots_used_++;
+  }
+  try {
+    if (!t) {
+      device_->clear(slot);
+      t = &tiles_[key(tx, ty)];
+      ++stats.tiles_created;
+    } else if (!t->color.empty()) {
+      device_->upload(slot, {t->color.data, t->weight.ptr<float>()});
+      t->color.release();
+      t->weight.release();
+      --resident_;
+    } else {
+      load(*t, read_color_, read_weight_);
+      device_->upload(slot, {read_color_.data, read_weight_.ptr<float>()});
+      t->thumb.release();
+      --spilled_;
+      ++stats.tiles_loaded;
+    }
+  } catch (...) {
+    free_device_slots_.push_back(slot);
+    throw;
+  }
+  t->device_slot = slot;
+  ++on_device_;
+  t->used = clock_;
+  return t;
+}
+
+void Canvas::evict_device_tile(WarpStats& stats) {
+  Tile* victim = nullptr;
+  for (auto& kv : tiles_) {
+    Tile& t = kv.second;
+    if (t.device_slot < 0 || t.used == clock_) continue;
+    if (!victim || t.used < victim->used) victim = &t;
+  }
+  if (!victim) throw std::logic_error("no device tile to move to host memory");
+  make_room(nullptr, stats);
+  victim->color.create(options_.tile_size, options_.tile_size, CV_8UC3);
+  victim->weight.create(options_.tile_size, options_.tile_size, CV_32FC1);
+  device_->download(victim->device_slot, {victim->color.data, victim->weight.ptr<float>()});
+  ++resident_;
+  free_device_slots_.push_back(victim->device_slot);
+  victim->device_slot = -1;
+  --on_device_;
+  ++stats.tiles_evicted;
+}
+
+// The device draws its tiles into the region's rectangle of `out`; the
+// pixels it leaves (alpha 0) are the host's.
+void Canvas::render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const {
+  const std::int64_t T = options_.tile_size;
+  const int ix0 = std::max(0, int(std::floor(at.x))), iy0 = std::max(0, int(std::floor(at.y)));
+  const int ix1 = std::min(out.cols, int(std::ceil(at.x + scale * double(region.width()))));
+  const int iy1 = std::min(out.rows, int(std::ceil(at.y + scale * double(region.height()))));
+  if (ix1 <= ix0 || iy1 <= iy0) return;
+  std::vector<TileDevice::Placed> placed;
+  for (const auto& kv : tiles_) {
+    const std::int64_t tx = key_x(kv.first), ty = key_y(kv.first);
+    if ((tx + 1) * T <= region.x0 || tx * T >= region.x1 || (ty + 1) * T <= region.y0 || ty * T >= region.y1) continue;
+    placed.push_back({kv.first, kv.second.device_slot});
+  }
+  std::sort(placed.begin(), placed.end(),
+            [](const TileDevice::Placed& a, const TileDevice::Placed& b) { return a.key < b.key; });
+  const TileDevice::RenderJob job{region.x0, region.y0, region.x1, region.y1, scale, at.x, at.y,
+                                  ix0, iy0, ix1 - ix0, iy1 - iy0};
+  device_render_.create(iy1 - iy0, ix1 - ix0, CV_8UC4);
+  device_->render(job, placed, device_render_.data, device_render_.step);
+  const bool four = out.type() == CV_8UC4;
+  for (int y = 0; y < device_render_.rows; ++y) {
+    const cv::Vec4b* src = device_render_.ptr<cv::Vec4b>(y);
+    std::uint8_t* dst = out.ptr<std::uint8_t>(iy0 + y) + std::size_t(ix0) * (four ? 4 : 3);
+    for (int x = 0; x < device_render_.cols; ++x, dst += four ? 4 : 3) {
+      if (src[x][3] == 0) continue;
+      dst[0] = src[x][0];
+      dst[1] = src[x][1];
+      dst[2] = src[x][2];
+      if (four) dst[3] = 255;
+    }
+  }
+}
+
 void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const {
   CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
   if (region.empty() || out.empty() || !(scale > 0)) return;
   const std::int64_t T = options_.tile_size;
   const bool thumbs = scale <= 1.0 / kThumbDiv;
+  if (on_device_ > 0) render_on_device(region, scale, at, out);
   cv::Mat small, small4;
   for (const auto& kv : tiles_) {
+    if (kv.second.device_slot >= 0) continue;  // drawn by the device
     const std::int64_t tx = key_x(kv.first), ty = key_y(kv.first);
     // The part of the tile inside the region, in world px.
     const std::int64_t wx0 = std::max(tx * T, region.x0), wy0 = std::max(ty * T, region.y0);

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -12,7 +13,11 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "backend.h"
+
 namespace aeromosaic {
+
+class TileDevice;
 
 enum class BlendMode {
   Overwrite,  // the newest frame wins wherever it has pixels
@@ -31,6 +36,12 @@ struct CanvasOptions {
   // Folder for the spill file (created on first spill, unlinked at once so it
   // never outlives the process); empty: $TMPDIR, else /tmp.
   std::string spill_dir;
+  // Where tiles are warped, blended and rendered. With CUDA the tiles being
+  // drawn live in device memory, at most device_memory_limit bytes of it;
+  // past that the least recently used move to host memory (and on, past
+  // memory_limit, to disk), and come back when a frame lands on them.
+  Backend backend = Backend::Cpu;
+  std::size_t device_memory_limit = std::size_t(4096) << 20;
 };
 
 void validate(const CanvasOptions& options);
@@ -51,11 +62,14 @@ struct WarpStats {
   int tiles_created = 0;
   int tiles_spilled = 0;  // tiles moved to disk to make room
   int tiles_loaded = 0;   // spilled tiles read back
+  int tiles_evicted = 0;  // device tiles moved to host memory to make room (CUDA)
   WorldRect covered;      // the frame's bounding box, empty when nothing was drawn
 };
 
 class Canvas {
  public:
+  // Throws std::invalid_argument on bad options, std::runtime_error when the
+  // CUDA backend is asked for and unavailable.
   explicit Canvas(const CanvasOptions& options = {});
   ~Canvas();
   Canvas(const Canvas&) = delete;
@@ -76,6 +90,10 @@ class Canvas {
   std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
   bool limit_reached() const { return spilled_total_ > 0; }
+  // The backend the tiles are drawn on (Cpu or Cuda).
+  Backend backend() const { return device_ ? Backend::Cuda : Backend::Cpu; }
+  std::size_t device_tiles() const { return on_device_; }  // tiles in device memory now
+  std::size_t device_bytes() const;                        // device memory held for tiles
 
   // Draws `region` (world px) scaled by `scale` with its top-left at `at`
   // into `out` (CV_8UC3 or CV_8UC4 BGR(x)); uncovered pixels are left alone.
@@ -96,6 +114,7 @@ class Canvas {
     cv::Mat weight;  // CV_32FC1, 0 = empty
     cv::Mat thumb;   // CV_8UC3 at 1/8 scale, kept while spilled
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
+    int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
     std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
   // Tile indices fit 32 bits (warp() refuses frames beyond): ty in the high
@@ -107,6 +126,12 @@ class Canvas {
   static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
   static std::int64_t key_y(std::int64_t k) { return k >> 32; }
   Tile* tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
+  // The CUDA backend: the tile in device memory, brought or created there.
+  Tile* device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
+  // Moves the least recently used device tile not drawn by this warp to host memory.
+  void evict_device_tile(WarpStats& stats);
+  void warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats);
+  void render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   void make_room(const Tile* keep, WarpStats& stats);
   void spill(Tile& t);
   void load(const Tile& t, cv::Mat& color, cv::Mat& weight) const;
@@ -126,6 +151,11 @@ class Canvas {
   cv::Mat weights_;              // feather weights of the last frame size
   cv::Mat warped_, warped_w_;    // per-tile scratch
   mutable cv::Mat read_color_, read_weight_;  // spilled tile read back for export
+  std::unique_ptr<TileDevice> device_;   // CUDA backend
+  std::vector<int> free_device_slots_;
+  int device_slots_used_ = 0;            // slots ever handed out
+  std::size_t on_device_ = 0;
+  mutable cv::Mat device_render_;        // the device's part of a render
 };
 
 // Writes `image` to `path` atomically: a temporary file in the same folder,

@@ -53,3 +53,11 @@ GType gst_aero_stitch_mode_get_type(void) {
   if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroStitchMode", values));
   return type;
 }
+
+aeromosaic::Backend gst_aero_backend_to_engine(GstAeroBackend backend) {
+  switch (backend) {
+    case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
+    case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
+    default: return aeromosaic::Backend::Auto;
+  }
+}

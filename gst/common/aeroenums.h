@@ -40,3 +40,10 @@ GType gst_aero_stitch_mode_get_type (void);
 #define GST_TYPE_AERO_STITCH_MODE (gst_aero_stitch_mode_get_type ())
 
 G_END_DECLS
+
+#ifdef __cplusplus
+#include "backend.h"
+
+/* The engine's backend for a `backend` property value. */
+aeromosaic::Backend gst_aero_backend_to_engine(GstAeroBackend backend);
+#endif

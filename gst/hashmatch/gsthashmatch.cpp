@@ -99,14 +99,6 @@ std::string run_key(const aeromosaic::TrackerOptions& o, const std::string& traj
          std::to_string(static_cast<int>(o.backend)) + "/" + trajectory;
 }
 
-aeromosaic::Backend to_engine(GstAeroBackend b) {
-  switch (b) {
-    case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
-    case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
-    default: return aeromosaic::Backend::Auto;
-  }
-}
-
 GstAeroTransformModel to_meta(aeromosaic::Model m) { return static_cast<GstAeroTransformModel>(static_cast<int>(m)); }
 
 GstAeroTransformStatus to_meta(aeromosaic::FrameStatus s) {
@@ -203,7 +195,7 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   State& st = *self->state;
   GST_OBJECT_LOCK(self);
   aeromosaic::TrackerOptions options = st.options;
-  options.backend = to_engine(st.backend);
+  options.backend = gst_aero_backend_to_engine(st.backend);
   options.auto_homography = st.model == GST_AERO_MODEL_CHOICE_AUTO;
   options.ransac.model = st.model == GST_AERO_MODEL_CHOICE_AUTO ? aeromosaic::Model::Similarity
                                                                 : static_cast<aeromosaic::Model>(st.model);

@@ -30,6 +30,13 @@
  * scaled to fit it, with the full resolution in `location`.tiles/ as PNG
  * pieces listed in the sidecar.
  *
+ * With `backend=cuda` the tiles frames land on live in device memory: each
+ * stitched frame is uploaded once and warped and blended into all its tiles
+ * in one launch, and the preview is rendered there. Past
+ * `device-memory-limit` the least recently used tiles move to host memory
+ * (and on, past `memory-limit`, to disk) and come back when a frame lands on
+ * them; the export at EOS reads them wherever they are, at full resolution.
+ *
  * Reads: #GstAeroTransformMeta (required: a buffer without it is an error).
  *
  * ## Example launch line
@@ -41,6 +48,7 @@
 
 #include <exception>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 #include <gst/video/video.h>
@@ -60,6 +68,8 @@ const aeromosaic::CanvasOptions kDefaults{};
 constexpr GstAeroStitchMode DEFAULT_PROP_STITCH_MODE = GST_AERO_STITCH_KEYFRAMES;
 constexpr GstAeroBlend DEFAULT_PROP_BLEND = GST_AERO_BLEND_FEATHER;
 const guint64 DEFAULT_PROP_MEMORY_LIMIT = kDefaults.memory_limit >> 20;  // MiB
+const guint64 DEFAULT_PROP_DEVICE_MEMORY_LIMIT = kDefaults.device_memory_limit >> 20;  // MiB
+constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
 constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
 constexpr int DEFAULT_PREVIEW_WIDTH = 1280;
 constexpr int DEFAULT_PREVIEW_HEIGHT = 720;
@@ -73,6 +83,8 @@ enum {
   PROP_TILE_SIZE,
   PROP_POST_MESSAGES,
   PROP_SPILL_LOCATION,
+  PROP_BACKEND,
+  PROP_DEVICE_MEMORY_LIMIT,
 };
 
 struct State {
@@ -81,6 +93,8 @@ struct State {
   GstAeroStitchMode mode = DEFAULT_PROP_STITCH_MODE;
   GstAeroBlend blend = DEFAULT_PROP_BLEND;
   guint64 memory_limit_mib = DEFAULT_PROP_MEMORY_LIMIT;
+  guint64 device_memory_limit_mib = DEFAULT_PROP_DEVICE_MEMORY_LIMIT;
+  GstAeroBackend backend = DEFAULT_PROP_BACKEND;
   int tile_size = kDefaults.tile_size;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
   std::string spill_location;
@@ -123,6 +137,8 @@ static void gst_mosaic_stitch_set_property(GObject* object, guint prop_id, const
     case PROP_MEMORY_LIMIT: st.memory_limit_mib = g_value_get_uint64(value); break;
     case PROP_TILE_SIZE: st.tile_size = g_value_get_int(value); break;
     case PROP_POST_MESSAGES: st.post_messages = g_value_get_boolean(value); break;
+    case PROP_BACKEND: st.backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
+    case PROP_DEVICE_MEMORY_LIMIT: st.device_memory_limit_mib = g_value_get_uint64(value); break;
     case PROP_SPILL_LOCATION: {
       const char* s = g_value_get_string(value);
       st.spill_location = s ? s : "";
@@ -144,6 +160,8 @@ static void gst_mosaic_stitch_get_property(GObject* object, guint prop_id, GValu
     case PROP_MEMORY_LIMIT: g_value_set_uint64(value, st.memory_limit_mib); break;
     case PROP_TILE_SIZE: g_value_set_int(value, st.tile_size); break;
     case PROP_POST_MESSAGES: g_value_set_boolean(value, st.post_messages); break;
+    case PROP_BACKEND: g_value_set_enum(value, st.backend); break;
+    case PROP_DEVICE_MEMORY_LIMIT: g_value_set_uint64(value, st.device_memory_limit_mib); break;
     case PROP_SPILL_LOCATION:
       g_value_set_string(value, st.spill_location.empty() ? nullptr : st.spill_location.c_str());
       break;
@@ -161,6 +179,8 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   o.memory_limit = static_cast<std::size_t>(st.memory_limit_mib) << 20;
   o.blend = st.blend == GST_AERO_BLEND_OVERWRITE ? aeromosaic::BlendMode::Overwrite : aeromosaic::BlendMode::Feather;
   o.spill_dir = st.spill_location;
+  o.backend = gst_aero_backend_to_engine(st.backend);
+  o.device_memory_limit = static_cast<std::size_t>(st.device_memory_limit_mib) << 20;
   const std::string location = st.location;
   GST_OBJECT_UNLOCK(self);
   if (o.spill_dir.empty() && !location.empty()) {
@@ -172,7 +192,8 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   // it all; the next write must too), unless what defines it changed.
   if (st.mosaic && (location != st.out_location || o.tile_size != st.options.tile_size ||
                     o.blend != st.options.blend || o.memory_limit != st.options.memory_limit ||
-                    o.spill_dir != st.options.spill_dir)) {
+                    o.spill_dir != st.options.spill_dir || o.backend != st.options.backend ||
+                    o.device_memory_limit != st.options.device_memory_limit)) {
     GST_INFO_OBJECT(self, "settings changed since the last run: a new mosaic");
     st.mosaic.reset();
   }
@@ -196,10 +217,14 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   st.dirty = false;
   try {
     st.mosaic = std::make_unique<aeromosaic::Mosaic>(o);
-  } catch (const std::exception& e) {
+  } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid mosaicstitch settings: %s", e.what()), (nullptr));
     return FALSE;
+  } catch (const std::exception& e) {
+    GST_ELEMENT_ERROR(self, LIBRARY, INIT, ("Cannot set up the mosaic: %s", e.what()), (nullptr));
+    return FALSE;
   }
+  GST_INFO_OBJECT(self, "mosaic tiles on %s", aeromosaic::to_string(st.mosaic->canvas().backend()));
   return TRUE;
 }
 
@@ -406,6 +431,8 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
                                                   "tiles", G_TYPE_UINT64, static_cast<guint64>(canvas.tiles()),
                                                   "tiles-spilled", G_TYPE_UINT64, static_cast<guint64>(canvas.spilled_tiles()),
                                                   "memory-bytes", G_TYPE_UINT64, static_cast<guint64>(canvas.memory_bytes()),
+                                                  "device-tiles", G_TYPE_UINT64, static_cast<guint64>(canvas.device_tiles()),
+                                                  "device-bytes", G_TYPE_UINT64, static_cast<guint64>(canvas.device_bytes()),
                                                   nullptr)));
   }
   return GST_FLOW_OK;
@@ -453,10 +480,22 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                           "Folder for tiles spilled past memory-limit (an unlinked temporary file); unset: the "
                           "folder of location, else $TMPDIR or /tmp",
                           nullptr, flags));
+  g_object_class_install_property(gobject_class, PROP_BACKEND,
+      g_param_spec_enum("backend", "Backend",
+                        "Where frames are warped, blended and the preview rendered: cpu and auto on the CPU; cuda "
+                        "in device memory (not yet verified on a GPU; an error at start without a CUDA build or "
+                        "device)",
+                        GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
+  g_object_class_install_property(gobject_class, PROP_DEVICE_MEMORY_LIMIT,
+      g_param_spec_uint64("device-memory-limit", "Device memory limit",
+                          "MiB of device memory for mosaic tiles with backend=cuda; past it the least recently used "
+                          "move to host memory (see memory-limit). One frame's tiles must fit",
+                          1, G_MAXUINT64 >> 20, DEFAULT_PROP_DEVICE_MEMORY_LIMIT, flags));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",
                            "Post an element message \"aeromosaic-stitch\" per stitched frame (frame, frames-stitched, "
-                           "width, height, segments, tiles, tiles-spilled, memory-bytes): progress for applications",
+                           "width, height, segments, tiles, tiles-spilled, memory-bytes, device-tiles, device-bytes): "
+                           "progress for applications",
                            DEFAULT_PROP_POST_MESSAGES,
                            static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
 
@@ -479,6 +518,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   trans_class->transform = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform);
   trans_class->passthrough_on_same_caps = FALSE;
   gst_type_mark_as_plugin_api(GST_TYPE_AERO_BLEND, static_cast<GstPluginAPIFlags>(0));
+  gst_type_mark_as_plugin_api(GST_TYPE_AERO_BACKEND, static_cast<GstPluginAPIFlags>(0));
   gst_type_mark_as_plugin_api(GST_TYPE_AERO_STITCH_MODE, static_cast<GstPluginAPIFlags>(0));
 }
 

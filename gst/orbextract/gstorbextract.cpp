@@ -76,14 +76,6 @@ struct State {
   bool cuda_input = false;                   // the caps say memory:CUDAMemory
 };
 
-aeromosaic::Backend to_engine(GstAeroBackend b) {
-  switch (b) {
-    case GST_AERO_BACKEND_CPU: return aeromosaic::Backend::Cpu;
-    case GST_AERO_BACKEND_CUDA: return aeromosaic::Backend::Cuda;
-    default: return aeromosaic::Backend::Auto;
-  }
-}
-
 }  // namespace
 
 struct _GstOrbExtract {
@@ -155,7 +147,7 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
   GST_OBJECT_UNLOCK(self);
   if (!need && self->state->extractor) return TRUE;
   try {
-    self->state->extractor = aeromosaic::make_feature_extractor(options, to_engine(backend));
+    self->state->extractor = aeromosaic::make_feature_extractor(options, gst_aero_backend_to_engine(backend));
     GST_INFO_OBJECT(self, "ORB on %s: %d features, %d levels x %.2f, FAST %d, grid %s",
                     aeromosaic::to_string(self->state->extractor->backend()), options.max_features, options.n_levels,
                     options.scale_factor, options.fast_threshold, options.grid ? "on" : "off");
@@ -205,7 +197,7 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
     GST_OBJECT_LOCK(self);
     const GstAeroBackend backend = self->state->backend;
     GST_OBJECT_UNLOCK(self);
-    if (aeromosaic::resolve(to_engine(backend)) != aeromosaic::Backend::Cuda)
+    if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda)
       GST_ELEMENT_WARNING(self, STREAM, FORMAT,
                           ("orbextract on the CPU takes CUDA memory by downloading every frame: set backend=cuda to "
                            "keep frames on the device"),

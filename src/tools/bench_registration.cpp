@@ -17,6 +17,10 @@
 // Stages are wall-clock medians (a CUDA row's upload: CUDA events, taken
 // out of its extract); "total" is the wall-clock median of the whole
 // registration. The CUDA stage table splits the extractor by CUDA events.
+// The stitching table places the same frames by their true transforms into
+// a mosaic on each backend: the warp and blend of one frame into its tiles,
+// then a 1280x720 preview of the whole mosaic, as mosaicstitch does per
+// stitched frame (host clock; the CUDA calls return when their work is done).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -32,6 +36,7 @@
 #include "estimate.h"
 #include "flight.h"
 #include "matcher.h"
+#include "mosaic.h"
 #include "orb.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
@@ -58,7 +63,7 @@ struct Resolution {
 };
 
 struct Frames {
-  std::vector<cv::Mat> gray;
+  std::vector<cv::Mat> gray, bgr;
   std::vector<Eigen::Matrix3d> truth;  // frame -> map
 };
 
@@ -78,6 +83,7 @@ Frames render(const cv::Mat& map, const Resolution& r, int n) {
     cv::Mat g;
     cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
     f.gray.push_back(g);
+    f.bgr.push_back(bgr.clone());
   }
   return f;
 }
@@ -163,6 +169,31 @@ Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
       *matcher, f);
 }
 
+// The frames stitched at their true places on `backend`.
+struct StitchRow {
+  std::string resolution;
+  Backend backend;
+  double warp, preview, tiles;
+};
+
+StitchRow stitch(const Frames& f, Backend backend, const char* name) {
+  CanvasOptions o;
+  o.backend = backend;
+  Mosaic mosaic(o);
+  cv::Mat preview(720, 1280, CV_8UC4);
+  std::vector<double> warp, render;
+  const Eigen::Matrix3d to_first = f.truth[0].inverse();
+  for (std::size_t i = 0; i < f.bgr.size(); ++i) {
+    const auto t0 = Clock::now();
+    mosaic.add(f.bgr[i], 0, to_first * f.truth[i]);
+    warp.push_back(ms_since(t0));
+    const auto t1 = Clock::now();
+    mosaic.render_preview(preview);
+    render.push_back(ms_since(t1));
+  }
+  return {name, backend, median(warp), median(render), double(mosaic.canvas().tiles())};
+}
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 
 // CUDA ORB and the CUDA hash matcher; with `resident` the frames are uploaded
@@ -240,6 +271,7 @@ int main(int argc, char** argv) {
   const cv::Mat map = make_terrain(TerrainOptions{7168, 7168, 7});
   OrbOptions oo;  // defaults: 2000 features, 8 levels, 8x6 grid
   std::vector<Row> rows;
+  std::vector<StitchRow> stitch_rows;
 #ifdef AEROMOSAIC_HAVE_CUDA
   std::vector<StageRow> stage_rows;
 #endif
@@ -265,6 +297,12 @@ int main(int argc, char** argv) {
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif
+    std::fprintf(stderr, "%s: stitching\n", r.name);
+    stitch_rows.push_back(stitch(f, Backend::Cpu, r.name));
+    if (gpu) {
+      stitch(f, Backend::Cuda, r.name);  // warm-up
+      stitch_rows.push_back(stitch(f, Backend::Cuda, r.name));
+    }
   }
   std::printf("### Registration of one frame (ms, medians; speed-up: total against the cv::ORB row)\n\n");
   std::printf("| resolution | path | upload | extract | match | estimate | total | frames/s | speed-up | features | "
@@ -288,6 +326,16 @@ int main(int argc, char** argv) {
                   s.select, s.describe);
   }
 #endif
+  std::printf("\n### Stitching one frame at its true place (ms, medians; speed-up: total against the CPU row)\n\n");
+  std::printf("| resolution | backend | warp + blend | preview 1280x720 | total | speed-up | tiles at the end |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- |\n");
+  double stitch_base = 0;
+  for (const StitchRow& r : stitch_rows) {
+    const double total = r.warp + r.preview;
+    if (r.backend == Backend::Cpu) stitch_base = total;
+    std::printf("| %s | %s | %.3f | %.3f | %.3f | %.1fx | %.0f |\n", r.resolution.c_str(), to_string(r.backend),
+                r.warp, r.preview, total, total > 0 ? stitch_base / total : 0.0, r.tiles);
+  }
   if (!gpu) std::printf("\n(no CUDA rows: %s)\n", cuda_unavailable_reason().c_str());
   return 0;
 }

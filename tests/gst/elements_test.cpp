@@ -353,6 +353,68 @@ TEST(MosaicStitch, MosaicWrittenWhenStoppedWithoutEos) {
   std::filesystem::remove_all(dir);
 }
 
+// The mosaic file and the last preview of a short flight stitched on `backend`.
+struct Stitched {
+  cv::Mat image, preview;
+};
+
+Stitched stitch_flight(const std::string& backend) {
+  const std::string dir = temp_dir("stitch-" + backend);
+  const std::string loc = dir + "/m.png";
+  const std::string launch = "orbextract ! hashmatch ! mosaicstitch stitch-mode=all backend=" + backend +
+                             " location=" + loc;
+  GstHarness* h = gst_harness_new_parse(launch.c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  Stitched out;
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480, 100 + 45 * i, 100 + 17 * i), &info)), GST_FLOW_OK);
+    while (GstBuffer* b = gst_harness_try_pull(h)) {
+      GstMapInfo map;
+      EXPECT_TRUE(gst_buffer_map(b, &map, GST_MAP_READ));
+      out.preview = cv::Mat(200, 320, CV_8UC4, map.data).clone();
+      gst_buffer_unmap(b, &map);
+      gst_buffer_unref(b);
+    }
+  }
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  out.image = cv::imread(loc, cv::IMREAD_UNCHANGED);
+  gst_harness_teardown(h);
+  std::filesystem::remove_all(dir);
+  return out;
+}
+
+// backend=cuda draws the mosaic of backend=cpu (a grey level apart where an
+// interpolation rounds differently), file and preview; without a GPU it is
+// a clear error at start.
+TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
+  if (!cuda_available()) {
+    EXPECT_NE(start_error("mosaicstitch", "backend", 2).find("CUDA"), std::string::npos);
+    GTEST_SKIP() << "no CUDA device: checked the error only";
+  }
+  const Stitched cpu = stitch_flight("cpu"), gpu = stitch_flight("cuda");
+  ASSERT_FALSE(cpu.image.empty());
+  ASSERT_EQ(gpu.image.size(), cpu.image.size());
+  ASSERT_EQ(gpu.image.type(), CV_8UC4);
+  std::size_t both = 0, one = 0;
+  double sum = 0;
+  for (int y = 0; y < cpu.image.rows; ++y)
+    for (int x = 0; x < cpu.image.cols; ++x) {
+      const cv::Vec4b p = cpu.image.at<cv::Vec4b>(y, x), q = gpu.image.at<cv::Vec4b>(y, x);
+      if ((p[3] != 0) != (q[3] != 0)) ++one;
+      if (!p[3] || !q[3]) continue;
+      ++both;
+      for (int c = 0; c < 3; ++c) sum += std::abs(int(p[c]) - int(q[c]));
+    }
+  ASSERT_GT(both, 0u);
+  EXPECT_LT(double(one) / double(cpu.image.total()), 0.002);
+  EXPECT_LT(sum / double(3 * both), 0.6);
+  ASSERT_FALSE(gpu.preview.empty());
+  EXPECT_LT(cv::norm(cpu.preview, gpu.preview, cv::NORM_L1) / double(cpu.preview.total() * 4), 3.0);
+}
+
 TEST(MosaicStitch, EosWithoutFramesWarnsAndWritesNothing) {
   const std::string dir = temp_dir("empty");
   const std::string loc = dir + "/m.png";

@@ -3,8 +3,8 @@
 // mosaicstitch ! fakesink, with the process's resident memory, the canvas's
 // memory and spill, and the processing time sampled through the run.
 //
-// With --backend cuda, extraction and matching run on the GPU and the
-// device's memory in use is sampled too, under the same growth bound.
+// With --backend cuda, extraction, matching and stitching run on the GPU and
+// the device's memory in use is sampled too, under the same growth bound.
 //
 // Exit status 1 when a bound fails: resident memory (or device memory)
 // growing by more than --max-rss-growth MiB after the first tenth of the run, the canvas above its
@@ -171,7 +171,7 @@ int main(int argc, char** argv) {
       std::to_string(o.width) + ",height=" + std::to_string(o.height) +
       ",framerate=30/1 ! orbextract backend=" + o.backend + " ! hashmatch backend=" + o.backend +
       " trajectory-location=" + traj +
-      " ! mosaicstitch post-messages=true memory-limit=" + std::to_string(o.memory_limit_mib) +
+      " ! mosaicstitch backend=" + o.backend + " post-messages=true memory-limit=" + std::to_string(o.memory_limit_mib) +
       " tile-size=" + std::to_string(o.tile_size) + " location=" + mosaic + " ! fakesink";
   GError* err = nullptr;
   GstElement* p = gst_parse_launch(launch.c_str(), &err);
