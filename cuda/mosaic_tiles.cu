@@ -1,5 +1,5 @@
 // Mosaic tiles in device memory: warping a frame into every tile it touches
-// in one launch, blending with the host's rule (blend_pixel), and rendering
+// in one launch (per 65535 tiles), blending with the host's rule (blend_pixel), and rendering
 // the preview from the device's tiles.
 #include <cuda_runtime.h>
 
@@ -203,10 +203,13 @@ class CudaTiles final : public TileDevice {
           "uploading warp jobs");
     stream_.record(1);
     const dim3 block(32, 8);
-    const dim3 grid((tile_ + 31) / 32, (tile_ + 7) / 8, unsigned(jobs.size()));
-    warp_kernel<<<grid, block, 0, stream_.stream>>>(FrameView{frame_.ptr, row, width, height}, jobs_.ptr, tile_,
-                                                    overwrite);
-    check(cudaGetLastError(), "warp kernel");
+    // The grid's third dimension is the tile (at most 65535 a launch).
+    for (std::size_t first = 0; first < jobs.size(); first += 65535) {
+      const dim3 grid((tile_ + 31) / 32, (tile_ + 7) / 8, unsigned(std::min<std::size_t>(jobs.size() - first, 65535)));
+      warp_kernel<<<grid, block, 0, stream_.stream>>>(FrameView{frame_.ptr, row, width, height}, jobs_.ptr + first,
+                                                      tile_, overwrite);
+      check(cudaGetLastError(), "warp kernel");
+    }
     stream_.record(2);
     // The frame buffer and jobs are reused by the next call: finish here.
     check(cudaStreamSynchronize(stream_.stream), "warping a frame");
