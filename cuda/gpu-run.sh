@@ -16,7 +16,7 @@ tar xf "$1" -C /tmp/b
 . /tmp/b/env.sh
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.sm,clocks.max.sm --format=csv | tee "$out/gpu.txt"
 status=0
-engine-tests --gtest_filter='Cuda*:Orb*:PortableOrb*' > "$out/engine-tests.log" 2>&1 || status=1
+engine-tests --gtest_filter='Cuda*:*DeviceCanvas*:Orb*:PortableOrb*' > "$out/engine-tests.log" 2>&1 || status=1
 element-tests --gtest_filter='*Cuda*:*Device*:Metas*' > "$out/element-tests.log" 2>&1 || status=1
 grep -E '^\[ (rbrief|.*keypoints|CUDA ORB|cv::ORB|portable) \]|FAILED|PASSED|SKIPPED|Failure' "$out/engine-tests.log" | head -40
 grep -E 'FAILED|PASSED|SKIPPED|Failure' "$out/element-tests.log" | head -20

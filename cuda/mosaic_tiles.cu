@@ -1,6 +1,6 @@
-// Mosaic tiles in device memory: warping a frame into every tile it touches
-// in one launch (per 65535 tiles), blending with the host's rule (blend_pixel), and rendering
-// the preview from the device's tiles.
+// Mosaic tiles in device memory: a frame warped into every tile it touches
+// in one launch (per 65535 tiles) and the preview rendered from the
+// device's tiles, with the per-pixel functions of tile_device.h.
 #include <cuda_runtime.h>
 
 #include <algorithm>
@@ -26,119 +26,21 @@ struct DeviceJob {
   double m[9];
 };
 
-// A tile of a render: the Canvas key and the tile's colour, null for a tile
-// that is not on the device (the host draws it).
-struct DevicePlaced {
-  std::int64_t key;
-  const std::uint8_t* colour;
-};
-
-struct FrameView {
-  const std::uint8_t* bgr;
-  std::size_t pitch;
-  int width, height;
-};
-
-// The feather weight map of the host Canvas: 1 + the distance to the nearest
-// frame edge inside the frame, 0 outside (the constant border of the warp).
-__device__ __forceinline__ float feather(int x, int y, int w, int h) {
-  if (x < 0 || y < 0 || x >= w || y >= h) return 0.f;
-  return 1.f + float(min(min(y, h - 1 - y), min(x, w - 1 - x)));
-}
-
-// One thread per tile pixel, blockIdx.z the job. Coordinates are mapped as
-// cv::warpPerspective maps them (pixel centres at integers, the fraction
-// rounded to 1/32) and sampled bilinearly with a constant 0 border.
+// One thread per tile pixel, blockIdx.z the job.
 __global__ void warp_kernel(FrameView f, const DeviceJob* __restrict__ jobs, int tile, bool overwrite) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   if (x >= tile || y >= tile) return;
   const DeviceJob& j = jobs[blockIdx.z];
-  const double Z = j.m[6] * x + j.m[7] * y + j.m[8];
-  if (!(Z > 0.0)) return;
-  const double sx = (j.m[0] * x + j.m[1] * y + j.m[2]) / Z, sy = (j.m[3] * x + j.m[4] * y + j.m[5]) / Z;
-  if (!(sx > -1.0 && sy > -1.0 && sx < double(f.width) && sy < double(f.height))) return;
-  const long long qx = llrint(sx * 32.0), qy = llrint(sy * 32.0);
-  const int x0 = int(qx >> 5), y0 = int(qy >> 5);
-  const float fx = float(qx & 31) / 32.f, fy = float(qy & 31) / 32.f;
-  const float w4[4] = {(1.f - fx) * (1.f - fy), fx * (1.f - fy), (1.f - fx) * fy, fx * fy};
-  float a = 0.f, c[3] = {0.f, 0.f, 0.f};
-  for (int k = 0; k < 4; ++k) {
-    const int px = x0 + (k & 1), py = y0 + (k >> 1);
-    if (px < 0 || py < 0 || px >= f.width || py >= f.height) continue;
-    const std::uint8_t* p = f.bgr + std::size_t(py) * f.pitch + 3 * std::size_t(px);
-    a += w4[k] * feather(px, py, f.width, f.height);
-    c[0] += w4[k] * p[0];
-    c[1] += w4[k] * p[1];
-    c[2] += w4[k] * p[2];
-  }
-  const std::uint8_t sample[3] = {std::uint8_t(min(255, __float2int_rn(c[0]))),
-                                  std::uint8_t(min(255, __float2int_rn(c[1]))),
-                                  std::uint8_t(min(255, __float2int_rn(c[2])))};
   const std::size_t i = std::size_t(y) * tile + x;
-  blend_pixel(j.colour + 3 * i, j.weight[i], sample, a, overwrite);
+  warp_pixel(f, j.m, x, y, j.colour + 3 * i, j.weight[i], overwrite);
 }
 
-__device__ __forceinline__ std::int64_t floor_div(std::int64_t a, std::int64_t b) {
-  std::int64_t q = a / b;
-  if ((a % b != 0) && ((a < 0) != (b < 0))) --q;
-  return q;
-}
-
-// The tile of a world pixel among `placed` (sorted by key): 1 on the device
-// (colour set), 0 on the host, -1 no tile.
-__device__ int find_tile(const DevicePlaced* placed, int n, std::int64_t key, const std::uint8_t*& colour) {
-  int lo = 0, hi = n;
-  while (lo < hi) {
-    const int mid = (lo + hi) / 2;
-    if (placed[mid].key < key) lo = mid + 1;
-    else hi = mid;
-  }
-  if (lo == n || placed[lo].key != key) return -1;
-  colour = placed[lo].colour;
-  return colour ? 1 : 0;
-}
-
-// One thread per output pixel: the mean of up to 8 x 8 samples of the
-// pixel's world footprint. Samples on host tiles are left out (the host draws
-// those tiles over the result); samples on no tile count as black, as the
-// host's uncovered area.
-__global__ void render_kernel(TileDevice::RenderJob r, const DevicePlaced* __restrict__ placed, int n, int tile,
-                              std::uint8_t* out, std::size_t pitch) {
+// One thread per output pixel.
+__global__ void render_kernel(RenderJob r, const PlacedTile* __restrict__ placed, int n, int tile, std::uint8_t* out,
+                              std::size_t pitch) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   if (x >= r.out_w || y >= r.out_h) return;
-  std::uint8_t* o = out + std::size_t(y) * pitch + 4 * std::size_t(x);
-  o[3] = 0;
-  const double ox = double(r.out_x + x), oy = double(r.out_y + y);
-  const double wx0 = fmax(double(r.x0), double(r.x0) + (ox - r.at_x) / r.scale);
-  const double wx1 = fmin(double(r.x1), double(r.x0) + (ox + 1.0 - r.at_x) / r.scale);
-  const double wy0 = fmax(double(r.y0), double(r.y0) + (oy - r.at_y) / r.scale);
-  const double wy1 = fmin(double(r.y1), double(r.y0) + (oy + 1.0 - r.at_y) / r.scale);
-  if (!(wx1 > wx0 && wy1 > wy0)) return;
-  const int nx = min(8, max(1, int(ceil(wx1 - wx0)))), ny = min(8, max(1, int(ceil(wy1 - wy0))));
-  unsigned sum[3] = {0, 0, 0}, counted = 0, hits = 0;
-  for (int j = 0; j < ny; ++j) {
-    const std::int64_t wy = std::int64_t(floor(wy0 + (j + 0.5) * (wy1 - wy0) / ny));
-    const std::int64_t ty = floor_div(wy, tile);
-    for (int i = 0; i < nx; ++i) {
-      const std::int64_t wx = std::int64_t(floor(wx0 + (i + 0.5) * (wx1 - wx0) / nx));
-      const std::int64_t tx = floor_div(wx, tile);
-      const std::int64_t key = static_cast<std::int64_t>((static_cast<unsigned long long>(ty) << 32) ^
-                                                         (static_cast<unsigned long long>(tx) & 0xffffffffULL));
-      const std::uint8_t* colour = nullptr;
-      const int where = find_tile(placed, n, key, colour);
-      if (where == 0) continue;
-      ++counted;
-      if (where < 0) continue;
-      ++hits;
-      const std::uint8_t* p = colour + 3 * (std::size_t(wy - ty * tile) * tile + std::size_t(wx - tx * tile));
-      sum[0] += p[0];
-      sum[1] += p[1];
-      sum[2] += p[2];
-    }
-  }
-  if (!hits) return;
-  for (int c = 0; c < 3; ++c) o[c] = std::uint8_t((sum[c] + counted / 2) / counted);
-  o[3] = 255;
+  render_pixel(r, placed, n, tile, x, y, out + std::size_t(y) * pitch + 4 * std::size_t(x));
 }
 
 class CudaTiles final : public TileDevice {
@@ -181,9 +83,9 @@ class CudaTiles final : public TileDevice {
     check(cudaStreamSynchronize(stream_.stream), "downloading a tile");
   }
 
-  void warp(const std::uint8_t* bgr, std::size_t stride, int width, int height, const std::vector<WarpJob>& jobs,
-            bool overwrite) override {
+  void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) override {
     timing_.upload_ms = timing_.warp_ms = 0;
+    const int width = frame.width, height = frame.height;
     if (jobs.empty() || width <= 0 || height <= 0) return;
     const std::size_t row = std::size_t(width) * 3;
     frame_.reserve(row * height);
@@ -196,7 +98,8 @@ class CudaTiles final : public TileDevice {
     }
     jobs_.reserve(jobs.size());
     stream_.record(0);
-    check(cudaMemcpy2DAsync(frame_.ptr, row, bgr, stride, row, height, cudaMemcpyHostToDevice, stream_.stream),
+    check(cudaMemcpy2DAsync(frame_.ptr, row, frame.bgr, frame.pitch, row, height, cudaMemcpyHostToDevice,
+                            stream_.stream),
           "uploading a frame to stitch");
     check(cudaMemcpyAsync(jobs_.ptr, host_jobs_.data(), jobs.size() * sizeof(DeviceJob), cudaMemcpyHostToDevice,
                           stream_.stream),
@@ -229,7 +132,7 @@ class CudaTiles final : public TileDevice {
     out_.reserve(row * job.out_h);
     stream_.record(0);
     if (!placed.empty())
-      check(cudaMemcpyAsync(placed_.ptr, host_placed_.data(), placed.size() * sizeof(DevicePlaced),
+      check(cudaMemcpyAsync(placed_.ptr, host_placed_.data(), placed.size() * sizeof(PlacedTile),
                             cudaMemcpyHostToDevice, stream_.stream),
             "uploading the tile list");
     const dim3 block(32, 8);
@@ -264,9 +167,9 @@ class CudaTiles final : public TileDevice {
   cuda::TimedStream<3> stream_;
   cuda::DeviceBuffer<std::uint8_t> frame_, out_;
   cuda::DeviceBuffer<DeviceJob> jobs_;
-  cuda::DeviceBuffer<DevicePlaced> placed_;
+  cuda::DeviceBuffer<PlacedTile> placed_;
   std::vector<DeviceJob> host_jobs_;
-  std::vector<DevicePlaced> host_placed_;
+  std::vector<PlacedTile> host_placed_;
   Timing timing_;
 };
 

@@ -50,6 +50,12 @@ Canvas::Canvas(const CanvasOptions& options) : options_(options) {
     device_ = make_cuda_tile_device(options_.tile_size, options_.device_memory_limit);
 }
 
+Canvas::Canvas(const CanvasOptions& options, std::unique_ptr<TileDevice> device)
+    : options_(options), device_(std::move(device)) {
+  validate(options_);
+  if (!device_) throw std::invalid_argument("no tile device");
+}
+
 Canvas::~Canvas() {
   if (spill_fd_ >= 0) ::close(spill_fd_);
 }
@@ -275,8 +281,11 @@ bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y
 void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats) {
   const std::int64_t T = options_.tile_size;
   double qx[4], qy[4], bx0 = 1e300, bx1 = -1e300, by0 = 1e300, by1 = -1e300;
-  const double cx[4] = {-1, double(bgr.cols), double(bgr.cols), -1};
-  const double cy[4] = {-1, -1, double(bgr.rows), double(bgr.rows)};
+  // Source points in (-1, width) x (-1, height) get weight: the open quad,
+  // shrunk by a hair so that a pixel centre on its edge does not count.
+  constexpr double e = 1e-6;
+  const double cx[4] = {-1 + e, bgr.cols - e, bgr.cols - e, -1 + e};
+  const double cy[4] = {-1 + e, -1 + e, bgr.rows - e, bgr.rows - e};
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
     if (q.z() <= 1e-9 || !q.allFinite()) return;
@@ -315,7 +324,7 @@ void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpSt
       jobs.push_back(job);
     }
   }
-  device_->warp(bgr.data, bgr.step, bgr.cols, bgr.rows, jobs, options_.blend == BlendMode::Overwrite);
+  device_->warp(FrameView{bgr.data, bgr.step, bgr.cols, bgr.rows}, jobs, options_.blend == BlendMode::Overwrite);
 }
 
 Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
@@ -395,7 +404,7 @@ void Canvas::render_on_device(const WorldRect& region, double scale, cv::Point2d
   }
   std::sort(placed.begin(), placed.end(),
             [](const TileDevice::Placed& a, const TileDevice::Placed& b) { return a.key < b.key; });
-  const TileDevice::RenderJob job{region.x0, region.y0, region.x1, region.y1, scale, at.x, at.y,
+  const RenderJob job{region.x0, region.y0, region.x1, region.y1, scale, at.x, at.y,
                                   ix0, iy0, ix1 - ix0, iy1 - iy0};
   device_render_.create(iy1 - iy0, ix1 - ix0, CV_8UC4);
   device_->render(job, placed, device_render_.data, device_render_.step);

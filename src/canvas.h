@@ -71,6 +71,10 @@ class Canvas {
   // Throws std::invalid_argument on bad options, std::runtime_error when the
   // CUDA backend is asked for and unavailable.
   explicit Canvas(const CanvasOptions& options = {});
+  // Tiles drawn by `device`, as with the CUDA backend (which passes its own;
+  // the tests pass one that runs the device's per-pixel code on the host).
+  // options.backend is not looked at.
+  Canvas(const CanvasOptions& options, std::unique_ptr<TileDevice> device);
   ~Canvas();
   Canvas(const Canvas&) = delete;
   Canvas& operator=(const Canvas&) = delete;
@@ -90,7 +94,7 @@ class Canvas {
   std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
   bool limit_reached() const { return spilled_total_ > 0; }
-  // The backend the tiles are drawn on (Cpu or Cuda).
+  // The backend the tiles are drawn on: Cuda with a tile device, else Cpu.
   Backend backend() const { return device_ ? Backend::Cuda : Backend::Cpu; }
   std::size_t device_tiles() const { return on_device_; }  // tiles in device memory now
   std::size_t device_bytes() const;                        // device memory held for tiles

@@ -5,10 +5,12 @@
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
+#include <utility>
 
 #include <sys/stat.h>
 
 #include "json.h"
+#include "tile_device.h"
 
 namespace aeromosaic {
 
@@ -20,6 +22,9 @@ constexpr int kPieceSide = 4096;                      // full-resolution pieces 
 }  // namespace
 
 Mosaic::Mosaic(const CanvasOptions& options) : canvas_(options) {}
+
+Mosaic::Mosaic(const CanvasOptions& options, std::unique_ptr<TileDevice> device)
+    : canvas_(options, std::move(device)) {}
 
 Eigen::Vector2d Mosaic::origin(int segment) { return {double(segment) * kSegmentStride, 0.0}; }
 

@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 
 #include <Eigen/Core>
@@ -19,6 +20,8 @@ namespace aeromosaic {
 class Mosaic {
  public:
   explicit Mosaic(const CanvasOptions& options = {});
+  // Tiles drawn by `device` (see Canvas).
+  Mosaic(const CanvasOptions& options, std::unique_ptr<TileDevice> device);
 
   // Stitches a BGR frame of `segment` (>= 0) placed by H_world (frame px ->
   // the segment's first keyframe px). A placement more than 4 million px from

@@ -1,26 +1,25 @@
 // Mosaic tiles in device memory, for a Canvas with the CUDA backend. The
 // Canvas keeps the bookkeeping (which tile is where, least recently used
 // order, the host memory limit and the spill file); a TileDevice only holds
-// pixels in numbered slots and runs the per-pixel work on them. No OpenCV or
-// CUDA types, so both the engine and the kernels include it.
+// pixels in numbered slots and runs the per-pixel work on them, with the
+// functions below, which the kernels and the host share. No OpenCV or CUDA
+// types, so both the engine and the kernels include it.
 #pragma once
 
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <string>
 #include <vector>
 
 #include "host_device.h"
 
 namespace aeromosaic {
 
-// One step of blending a warped pixel into a tile pixel, the same on the host
-// and the device. `colour`/`weight` are the tile's, `sample` the warped
-// frame's colour and `a` its feather weight (bilinear, so it fades at the
-// frame's edge: below 0.5 the colour is mixed with the black border and is
-// not used).
+// One step of blending a warped pixel into a tile pixel. `colour`/`weight`
+// are the tile's, `sample` the warped frame's colour and `a` its feather
+// weight (bilinear, so it fades at the frame's edge: below 0.5 the colour is
+// mixed with the black border and is not used).
 AEROMOSAIC_HOST_DEVICE inline void blend_pixel(std::uint8_t* colour, float& weight, const std::uint8_t* sample, float a,
                                                bool overwrite) {
   if (a < 0.5f) return;
@@ -42,6 +41,122 @@ AEROMOSAIC_HOST_DEVICE inline void blend_pixel(std::uint8_t* colour, float& weig
   weight = w < 1e6f ? w : 1e6f;
 }
 
+// A BGR frame, `pitch` bytes a row.
+struct FrameView {
+  const std::uint8_t* bgr;
+  std::size_t pitch;
+  int width, height;
+};
+
+// The host Canvas's feather weight map: 1 + the distance to the nearest
+// frame edge inside the frame, 0 outside (the constant border of the warp).
+AEROMOSAIC_HOST_DEVICE inline float feather_weight(int x, int y, int w, int h) {
+  if (x < 0 || y < 0 || x >= w || y >= h) return 0.f;
+  const int dy = y < h - 1 - y ? y : h - 1 - y, dx = x < w - 1 - x ? x : w - 1 - x;
+  return 1.f + float(dx < dy ? dx : dy);
+}
+
+// Tile pixel (x, y) of one warp: mapped by `m` (tile px -> frame px,
+// row-major) as cv::warpPerspective maps it (pixel centres at integers, the
+// fraction rounded to 1/32), colour and feather weight sampled bilinearly
+// with a constant 0 border, then blended into `colour`/`weight`.
+AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* m, int x, int y, std::uint8_t* colour,
+                                              float& weight, bool overwrite) {
+  const double Z = m[6] * x + m[7] * y + m[8];
+  if (!(Z > 0.0)) return;
+  const double sx = (m[0] * x + m[1] * y + m[2]) / Z, sy = (m[3] * x + m[4] * y + m[5]) / Z;
+  if (!(sx > -1.0 && sy > -1.0 && sx < double(f.width) && sy < double(f.height))) return;
+  const long long qx = llrint(sx * 32.0), qy = llrint(sy * 32.0);
+  const int x0 = int(qx >> 5), y0 = int(qy >> 5);
+  const float fx = float(qx & 31) / 32.f, fy = float(qy & 31) / 32.f;
+  const float w4[4] = {(1.f - fx) * (1.f - fy), fx * (1.f - fy), (1.f - fx) * fy, fx * fy};
+  float a = 0.f, c[3] = {0.f, 0.f, 0.f};
+  for (int k = 0; k < 4; ++k) {
+    const int px = x0 + (k & 1), py = y0 + (k >> 1);
+    if (px < 0 || py < 0 || px >= f.width || py >= f.height) continue;
+    const std::uint8_t* p = f.bgr + std::size_t(py) * f.pitch + 3 * std::size_t(px);
+    a += w4[k] * feather_weight(px, py, f.width, f.height);
+    c[0] += w4[k] * p[0];
+    c[1] += w4[k] * p[1];
+    c[2] += w4[k] * p[2];
+  }
+  std::uint8_t sample[3];
+  for (int k = 0; k < 3; ++k) {
+    const int v = int(rintf(c[k]));
+    sample[k] = std::uint8_t(v > 255 ? 255 : v);
+  }
+  blend_pixel(colour, weight, sample, a, overwrite);
+}
+
+// A tile of a render: the Canvas's key of it (ty << 32 | tx) and its colour
+// pixels, null for a tile that is not on the device (the host draws it).
+struct PlacedTile {
+  std::int64_t key;
+  const std::uint8_t* colour;
+};
+
+// Rendering world pixels [x0, x1) x [y0, y1) at `scale` with the region's
+// top-left at (at_x, at_y) of the output; the rectangle (out_x, out_y,
+// out_w, out_h) of the output is rendered.
+struct RenderJob {
+  std::int64_t x0, y0, x1, y1;
+  double scale, at_x, at_y;
+  int out_x, out_y, out_w, out_h;
+};
+
+AEROMOSAIC_HOST_DEVICE inline std::int64_t floor_div_i64(std::int64_t a, std::int64_t b) {
+  std::int64_t q = a / b;
+  if ((a % b != 0) && ((a < 0) != (b < 0))) --q;
+  return q;
+}
+
+// Pixel (x, y) of a render's rectangle into `o` (BGRA): the mean of up to
+// 8 x 8 samples of the pixel's world footprint over `placed` (sorted by
+// key). Samples on host tiles are left out (the host draws those tiles over
+// the result), samples on no tile count as black (the host's uncovered
+// area); alpha 255 where a sample fell on a device tile, else 0.
+AEROMOSAIC_HOST_DEVICE inline void render_pixel(const RenderJob& r, const PlacedTile* placed, int n, int tile, int x,
+                                                int y, std::uint8_t* o) {
+  o[3] = 0;
+  const double ox = double(r.out_x + x), oy = double(r.out_y + y);
+  const double ax = double(r.x0) + (ox - r.at_x) / r.scale, bx = double(r.x0) + (ox + 1.0 - r.at_x) / r.scale;
+  const double ay = double(r.y0) + (oy - r.at_y) / r.scale, by = double(r.y0) + (oy + 1.0 - r.at_y) / r.scale;
+  const double wx0 = ax > double(r.x0) ? ax : double(r.x0), wx1 = bx < double(r.x1) ? bx : double(r.x1);
+  const double wy0 = ay > double(r.y0) ? ay : double(r.y0), wy1 = by < double(r.y1) ? by : double(r.y1);
+  if (!(wx1 > wx0 && wy1 > wy0)) return;
+  const int cx = int(ceil(wx1 - wx0)), cy = int(ceil(wy1 - wy0));
+  const int nx = cx < 1 ? 1 : cx > 8 ? 8 : cx, ny = cy < 1 ? 1 : cy > 8 ? 8 : cy;
+  unsigned sum[3] = {0, 0, 0}, counted = 0, hits = 0;
+  for (int j = 0; j < ny; ++j) {
+    const std::int64_t wy = std::int64_t(floor(wy0 + (j + 0.5) * (wy1 - wy0) / ny));
+    const std::int64_t ty = floor_div_i64(wy, tile);
+    for (int i = 0; i < nx; ++i) {
+      const std::int64_t wx = std::int64_t(floor(wx0 + (i + 0.5) * (wx1 - wx0) / nx));
+      const std::int64_t tx = floor_div_i64(wx, tile);
+      const std::int64_t key = static_cast<std::int64_t>((static_cast<std::uint64_t>(ty) << 32) ^
+                                                         (static_cast<std::uint64_t>(tx) & 0xffffffffULL));
+      int lo = 0, hi = n;  // binary search for the key
+      while (lo < hi) {
+        const int mid = (lo + hi) / 2;
+        if (placed[mid].key < key) lo = mid + 1;
+        else hi = mid;
+      }
+      if (lo < n && placed[lo].key == key && !placed[lo].colour) continue;  // the host's tile
+      ++counted;
+      if (lo == n || placed[lo].key != key) continue;  // no tile: black
+      ++hits;
+      const std::uint8_t* p =
+          placed[lo].colour + 3 * (std::size_t(wy - ty * tile) * std::size_t(tile) + std::size_t(wx - tx * tile));
+      sum[0] += p[0];
+      sum[1] += p[1];
+      sum[2] += p[2];
+    }
+  }
+  if (!hits) return;
+  for (int c = 0; c < 3; ++c) o[c] = std::uint8_t((sum[c] + counted / 2) / counted);
+  o[3] = 255;
+}
+
 class TileDevice {
  public:
   // A tile's pixels in host memory, the Canvas layout: colour 3 bytes per
@@ -56,18 +171,10 @@ class TileDevice {
     int slot;
     double to_frame[9];
   };
-  // A tile on the device, for rendering: its world tile index and slot.
+  // A tile in a render: its key and its slot, -1 for a tile not on the device.
   struct Placed {
-    std::int64_t key;  // the Canvas's tile key (ty << 32 | tx)
+    std::int64_t key;
     int slot;
-  };
-  // Rendering world pixels [x0, x1) x [y0, y1) at `scale` with the region's
-  // top-left at (at_x, at_y) of the output; the rectangle (out_x, out_y,
-  // out_w, out_h) of the output is rendered.
-  struct RenderJob {
-    std::int64_t x0, y0, x1, y1;
-    double scale, at_x, at_y;
-    int out_x, out_y, out_w, out_h;
   };
   // Milliseconds of device time of the last warp and render.
   struct Timing {
@@ -75,9 +182,9 @@ class TileDevice {
   };
 
   virtual ~TileDevice() = default;
-  // How many tiles fit under the device memory limit.
+  // How many tiles fit under the memory limit.
   virtual int capacity() const = 0;
-  // Slots with device memory behind them now (memory follows use).
+  // Slots with memory behind them now (memory follows use).
   virtual int allocated() const = 0;
   virtual std::size_t bytes_per_tile() const = 0;
   // A new tile: colour 0 and weight 0.
@@ -85,14 +192,10 @@ class TileDevice {
   virtual void upload(int slot, const HostTile& tile) = 0;
   // Waits for the slot's pending work and copies its pixels to the host.
   virtual void download(int slot, const HostTile& tile) = 0;
-  // Warps a BGR frame (host memory) into every job's tile in one launch,
-  // blending with blend_pixel.
-  virtual void warp(const std::uint8_t* bgr, std::size_t stride, int width, int height,
-                    const std::vector<WarpJob>& jobs, bool overwrite) = 0;
-  // Renders the device's tiles (`placed`, sorted by key) into `bgra`
-  // (out_w x out_h, `stride` bytes a row): each output pixel is the mean of
-  // up to 8 x 8 world samples of its footprint, alpha 255 where a sample fell
-  // on a tile of `placed`, 0 elsewhere (left to the host).
+  // Warps a BGR frame (host memory) into every job's tile with warp_pixel.
+  virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) = 0;
+  // Renders with render_pixel into `bgra` (out_w x out_h, `stride` bytes a
+  // row); `placed` is sorted by key.
   virtual void render(const RenderJob& job, const std::vector<Placed>& placed, std::uint8_t* bgra,
                       std::size_t stride) = 0;
   virtual const Timing& timing() const = 0;

@@ -409,8 +409,8 @@ TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
       for (int c = 0; c < 3; ++c) sum += std::abs(int(p[c]) - int(q[c]));
     }
   ASSERT_GT(both, 0u);
-  EXPECT_LT(double(one) / double(cpu.image.total()), 0.002);
-  EXPECT_LT(sum / double(3 * both), 0.6);
+  EXPECT_LT(double(one) / double(cpu.image.total()), 0.0005);
+  EXPECT_LT(sum / double(3 * both), 0.05);
   ASSERT_FALSE(gpu.preview.empty());
   EXPECT_LT(cv::norm(cpu.preview, gpu.preview, cv::NORM_L1) / double(cpu.preview.total() * 4), 3.0);
 }

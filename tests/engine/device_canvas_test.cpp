@@ -1,13 +1,18 @@
-// The CUDA canvas against the CPU canvas: the same mosaic (interpolation may
-// differ by a grey level where a coordinate rounds differently), tiles moved
-// between device, host and disk without a bit lost, and clear errors.
+// A canvas with its tiles on a device against the CPU canvas: the same
+// mosaic (interpolation may differ by a grey level where a coordinate rounds
+// differently), tiles moved between device, host and disk without a bit
+// lost, and clear errors. Every test runs on the host emulation of the
+// device (HostTiles: the kernels' per-pixel code on the CPU) and on CUDA
+// (skipped without a GPU); on a GPU the two must agree bit for bit.
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "canvas.h"
+#include "host_tiles.h"
 #include "mosaic.h"
 #include "test_util.h"
 
@@ -72,12 +77,33 @@ Difference compare(const cv::Mat& a, const cv::Mat& b) {
   return d;
 }
 
-#ifdef AEROMOSAIC_HAVE_CUDA
+enum class Tiles { Host, Cuda };
 
-TEST(CudaCanvas, SameMosaicAsTheCpuCanvas) {
-  SKIP_WITHOUT_GPU();
+class DeviceCanvas : public ::testing::TestWithParam<Tiles> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == Tiles::Cuda) SKIP_WITHOUT_GPU();
+  }
+  // A canvas whose tiles are on this test's device.
+  std::unique_ptr<Canvas> canvas(CanvasOptions o) const {
+    if (GetParam() == Tiles::Host)
+      return std::make_unique<Canvas>(o, std::make_unique<testing::HostTiles>(o.tile_size, o.device_memory_limit));
+    o.backend = Backend::Cuda;
+    return std::make_unique<Canvas>(o);
+  }
+  std::unique_ptr<Mosaic> mosaic(CanvasOptions o) const {
+    if (GetParam() == Tiles::Host)
+      return std::make_unique<Mosaic>(o, std::make_unique<testing::HostTiles>(o.tile_size, o.device_memory_limit));
+    o.backend = Backend::Cuda;
+    return std::make_unique<Mosaic>(o);
+  }
+};
+
+TEST_P(DeviceCanvas, SameMosaicAsTheCpuCanvas) {
   for (BlendMode blend : {BlendMode::Feather, BlendMode::Overwrite}) {
-    Canvas cpu(options(Backend::Cpu, 256, blend)), gpu(options(Backend::Cuda, 256, blend));
+    Canvas cpu(options(Backend::Cpu, 256, blend));
+    const std::unique_ptr<Canvas> dev_canvas = canvas(options(Backend::Cpu, 256, blend));
+    Canvas& gpu = *dev_canvas;
     ASSERT_EQ(gpu.backend(), Backend::Cuda);
     for (int i = 0; i < 20; ++i) {
       const View v = view(i);
@@ -86,13 +112,15 @@ TEST(CudaCanvas, SameMosaicAsTheCpuCanvas) {
       EXPECT_EQ(b.covered.x0, a.covered.x0);
       EXPECT_EQ(b.covered.y1, a.covered.y1);
     }
-    EXPECT_NEAR(double(gpu.tiles()), double(cpu.tiles()), 0.05 * double(cpu.tiles()));
+    EXPECT_EQ(gpu.tiles(), cpu.tiles()) << "the same tiles, found by geometry instead of warped weights";
     EXPECT_EQ(gpu.device_tiles(), gpu.tiles());
     EXPECT_GT(gpu.device_bytes(), 0u);
     const Difference d = compare(cpu.compose(), gpu.compose());
-    EXPECT_LT(d.coverage_mismatch, 0.002) << to_string(blend);
-    EXPECT_LT(d.mean_abs, 0.6) << to_string(blend);
-    EXPECT_GT(d.within_two, 0.995) << to_string(blend);
+    // Measured on the host emulation: no pixel covered on one side only, a
+    // mean difference of 0.006 grey levels, every pixel within 2.
+    EXPECT_LT(d.coverage_mismatch, 0.0005) << to_string(blend);
+    EXPECT_LT(d.mean_abs, 0.05) << to_string(blend);
+    EXPECT_GT(d.within_two, 0.999) << to_string(blend);
     // The preview, rendered on the device, against the host's.
     cv::Mat pc(360, 640, CV_8UC4), pg(360, 640, CV_8UC4);
     cpu.render_preview(pc);
@@ -101,18 +129,19 @@ TEST(CudaCanvas, SameMosaicAsTheCpuCanvas) {
   }
 }
 
-TEST(CudaCanvas, DeviceLimitMovesTilesToHostAndDiskLosingNothing) {
-  SKIP_WITHOUT_GPU();
+TEST_P(DeviceCanvas, DeviceLimitMovesTilesToHostAndDiskLosingNothing) {
   // The same flight out and back with room on the device for every tile,
   // and with room for eight (and host memory for four; a frame reaches at
   // most six): the second moves tiles device -> host -> disk and back, and
   // must end bit-identical.
-  Canvas roomy(options(Backend::Cuda, 128, BlendMode::Feather));
-  CanvasOptions o = options(Backend::Cuda, 128, BlendMode::Feather);
+  const std::unique_ptr<Canvas> roomy_canvas = canvas(options(Backend::Cpu, 128, BlendMode::Feather));
+  Canvas& roomy = *roomy_canvas;
+  CanvasOptions o = options(Backend::Cpu, 128, BlendMode::Feather);
   const std::size_t tile_bytes = 128 * 128 * 7;
   o.device_memory_limit = 8 * tile_bytes + 512;
   o.memory_limit = 4 * tile_bytes + 4096;
-  Canvas tight(o);
+  const std::unique_ptr<Canvas> tight_canvas = canvas(o);
+  Canvas& tight = *tight_canvas;
   int evicted = 0, spilled = 0, loaded = 0;
   for (int k = 0; k < 24; ++k) {
     const int i = k < 12 ? k : 23 - k;
@@ -142,11 +171,11 @@ TEST(CudaCanvas, DeviceLimitMovesTilesToHostAndDiskLosingNothing) {
   EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0);
 }
 
-TEST(CudaCanvas, AFrameBeyondTheDeviceLimitIsAClearError) {
-  SKIP_WITHOUT_GPU();
-  CanvasOptions o = options(Backend::Cuda, 64, BlendMode::Feather);
+TEST_P(DeviceCanvas, AFrameBeyondTheDeviceLimitIsAClearError) {
+  CanvasOptions o = options(Backend::Cpu, 64, BlendMode::Feather);
   o.device_memory_limit = 2 * 64 * 64 * 7 + 1024;
-  Canvas c(o);
+  const std::unique_ptr<Canvas> canvas_ptr = canvas(o);
+  Canvas& c = *canvas_ptr;
   const cv::Mat small = testing::terrain()(cv::Rect(0, 0, 40, 40)).clone();
   c.warp(small, Eigen::Matrix3d::Identity());
   const cv::Mat big = testing::terrain()(cv::Rect(0, 0, 300, 300)).clone();
@@ -159,11 +188,10 @@ TEST(CudaCanvas, AFrameBeyondTheDeviceLimitIsAClearError) {
   EXPECT_EQ(c.compose().at<cv::Vec4b>(20, 20)[3], 255) << "what was stitched is still there";
 }
 
-TEST(CudaCanvas, MosaicExportFromDeviceTiles) {
-  SKIP_WITHOUT_GPU();
-  CanvasOptions o = options(Backend::Cuda, 256, BlendMode::Feather);
-  Mosaic gpu(o);
-  o.backend = Backend::Cpu;
+TEST_P(DeviceCanvas, MosaicExportFromDeviceTiles) {
+  const CanvasOptions o = options(Backend::Cpu, 256, BlendMode::Feather);
+  const std::unique_ptr<Mosaic> dev_mosaic = mosaic(o);
+  Mosaic& gpu = *dev_mosaic;
   Mosaic cpu(o);
   for (int i = 0; i < 8; ++i) {
     const View v = view(i);
@@ -173,11 +201,40 @@ TEST(CudaCanvas, MosaicExportFromDeviceTiles) {
   ASSERT_EQ(gpu.width(), cpu.width());
   ASSERT_EQ(gpu.height(), cpu.height());
   const Difference d = compare(cpu.compose(), gpu.compose());
-  EXPECT_LT(d.coverage_mismatch, 0.002);
-  EXPECT_LT(d.mean_abs, 0.6);
+  EXPECT_LT(d.coverage_mismatch, 0.0005);
+  EXPECT_LT(d.mean_abs, 0.05);
 }
 
-#endif  // AEROMOSAIC_HAVE_CUDA
+INSTANTIATE_TEST_SUITE_P(TileDevices, DeviceCanvas, ::testing::Values(Tiles::Host, Tiles::Cuda),
+                         [](const ::testing::TestParamInfo<Tiles>& i) {
+                           return std::string(i.param == Tiles::Host ? "host" : "cuda");
+                         });
+
+// The kernels compute what the host emulation computes, bit for bit (both
+// built without fused multiply-adds), through eviction and rendering.
+TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
+  SKIP_WITHOUT_GPU();
+  CanvasOptions o = options(Backend::Cpu, 128, BlendMode::Feather);
+  o.device_memory_limit = 20 * 128 * 128 * 7;  // under the flight's tiles: some move to host memory
+  Canvas host(o, std::make_unique<testing::HostTiles>(o.tile_size, o.device_memory_limit));
+  o.backend = Backend::Cuda;
+  Canvas gpu(o);
+  for (int i = 0; i < 12; ++i) {
+    const View v = view(i);
+    const cv::Mat f = v.bgr(cv::Rect(0, 0, 320, 200)).clone();
+    host.warp(f, v.H);
+    gpu.warp(f, v.H);
+  }
+  EXPECT_EQ(gpu.tiles(), host.tiles());
+  EXPECT_EQ(gpu.device_tiles(), host.device_tiles());
+  const cv::Mat a = host.compose(), b = gpu.compose();
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+  cv::Mat pa(300, 500, CV_8UC4), pb(300, 500, CV_8UC4);
+  host.render_preview(pa);
+  gpu.render_preview(pb);
+  EXPECT_EQ(cv::norm(pa, pb, cv::NORM_INF), 0.0);
+}
 
 // Every build: without a device the CUDA canvas is a clear error.
 TEST(CudaCanvas, WithoutADeviceTheCudaCanvasIsAClearError) {
