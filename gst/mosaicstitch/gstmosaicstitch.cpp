@@ -105,6 +105,7 @@ struct State {
   GstVideoInfo in_info{}, out_info{};
   aeromosaic::CanvasOptions options;  // the mosaic's
   bool warned_limit = false;
+  bool warned_device_limit = false;
   bool dirty = false;  // stitched since the last write
 };
 
@@ -200,6 +201,7 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   st.out_location = location;
   st.options = o;
   st.warned_limit = false;
+  st.warned_device_limit = false;
   if (!st.out_location.empty()) {
     try {
       aeromosaic::check_writable(st.out_location);
@@ -396,6 +398,13 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   gst_video_frame_unmap(&in);
   if (stats.tiles_touched > 0) st.dirty = true;
   const aeromosaic::Canvas& canvas = st.mosaic->canvas();
+  if (stats.tiles_evicted > 0 && !st.warned_device_limit) {
+    st.warned_device_limit = true;
+    GST_ELEMENT_INFO(self, RESOURCE, NO_SPACE_LEFT,
+                     ("Mosaic device memory limit reached (%zu MiB): least recently used tiles now move to host memory",
+                      canvas.options().device_memory_limit >> 20),
+                     ("%zu tiles on the device of %zu; nothing is left out", canvas.device_tiles(), canvas.tiles()));
+  }
   if (stats.tiles_spilled > 0 && !st.warned_limit) {
     st.warned_limit = true;
     GST_ELEMENT_INFO(self, RESOURCE, NO_SPACE_LEFT,
