@@ -274,7 +274,7 @@ bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y
 
 }  // namespace
 
-// The CUDA backend: the tiles the frame reaches are found on the host (a
+// With a tile device: the tiles the frame reaches are found on the host (a
 // tile pixel gets weight where its source point lies within a pixel of the
 // frame: the quad of the frame grown by one pixel meets the tile's pixel
 // centres), brought to the device, and drawn in one launch.
