@@ -5,6 +5,7 @@
 // device (HostTiles: the kernels' per-pixel code on the CPU) and on CUDA
 // (skipped without a GPU); on a GPU the two must agree bit for bit.
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -116,16 +117,21 @@ TEST_P(DeviceCanvas, SameMosaicAsTheCpuCanvas) {
     EXPECT_EQ(gpu.device_tiles(), gpu.tiles());
     EXPECT_GT(gpu.device_bytes(), 0u);
     const Difference d = compare(cpu.compose(), gpu.compose());
+    // The preview, rendered on the device, against the host's.
+    cv::Mat pc(360, 640, CV_8UC4), pg(360, 640, CV_8UC4);
+    cpu.render_preview(pc);
+    gpu.render_preview(pg);
+    const double preview = cv::norm(pc, pg, cv::NORM_L1) / double(pc.total() * 4);
+    std::printf("[ device canvas ] %s, %s: covered on one side only %.4f %%, mean difference %.4f, within 2: %.4f %%, "
+                "preview mean difference %.2f\n",
+                GetParam() == Tiles::Host ? "host" : "cuda", to_string(blend), 100.0 * d.coverage_mismatch, d.mean_abs,
+                100.0 * d.within_two, preview);
     // Measured on the host emulation: no pixel covered on one side only, a
     // mean difference of 0.006 grey levels, every pixel within 2.
     EXPECT_LT(d.coverage_mismatch, 0.0005) << to_string(blend);
     EXPECT_LT(d.mean_abs, 0.05) << to_string(blend);
     EXPECT_GT(d.within_two, 0.999) << to_string(blend);
-    // The preview, rendered on the device, against the host's.
-    cv::Mat pc(360, 640, CV_8UC4), pg(360, 640, CV_8UC4);
-    cpu.render_preview(pc);
-    gpu.render_preview(pg);
-    EXPECT_LT(cv::norm(pc, pg, cv::NORM_L1) / double(pc.total() * 4), 3.0) << to_string(blend);
+    EXPECT_LT(preview, 3.0) << to_string(blend);
   }
 }
 
