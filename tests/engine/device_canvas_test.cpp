@@ -78,6 +78,14 @@ Difference compare(const cv::Mat& a, const cv::Mat& b) {
   return d;
 }
 
+// The same tiles and the same full-resolution image, bit for bit.
+void expect_identical_mosaics(const Canvas& a, const Canvas& b) {
+  EXPECT_EQ(b.tiles(), a.tiles());
+  const cv::Mat ia = a.compose(), ib = b.compose();
+  ASSERT_EQ(ia.size(), ib.size());
+  EXPECT_EQ(cv::norm(ia, ib, cv::NORM_INF), 0.0);
+}
+
 enum class Tiles { Host, Cuda };
 
 class DeviceCanvas : public ::testing::TestWithParam<Tiles> {
@@ -166,10 +174,7 @@ TEST_P(DeviceCanvas, DeviceLimitMovesTilesToHostAndDiskLosingNothing) {
   EXPECT_GT(evicted, 0);
   EXPECT_GT(spilled, 0);
   EXPECT_GT(loaded, 0) << "the way back lands on tiles that left the device";
-  EXPECT_EQ(tight.tiles(), roomy.tiles());
-  const cv::Mat a = roomy.compose(), b = tight.compose();
-  ASSERT_EQ(a.size(), b.size());
-  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+  expect_identical_mosaics(roomy, tight);
   // A preview drawn partly by the device, partly by the host.
   cv::Mat pa(200, 400, CV_8UC3), pb(200, 400, CV_8UC3);
   roomy.render_preview(pa);
@@ -231,11 +236,8 @@ TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
     host.warp(f, v.H);
     gpu.warp(f, v.H);
   }
-  EXPECT_EQ(gpu.tiles(), host.tiles());
   EXPECT_EQ(gpu.device_tiles(), host.device_tiles());
-  const cv::Mat a = host.compose(), b = gpu.compose();
-  ASSERT_EQ(a.size(), b.size());
-  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+  expect_identical_mosaics(host, gpu);
   cv::Mat pa(300, 500, CV_8UC4), pb(300, 500, CV_8UC4);
   host.render_preview(pa);
   gpu.render_preview(pb);
