@@ -34,12 +34,6 @@ WorldRect WorldRect::united(const WorldRect& o) const {
 
 namespace {
 
-std::int64_t floor_div(std::int64_t a, std::int64_t b) {
-  std::int64_t q = a / b;
-  if ((a % b != 0) && ((a < 0) != (b < 0))) --q;
-  return q;
-}
-
 constexpr int kThumbDiv = 8;  // a spilled tile's thumbnail is 1/8 of its side
 
 }  // namespace
@@ -133,14 +127,19 @@ void Canvas::pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight
 }
 
 // Spills least recently used resident tiles until one more fits.
+template <typename Eligible>
+Canvas::Tile* Canvas::least_recently_used(Eligible eligible) {
+  Tile* oldest = nullptr;
+  for (auto& kv : tiles_) {
+    Tile& t = kv.second;
+    if (eligible(t) && (!oldest || t.used < oldest->used)) oldest = &t;
+  }
+  return oldest;
+}
+
 void Canvas::make_room(const Tile* keep, WarpStats& stats) {
   while (resident_ > 0 && memory_bytes() + tile_bytes() > options_.memory_limit) {
-    Tile* victim = nullptr;
-    for (auto& kv : tiles_) {
-      Tile& t = kv.second;
-      if (&t == keep || t.color.empty()) continue;
-      if (!victim || t.used < victim->used) victim = &t;
-    }
+    Tile* victim = least_recently_used([keep](const Tile& t) { return &t != keep && !t.color.empty(); });
     if (!victim) break;
     spill(*victim);
     ++stats.tiles_spilled;
@@ -148,7 +147,7 @@ void Canvas::make_room(const Tile* keep, WarpStats& stats) {
 }
 
 Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
-  auto it = tiles_.find(key(tx, ty));
+  auto it = tiles_.find(tile_key(tx, ty));
   Tile* t = it == tiles_.end() ? nullptr : &it->second;
   if (t && !t->color.empty()) {
     t->used = clock_;
@@ -156,7 +155,7 @@ Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
   }
   make_room(t, stats);
   if (!t) {
-    t = &tiles_[key(tx, ty)];
+    t = &tiles_[tile_key(tx, ty)];
     t->color = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_8UC3);
     t->weight = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_32FC1);
     ++stats.tiles_created;
@@ -207,14 +206,13 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
   if (maxx - minx > 1e6 || maxy - miny > 1e6 || std::abs(minx) > reach || std::abs(maxx) > reach ||
       std::abs(miny) > reach || std::abs(maxy) > reach)
     return stats;
-  const std::int64_t tx0 = floor_div(static_cast<std::int64_t>(std::floor(minx)), T);
-  const std::int64_t tx1 = floor_div(static_cast<std::int64_t>(std::ceil(maxx)), T);
-  const std::int64_t ty0 = floor_div(static_cast<std::int64_t>(std::floor(miny)), T);
-  const std::int64_t ty1 = floor_div(static_cast<std::int64_t>(std::ceil(maxy)), T);
-
   if (device_) {
     warp_on_device(bgr, H, stats);
   } else {
+    const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(minx)), T);
+    const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::ceil(maxx)), T);
+    const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(miny)), T);
+    const std::int64_t ty1 = floor_div_i64(static_cast<std::int64_t>(std::ceil(maxy)), T);
     const cv::Mat& w = feather_weights(bgr.size());
     cv::Mat Hcv(3, 3, CV_64F);
     for (int r = 0; r < 3; ++r)
@@ -298,10 +296,10 @@ void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpSt
   }
   const Eigen::Matrix3d Hinv = H.inverse();
   std::vector<TileDevice::WarpJob> jobs;
-  const std::int64_t tx0 = floor_div(static_cast<std::int64_t>(std::floor(bx0)), T);
-  const std::int64_t ty0 = floor_div(static_cast<std::int64_t>(std::floor(by0)), T);
-  const std::int64_t tx1 = floor_div(static_cast<std::int64_t>(std::floor(bx1)), T);
-  const std::int64_t ty1 = floor_div(static_cast<std::int64_t>(std::floor(by1)), T);
+  const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(bx0)), T);
+  const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(by0)), T);
+  const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::floor(bx1)), T);
+  const std::int64_t ty1 = floor_div_i64(static_cast<std::int64_t>(std::floor(by1)), T);
   for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
     for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
       const double X0 = double(tx * T), Y0 = double(ty * T);
@@ -328,7 +326,7 @@ void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpSt
 }
 
 Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
-  auto it = tiles_.find(key(tx, ty));
+  auto it = tiles_.find(tile_key(tx, ty));
   Tile* t = it == tiles_.end() ? nullptr : &it->second;
   if (t && t->device_slot >= 0) {
     t->used = clock_;
@@ -345,7 +343,7 @@ Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& s
   try {
     if (!t) {
       device_->clear(slot);
-      t = &tiles_[key(tx, ty)];
+      t = &tiles_[tile_key(tx, ty)];
       ++stats.tiles_created;
     } else if (!t->color.empty()) {
       device_->upload(slot, {t->color.data, t->weight.ptr<float>()});
@@ -370,12 +368,7 @@ Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& s
 }
 
 void Canvas::evict_device_tile(WarpStats& stats) {
-  Tile* victim = nullptr;
-  for (auto& kv : tiles_) {
-    Tile& t = kv.second;
-    if (t.device_slot < 0 || t.used == clock_) continue;
-    if (!victim || t.used < victim->used) victim = &t;
-  }
+  Tile* victim = least_recently_used([this](const Tile& t) { return t.device_slot >= 0 && t.used != clock_; });
   if (!victim) throw std::logic_error("no device tile to move to host memory");
   make_room(nullptr, stats);
   victim->color.create(options_.tile_size, options_.tile_size, CV_8UC3);

@@ -121,12 +121,7 @@ class Canvas {
     int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
     std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
-  // Tile indices fit 32 bits (warp() refuses frames beyond): ty in the high
-  // word, tx in the low one, shifted as unsigned (a negative shift is undefined).
-  static std::int64_t key(std::int64_t tx, std::int64_t ty) {
-    return static_cast<std::int64_t>((static_cast<std::uint64_t>(ty) << 32) ^
-                                     (static_cast<std::uint64_t>(tx) & 0xffffffffULL));
-  }
+  // tile_key() (tile_device.h) and back.
   static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
   static std::int64_t key_y(std::int64_t k) { return k >> 32; }
   Tile* tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
@@ -136,6 +131,9 @@ class Canvas {
   void evict_device_tile(WarpStats& stats);
   void warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats);
   void render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
+  // The least recently used tile that `eligible` accepts, null when none.
+  template <typename Eligible>
+  Tile* least_recently_used(Eligible eligible);
   void make_room(const Tile* keep, WarpStats& stats);
   void spill(Tile& t);
   void load(const Tile& t, cv::Mat& color, cv::Mat& weight) const;

@@ -88,7 +88,7 @@ AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* 
   blend_pixel(colour, weight, sample, a, overwrite);
 }
 
-// A tile of a render: the Canvas's key of it (ty << 32 | tx) and its colour
+// A tile of a render: its tile_key() and its colour
 // pixels, null for a tile that is not on the device (the host draws it).
 struct PlacedTile {
   std::int64_t key;
@@ -108,6 +108,14 @@ AEROMOSAIC_HOST_DEVICE inline std::int64_t floor_div_i64(std::int64_t a, std::in
   std::int64_t q = a / b;
   if ((a % b != 0) && ((a < 0) != (b < 0))) --q;
   return q;
+}
+
+// The Canvas's key of tile (tx, ty): indices fit 32 bits (a warp refuses
+// frames beyond), ty in the high word, tx in the low one, shifted as
+// unsigned (a negative shift is undefined).
+AEROMOSAIC_HOST_DEVICE inline std::int64_t tile_key(std::int64_t tx, std::int64_t ty) {
+  return static_cast<std::int64_t>((static_cast<std::uint64_t>(ty) << 32) ^
+                                   (static_cast<std::uint64_t>(tx) & 0xffffffffULL));
 }
 
 // Pixel (x, y) of a render's rectangle into `o` (BGRA): the mean of up to
@@ -133,8 +141,7 @@ AEROMOSAIC_HOST_DEVICE inline void render_pixel(const RenderJob& r, const Placed
     for (int i = 0; i < nx; ++i) {
       const std::int64_t wx = std::int64_t(floor(wx0 + (i + 0.5) * (wx1 - wx0) / nx));
       const std::int64_t tx = floor_div_i64(wx, tile);
-      const std::int64_t key = static_cast<std::int64_t>((static_cast<std::uint64_t>(ty) << 32) ^
-                                                         (static_cast<std::uint64_t>(tx) & 0xffffffffULL));
+      const std::int64_t key = tile_key(tx, ty);
       int lo = 0, hi = n;  // binary search for the key
       while (lo < hi) {
         const int mid = (lo + hi) / 2;
@@ -171,7 +178,7 @@ class TileDevice {
     int slot;
     double to_frame[9];
   };
-  // A tile in a render: its key and its slot, -1 for a tile not on the device.
+  // A tile in a render: its tile_key() and its slot, -1 for a tile not on the device.
   struct Placed {
     std::int64_t key;
     int slot;
