@@ -1,13 +1,20 @@
 #!/usr/bin/env bash
 # Runs on a GPU host from a bundle made by cuda/make-gpu-bundle.sh: the GPU
 # equivalence tests, the matcher and registration benchmarks, and the
-# elements' throughput through gst-launch at 2.7K, CPU against CUDA; logs
-# and tables under $OUT.
+# elements' throughput through gst-launch at 2.7K, CPU against CUDA. Logs and
+# tables go to /tmp/gpu-out, packed after each stage into $OUT/results.tar
+# (one file: the device tool returns only a few), which
+# cuda/record-gpu-results.sh reads.
 #   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames] [soak frames]
 # The soak (last, 0 = none) runs the elements on the GPU for that many frames
-# with resident and device memory sampled (soak.md, soak.csv).
+# with resident and device memory sampled (soak.md, soak.csv). STAGES picks
+# what runs (default "tests bench pipelines soak"), so a short device lease
+# can go where it is needed.
 set -uo pipefail
-out=${OUT:-/tmp/gpu-out}
+stages=" ${STAGES:-tests bench pipelines soak} "
+want() { [[ $stages == *" $1 "* ]]; }
+out=/tmp/gpu-out
+pack() { [ -n "${OUT:-}" ] && tar cf "$OUT/results.tar" -C "$out" .; }
 frames=${2:-16}
 pframes=${3:-120}
 sframes=${4:-0}
@@ -16,17 +23,24 @@ tar xf "$1" -C /tmp/b
 . /tmp/b/env.sh
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.sm,clocks.max.sm --format=csv | tee "$out/gpu.txt"
 status=0
+if want tests; then
 engine-tests --gtest_filter='Cuda*:*DeviceCanvas*:Orb*:PortableOrb*' > "$out/engine-tests.log" 2>&1 || status=1
 element-tests --gtest_filter='*Cuda*:*Device*:Metas*' > "$out/element-tests.log" 2>&1 || status=1
 grep -E '^\[ (rbrief|.*keypoints|CUDA ORB|cv::ORB|portable) \]|FAILED|PASSED|SKIPPED|Failure' "$out/engine-tests.log" | head -40
 grep -E 'FAILED|PASSED|SKIPPED|Failure' "$out/element-tests.log" | head -20
+pack
+fi
+if want bench; then
 aeromosaic-bench-matcher > "$out/bench-matcher.md" 2> "$out/bench-matcher.err" || status=1
 aeromosaic-bench-registration --frames "$frames" > "$out/bench-registration.md" 2> "$out/bench-registration.err" || status=1
-tail -3 "$out/bench-matcher.err" "$out/bench-registration.err"
+tail -n 3 "$out/bench-matcher.err" "$out/bench-registration.err"
 cat "$out/bench-matcher.md" "$out/bench-registration.md"
+pack
+fi
 
 # Pipelines: a rendered 2.7K flight as raw GRAY8 (decoding stays out of the
 # figure), through the elements on each backend.
+if want pipelines; then
 w=2704 h=1521
 aeromosaic-render-flight --out /tmp/flight --frames "$pframes" --size ${w}x${h} --format jpg --jpeg-quality 95 > /dev/null
 gst-launch-1.0 -q multifilesrc location=/tmp/flight/frame_%05d.jpg caps=image/jpeg,framerate=30/1 ! jpegdec \
@@ -60,10 +74,16 @@ run() {  # name, source, pipeline tail
   echo
   for b in cpu cuda cudamem; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
 } | tee "$out/pipelines.md"
+grep -q '| failed' "$out/pipelines.md" && status=1
 ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null
-if [ "$sframes" -gt 0 ]; then
-  aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" > /tmp/soak.log 2>&1 || status=1
+# The CUDA mosaic comes back for a look when it is small enough.
+[ -f /tmp/m-cuda.png ] && [ "$(stat -c %s /tmp/m-cuda.png)" -lt 12000000 ] && cp /tmp/m-cuda.png "$out/mosaic-cuda.png"
+pack
+fi
+if want soak && [ "$sframes" -gt 0 ]; then
+  aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" --plot "$out/soak.png" > /tmp/soak.log 2>&1 || status=1
   { echo "### aeromosaic-soak --backend cuda --frames $sframes"; echo; echo '```'; tail -4 /tmp/soak.log; echo '```'; } \
     | tee "$out/soak.md"
+  pack
 fi
 exit $status

@@ -28,6 +28,9 @@ bash "$bundler" "$stage" build-gpu/tests/engine-tests build-gpu/tests/gst/elemen
 cp build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/tests/gst/aeromosaic-soak \
   build-gpu/src/aeromosaic-bench-matcher build-gpu/src/aeromosaic-bench-registration \
   build-gpu/src/aeromosaic-render-flight build-gpu/src/aeromosaic-metrics "$stage/bin/"
+# The bundler places only plugins from a gstreamer-1.0 folder in gst/; ours
+# is built elsewhere, so it goes there by hand (its libraries are in lib/).
+cp build-gpu/gst/libgstaeromosaic.so "$stage/gst/"
 mkdir -p .gpu
 # The carried folder must stay under 64 MiB: the strongest xz setting.
 tar cf - -C "$stage" . | xz -T0 -9 > .gpu/bundle.txz

@@ -97,6 +97,7 @@ class Canvas {
   // The backend the tiles are drawn on: Cuda with a tile device, else Cpu.
   Backend backend() const { return device_ ? Backend::Cuda : Backend::Cpu; }
   std::size_t device_tiles() const { return on_device_; }  // tiles in device memory now
+  const TileDevice* device() const { return device_.get(); }  // null on the CPU backend
   std::size_t device_bytes() const;                        // device memory held for tiles
 
   // Draws `region` (world px) scaled by `scale` with its top-left at `at`

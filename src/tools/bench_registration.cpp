@@ -20,7 +20,9 @@
 // The stitching table places the same frames by their true transforms into
 // a mosaic on each backend: the warp and blend of one frame into its tiles,
 // then a 1280x720 preview of the whole mosaic, as mosaicstitch does per
-// stitched frame (host clock; the CUDA calls return when their work is done).
+// stitched frame (host clock; the CUDA calls return when their work is done),
+// and for CUDA the device's own split of the warp (CUDA events): the frame's
+// upload, then the warp and blend kernel.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -38,6 +40,7 @@
 #include "matcher.h"
 #include "mosaic.h"
 #include "orb.h"
+#include "tile_device.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
@@ -174,6 +177,7 @@ struct StitchRow {
   std::string resolution;
   Backend backend;
   double warp, preview, tiles;
+  double upload = 0, kernel = 0;  // device time within `warp` (CUDA)
 };
 
 StitchRow stitch(const Frames& f, Backend backend, const char* name) {
@@ -181,17 +185,26 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name) {
   o.backend = backend;
   Mosaic mosaic(o);
   cv::Mat preview(720, 1280, CV_8UC4);
-  std::vector<double> warp, render;
+  std::vector<double> warp, render, upload, kernel;
   const Eigen::Matrix3d to_first = f.truth[0].inverse();
   for (std::size_t i = 0; i < f.bgr.size(); ++i) {
     const auto t0 = Clock::now();
     mosaic.add(f.bgr[i], 0, to_first * f.truth[i]);
     warp.push_back(ms_since(t0));
+    if (const TileDevice* d = mosaic.canvas().device()) {
+      upload.push_back(d->timing().upload_ms);
+      kernel.push_back(d->timing().warp_ms);
+    }
     const auto t1 = Clock::now();
     mosaic.render_preview(preview);
     render.push_back(ms_since(t1));
   }
-  return {name, backend, median(warp), median(render), double(mosaic.canvas().tiles())};
+  StitchRow r{name, backend, median(warp), median(render), double(mosaic.canvas().tiles())};
+  if (!upload.empty()) {
+    r.upload = median(upload);
+    r.kernel = median(kernel);
+  }
+  return r;
 }
 
 #ifdef AEROMOSAIC_HAVE_CUDA
@@ -327,14 +340,21 @@ int main(int argc, char** argv) {
   }
 #endif
   std::printf("\n### Stitching one frame at its true place (ms, medians; speed-up: total against the CPU row)\n\n");
-  std::printf("| resolution | backend | warp + blend | preview 1280x720 | total | speed-up | tiles at the end |\n");
-  std::printf("| --- | --- | --- | --- | --- | --- | --- |\n");
+  std::printf("| resolution | backend | warp + blend | of it: upload (device) | of it: kernel (device) | preview 1280x720 "
+              "| total | speed-up | tiles at the end |\n");
+  std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   double stitch_base = 0;
   for (const StitchRow& r : stitch_rows) {
     const double total = r.warp + r.preview;
     if (r.backend == Backend::Cpu) stitch_base = total;
-    std::printf("| %s | %s | %.3f | %.3f | %.3f | %.1fx | %.0f |\n", r.resolution.c_str(), to_string(r.backend),
-                r.warp, r.preview, total, total > 0 ? stitch_base / total : 0.0, r.tiles);
+    char upload[32] = "-", kernel[32] = "-";
+    if (r.backend == Backend::Cuda) {
+      std::snprintf(upload, sizeof upload, "%.3f", r.upload);
+      std::snprintf(kernel, sizeof kernel, "%.3f", r.kernel);
+    }
+    std::printf("| %s | %s | %.3f | %s | %s | %.3f | %.3f | %.1fx | %.0f |\n", r.resolution.c_str(),
+                to_string(r.backend), r.warp, upload, kernel, r.preview, total,
+                total > 0 ? stitch_base / total : 0.0, r.tiles);
   }
   if (!gpu) std::printf("\n(no CUDA rows: %s)\n", cuda_unavailable_reason().c_str());
   return 0;
