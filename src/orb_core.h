@@ -30,6 +30,12 @@ struct Plane {
 // centre by more than t, or all darker by more than t. Returns the score, the
 // largest such margin (so the point is a corner for every t below it), or 0
 // when it is no corner at `threshold`. Needs 3 px of border.
+//
+// An arc's margins come from its darkest and brightest pixel (min - centre,
+// centre - max), never from negated differences: ptxas (CUDA 12.8 to 13.x)
+// fuses a negation feeding a chain of integer min/max into one 3-input
+// instruction and drops the negation, and on a Hopper GPU every darker-arc
+// corner then went missing (pytorch/pytorch#190973 reports the same fusion).
 AEROMOSAIC_HOST_DEVICE inline int fast_score(const Plane& p, int x, int y, int threshold) {
   const int rx[16] = {0, 1, 2, 3, 3, 3, 2, 1, 0, -1, -2, -3, -3, -3, -2, -1};
   const int ry[16] = {-3, -3, -2, -1, 0, 1, 2, 3, 3, 3, 2, 1, 0, -1, -2, -3};
@@ -37,24 +43,27 @@ AEROMOSAIC_HOST_DEVICE inline int fast_score(const Plane& p, int x, int y, int t
   // Any arc of 9 holds at least 2 of the 4 compass pixels: reject early.
   int bright = 0, dark = 0;
   for (int i = 0; i < 16; i += 4) {
-    const int d = p.at(x + rx[i], y + ry[i]) - c;
-    bright += d > threshold;
-    dark += d < -threshold;
+    const int v = p.at(x + rx[i], y + ry[i]);
+    bright += v > c + threshold;
+    dark += v < c - threshold;
   }
   if (bright < 2 && dark < 2) return 0;
-  int d[16];
-  for (int i = 0; i < 16; ++i) d[i] = p.at(x + rx[i], y + ry[i]) - c;
-  int best = 0;
+  int ring[16];
+  for (int i = 0; i < 16; ++i) ring[i] = p.at(x + rx[i], y + ry[i]);
+  // Over all arcs: the brightest darkest pixel, and the darkest brightest one.
+  int lo_best = 0, hi_best = 255;
   for (int s = 0; s < 16; ++s) {
-    int lo = 255, hi = 255;  // smallest brightening and darkening over the arc
+    int lo = 255, hi = 0;
     for (int k = 0; k < 9; ++k) {
-      const int v = d[(s + k) & 15];
+      const int v = ring[(s + k) & 15];
       lo = v < lo ? v : lo;
-      hi = -v < hi ? -v : hi;
+      hi = v > hi ? v : hi;
     }
-    const int m = lo > hi ? lo : hi;
-    best = m > best ? m : best;
+    lo_best = lo > lo_best ? lo : lo_best;
+    hi_best = hi < hi_best ? hi : hi_best;
   }
+  const int brighter = lo_best - c, darker = c - hi_best;
+  const int best = brighter > darker ? brighter : darker;
   return best > threshold ? best : 0;
 }
 
