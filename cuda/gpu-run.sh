@@ -9,7 +9,7 @@
 # The soak (last, 0 = none) runs the elements on the GPU for that many frames
 # with resident and device memory sampled (soak.md, soak.csv). STAGES picks
 # what runs (default "tests bench pipelines soak"), so a short device lease
-# can go where it is needed.
+# can go where it is needed; SOAK_SECONDS cuts the soak short.
 set -uo pipefail
 stages=" ${STAGES:-tests bench pipelines soak} "
 want() { [[ $stages == *" $1 "* ]]; }
@@ -81,7 +81,8 @@ ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null
 pack
 fi
 if want soak && [ "$sframes" -gt 0 ]; then
-  aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" --plot "$out/soak.png" > /tmp/soak.log 2>&1 || status=1
+  # SOAK_SECONDS bounds it, so whatever it sampled still comes back in a short lease.
+  timeout "${SOAK_SECONDS:-3600}" aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" --plot "$out/soak.png" > /tmp/soak.log 2>&1 || status=1
   { echo "### aeromosaic-soak --backend cuda --frames $sframes"; echo; echo '```'; tail -4 /tmp/soak.log; echo '```'; } \
     | tee "$out/soak.md"
   pack

@@ -175,12 +175,28 @@ int main(int argc, char** argv) {
       " tile-size=" + std::to_string(o.tile_size) + " location=" + mosaic + " ! fakesink";
   GError* err = nullptr;
   GstElement* p = gst_parse_launch(launch.c_str(), &err);
-  if (!p) {
+  // A missing element still gives a pipeline, with the error set: stop
+  // there, or appsrc would block on a source linked to nothing.
+  if (!p || err) {
     std::fprintf(stderr, "%s\n", err ? err->message : "no pipeline");
     return 1;
   }
   GstElement* src = gst_bin_get_by_name(GST_BIN(p), "src");
   GstBus* bus = gst_element_get_bus(p);
+  // An error while the main thread is blocked in a full appsrc would leave
+  // it waiting for ever: the pipeline is stopped from GStreamer's own thread
+  // pool, so the push returns FLUSHING and the loop ends (the error itself
+  // stays on the bus for poll_bus to report).
+  gst_bus_set_sync_handler(
+      bus,
+      [](GstBus*, GstMessage* m, gpointer pipeline) {
+        if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_ERROR)
+          gst_element_call_async(
+              GST_ELEMENT(pipeline), [](GstElement* e, gpointer) { gst_element_set_state(e, GST_STATE_NULL); },
+              nullptr, nullptr);
+        return GST_BUS_PASS;
+      },
+      p, nullptr);
   if (gst_element_set_state(p, GST_STATE_PLAYING) == GST_STATE_CHANGE_FAILURE) return 1;
 
   std::FILE* csv = o.csv.empty() ? nullptr : std::fopen(o.csv.c_str(), "w");
@@ -220,7 +236,11 @@ int main(int argc, char** argv) {
     aeromosaic::render_frame(map, truth[static_cast<std::size_t>(i)], o.width, o.height, frame);
     GstBuffer* b = gst_buffer_new_memdup(frame.data, frame.total() * frame.elemSize());
     GST_BUFFER_PTS(b) = static_cast<GstClockTime>(i) * GST_SECOND / 30;
-    if (gst_app_src_push_buffer(GST_APP_SRC(src), b) != GST_FLOW_OK) failed = true;
+    if (gst_app_src_push_buffer(GST_APP_SRC(src), b) != GST_FLOW_OK) {
+      poll_bus();
+      std::fprintf(stderr, "the pipeline stopped taking frames at frame %d\n", i + 1);
+      failed = true;
+    }
     if ((i + 1) % o.window == 0) {
       poll_bus();
       const auto now = std::chrono::steady_clock::now();
@@ -260,9 +280,10 @@ int main(int argc, char** argv) {
     }
   }
   gst_app_src_end_of_stream(GST_APP_SRC(src));
-  GstMessage* m = gst_bus_timed_pop_filtered(bus, 600 * GST_SECOND,
-                                             static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
-  if (!m || GST_MESSAGE_TYPE(m) != GST_MESSAGE_EOS) {
+  GstMessage* m = failed ? nullptr
+                         : gst_bus_timed_pop_filtered(bus, 600 * GST_SECOND,
+                                                      static_cast<GstMessageType>(GST_MESSAGE_EOS | GST_MESSAGE_ERROR));
+  if (!failed && (!m || GST_MESSAGE_TYPE(m) != GST_MESSAGE_EOS)) {
     std::fprintf(stderr, "the pipeline did not reach EOS\n");
     failed = true;
   }
