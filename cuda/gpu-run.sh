@@ -24,17 +24,11 @@ tar xf "$1" -C /tmp/b
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.sm,clocks.max.sm --format=csv | tee "$out/gpu.txt"
 status=0
 if want tests; then
-engine-tests --gtest_filter='Cuda*:*DeviceCanvas*:Orb*:PortableOrb*' > "$out/engine-tests.log" 2>&1 || status=1
-element-tests --gtest_filter='*Cuda*:*Device*:Metas*' > "$out/element-tests.log" 2>&1 || status=1
+# ENGINE_FILTER / ELEMENT_FILTER ('*' for the whole suites) pick the tests.
+engine-tests --gtest_filter="${ENGINE_FILTER:-Cuda*:*DeviceCanvas*:Orb*:PortableOrb*}" > "$out/engine-tests.log" 2>&1 || status=1
+element-tests --gtest_filter="${ELEMENT_FILTER:-*Cuda*:*Device*:Metas*}" > "$out/element-tests.log" 2>&1 || status=1
 grep -E '^\[ (rbrief|.*keypoints|CUDA ORB|cv::ORB|portable) \]|FAILED|PASSED|SKIPPED|Failure' "$out/engine-tests.log" | head -40
 grep -E 'FAILED|PASSED|SKIPPED|Failure' "$out/element-tests.log" | head -20
-pack
-fi
-if want bench; then
-aeromosaic-bench-matcher > "$out/bench-matcher.md" 2> "$out/bench-matcher.err" || status=1
-aeromosaic-bench-registration --frames "$frames" > "$out/bench-registration.md" 2> "$out/bench-registration.err" || status=1
-tail -n 3 "$out/bench-matcher.err" "$out/bench-registration.err"
-cat "$out/bench-matcher.md" "$out/bench-registration.md"
 pack
 fi
 
@@ -78,6 +72,13 @@ grep -q '| failed' "$out/pipelines.md" && status=1
 ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null
 # The CUDA mosaic comes back for a look when it is small enough.
 [ -f /tmp/m-cuda.png ] && [ "$(stat -c %s /tmp/m-cuda.png)" -lt 12000000 ] && cp /tmp/m-cuda.png "$out/mosaic-cuda.png"
+pack
+fi
+if want bench; then
+aeromosaic-bench-matcher > "$out/bench-matcher.md" 2> "$out/bench-matcher.err" || status=1
+aeromosaic-bench-registration --frames "$frames" > "$out/bench-registration.md" 2> "$out/bench-registration.err" || status=1
+tail -n 3 "$out/bench-matcher.err" "$out/bench-registration.err"
+cat "$out/bench-matcher.md" "$out/bench-registration.md"
 pack
 fi
 if want soak && [ "$sframes" -gt 0 ]; then

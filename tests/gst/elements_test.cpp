@@ -82,7 +82,8 @@ TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   GstBuffer* out = push_pull(h, img, "I420");
   GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
   ASSERT_NE(m, nullptr);
-  const Features ref = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Cpu));
+  // The element's default backend is the engine's (resolve()).
+  const Features ref = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Auto));
   ASSERT_EQ(m->n_features, ref.size());
   EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
   gst_buffer_unref(out);
