@@ -8,10 +8,10 @@
 #   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames] [soak frames]
 # The soak (last, 0 = none) runs the elements on the GPU for that many frames
 # with resident and device memory sampled (soak.md, soak.csv). STAGES picks
-# what runs (default "tests bench pipelines soak"), so a short device lease
+# what runs (default "tests pipelines bench soak", in that order), so a short device lease
 # can go where it is needed; SOAK_SECONDS cuts the soak short.
 set -uo pipefail
-stages=" ${STAGES:-tests bench pipelines soak} "
+stages=" ${STAGES:-tests pipelines bench soak} "
 want() { [[ $stages == *" $1 "* ]]; }
 out=/tmp/gpu-out
 pack() { [ -n "${OUT:-}" ] && tar cf "$OUT/results.tar" -C "$out" .; }

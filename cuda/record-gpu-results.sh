@@ -2,22 +2,41 @@
 # Writes docs/benchmarks-gpu.md from the files a cuda/gpu-run.sh run left in
 # its $OUT folder (fetched to this machine), so the GPU figures in docs/ say
 # which card and which commit produced them.
-#   cuda/record-gpu-results.sh OUT_DIR [COMMIT]
+#   cuda/record-gpu-results.sh OUT_DIR [COMMIT] [NOTE.md]
+# OUT_DIR: results.tar unpacked; COMMIT: the bundle's commit; NOTE.md: what
+# the reader must know about this run, placed under the header.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 dir=$1
 commit=${2:-$(git -C "$root" rev-parse --short HEAD)}
 card=$(sed -n 2p "$dir/gpu.txt")
-tests=$(grep -E '^\[ +(PASSED|FAILED) +\]' "$dir/engine-tests.log" | head -3 | tr '\n' ' ')
-element_tests=$(grep -E '^\[ +(PASSED|FAILED) +\]' "$dir/element-tests.log" 2>/dev/null | head -3 | tr '\n' ' ')
+# "N passed, M failed" of a gtest log, or "not run".
+summary() {
+  [ -f "$1" ] || { echo "not run"; return; }
+  local p f
+  p=$(sed -n 's/^\[  PASSED  \] \([0-9]*\) tests\?\..*/\1/p' "$1" | tail -1)
+  f=$(sed -n 's/^ *\([0-9]*\) FAILED TESTS\?$/\1/p' "$1" | tail -1)
+  echo "${p:-0} passed, ${f:-0} failed"
+}
+tests=$(summary "$dir/engine-tests.log")
+element_tests=$(summary "$dir/element-tests.log")
+note=${3:-}
+# The failed tests by name, engine and elements.
+failed=$(cat "$dir/engine-tests.log" "$dir/element-tests.log" 2>/dev/null |
+  sed -n 's/^\[  FAILED  \] \([A-Za-z0-9_/.]*\) (.*/\1/p' | sort -u | tr '\n' ' ')
 {
   echo "# GPU benchmarks"
   echo
   echo "Measured by \`cuda/gpu-run.sh\` (bundle from \`cuda/make-gpu-bundle.sh\`, commit $commit) on a"
   echo "GPU host: **$card** (name, driver, memory, SM clock, max SM clock, as \`nvidia-smi\`"
   echo "reported them), 16 host cores. Rerun: see [gpu.md](gpu.md#tests-and-measurement-on-a-gpu-host)."
-  echo "The GPU tests of that run: engine $tests; elements ${element_tests:-not run}"
+  echo "The GPU tests of that run: engine tests $tests; element tests $element_tests."
+  [ -n "$failed" ] && echo "Failed there: $failed"
   echo
+  if [ -n "$note" ]; then
+    cat "$note"
+    echo
+  fi
   echo "## Registration of a frame: extraction, matching, estimation"
   echo
   echo "\`aeromosaic-bench-registration\`: every path in the same run on the same rendered frames; CPU"
