@@ -41,23 +41,37 @@ gst-launch-1.0 -q multifilesrc location=/tmp/flight/frame_%05d.jpg caps=image/jp
   ! videoconvert ! video/x-raw,format=GRAY8 ! filesink location=/tmp/flight.gray || status=1
 gst-launch-1.0 -q filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1 \
   ! videoconvert ! video/x-raw,format=NV12 ! filesink location=/tmp/flight.nv12 || status=1
+# The first half of the flight too: the steady rate is the second half's
+# frames over the time they add, start-up (CUDA context, first frames, the
+# mosaic's export at EOS aside) cancelling out.
+half=$((pframes / 2))
+head -c $((w * h * half)) /tmp/flight.gray > /tmp/flight-half.gray
+head -c $((w * h * 3 / 2 * half)) /tmp/flight.nv12 > /tmp/flight-half.nv12
 gray="filesrc location=/tmp/flight.gray ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1"
 nv12="filesrc location=/tmp/flight.nv12 ! rawvideoparse format=nv12 width=$w height=$h framerate=30/1"
-run() {  # name, source, pipeline tail
+seconds() {  # pipeline, log: wall seconds, or nothing when it fails
   local t0 t1
   t0=$(date +%s.%N)
-  if gst-launch-1.0 -q $2 ! $3 > "$out/pipeline-$1.log" 2>&1; then
-    t1=$(date +%s.%N)
-    awk -v n="$pframes" -v a="$t0" -v b="$t1" -v name="$1" 'BEGIN{printf "| %s | %d | %.2f | %.1f |\n", name, n, b-a, n/(b-a)}'
-  else
-    echo "| $1 | failed (see pipeline-$1.log) | | |"; status=1
-  fi
+  gst-launch-1.0 -q $1 > "$2" 2>&1 || return 1
+  t1=$(date +%s.%N)
+  awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.3f", b-a}'
+}
+run() {  # name, source, pipeline tail
+  local full part
+  part=$(seconds "${2//flight./flight-half.} ! ${3//\/tmp\//\/tmp\/half-}" "$out/pipeline-$1-half.log") &&
+    full=$(seconds "$2 ! $3" "$out/pipeline-$1.log") ||
+    { echo "| $1 | failed (see pipeline-$1.log) | | | |"; return; }
+  awk -v n="$pframes" -v m="$half" -v a="$part" -v b="$full" -v name="$1" \
+    'BEGIN{printf "| %s | %d | %.2f | %.1f | %s |\n", name, n, b, n/b, (b > a ? sprintf("%.1f", (n-m)/(b-a)) : "-")}'
 }
 {
-  echo "### gst-launch-1.0 at 2.7K ($pframes frames, wall clock including start-up)"
+  echo "### gst-launch-1.0 at 2.7K ($pframes frames)"
   echo
-  echo "| pipeline | frames | s | frames/s |"
-  echo "| --- | --- | --- | --- |"
+  echo "frames/s (wall): all frames over the whole run, start-up included; steady: the last"
+  echo "$((pframes - half)) frames over the time they add to a run of the first $half."
+  echo
+  echo "| pipeline | frames | s | frames/s (wall) | frames/s (steady) |"
+  echo "| --- | --- | --- | --- | --- |"
   run "cpu-extract-match" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
   run "cuda-extract-match" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
   run "cudaupload-nv12-cuda-extract-match" "$nv12" "cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cudamem.jsonl ! fakesink"
