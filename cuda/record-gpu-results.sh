@@ -37,27 +37,25 @@ failed=$(cat "$dir/engine-tests.log" "$dir/element-tests.log" 2>/dev/null |
     cat "$note"
     echo
   fi
-  echo "## Registration of a frame: extraction, matching, estimation"
-  echo
-  echo "\`aeromosaic-bench-registration\`: every path in the same run on the same rendered frames; CPU"
-  echo "rows on one host core."
-  echo
-  sed -n '/^### /,$p' "$dir/bench-registration.md"
-  echo
-  echo "## The matchers alone"
-  echo
-  echo "\`aeromosaic-bench-matcher\`:"
-  echo
-  sed -n '/^### /,$p' "$dir/bench-matcher.md"
-  echo
-  echo "## Through GStreamer"
-  echo
-  cat "$dir/pipelines.md"
-  if [ -f "$dir/soak.md" ]; then
+  # A section per stage the run had (gpu-run.sh's STAGES may leave some out).
+  section() {  # title, file, lead-in, filter (sed script)
+    echo "## $1"
     echo
-    echo "## Memory over a long run"
+    if [ -f "$dir/$2" ]; then
+      [ -n "$3" ] && { echo "$3"; echo; }
+      sed -n "$4" "$dir/$2"
+    else
+      echo "Not run in this run."
+    fi
     echo
-    cat "$dir/soak.md"
-  fi
-} > "$root/docs/benchmarks-gpu.md"
+  }
+  section "Registration of a frame: extraction, matching, estimation" bench-registration.md \
+    "\`aeromosaic-bench-registration\`: every path in the same run on the same rendered frames; CPU rows on one host core." \
+    '/^### /,$p'
+  section "The matchers alone" bench-matcher.md "\`aeromosaic-bench-matcher\`:" '/^### /,$p'
+  section "Through GStreamer" pipelines.md "" p
+  [ -f "$dir/soak.md" ] && section "Memory over a long run" soak.md "" p
+} > "$root/docs/benchmarks-gpu.md.tmp"
+# Replaced only once complete, so a failed run leaves the last figures.
+mv "$root/docs/benchmarks-gpu.md.tmp" "$root/docs/benchmarks-gpu.md"
 echo "wrote docs/benchmarks-gpu.md ($card)"
