@@ -15,6 +15,16 @@ std::string device_name();
 // Bytes of device 0's memory in use, by every process (0 without a device).
 std::size_t device_memory_used();
 
+// The context the backends' kernels run in: the runtime's primary context on
+// the current device (a CUcontext, retained for the life of the process) and
+// that device's ordinal. Throws std::runtime_error when the driver cannot
+// give it.
+struct RuntimeContext {
+  void* context;
+  int device;
+};
+const RuntimeContext& runtime_context();
+
 }  // namespace aeromosaic::cuda
 
 #include <cstddef>

@@ -14,6 +14,18 @@ inline void check(cudaError_t e, const char* what) {
   if (e != cudaSuccess) throw std::runtime_error(std::string("CUDA ") + what + ": " + cudaGetErrorString(e));
 }
 
+// A driver API function from the driver the runtime loaded (the library
+// links no libcuda of its own), e.g.
+// driver_entry<PFN_cuDeviceGet_v2000>("cuDeviceGet", 2000).
+template <typename Fn>
+Fn driver_entry(const char* name, unsigned version) {
+  Fn fn = nullptr;
+  cudaDriverEntryPointQueryResult found;
+  check(cudaGetDriverEntryPointByVersion(name, reinterpret_cast<void**>(&fn), version, cudaEnableDefault, &found), name);
+  if (!fn) throw std::runtime_error(std::string("CUDA driver lacks ") + name);
+  return fn;
+}
+
 // Device memory of at least `n` elements, reallocated only to grow.
 template <typename T>
 struct DeviceBuffer {

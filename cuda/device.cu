@@ -1,8 +1,12 @@
+#include <cuda.h>
+#include <cudaTypedefs.h>
 #include <cuda_runtime.h>
 
+#include <stdexcept>
 #include <string>
 
 #include "aeromosaic_cuda.h"
+#include "cuda_util.cuh"
 
 namespace aeromosaic::cuda {
 
@@ -39,6 +43,30 @@ std::size_t device_memory_used() {
     return 0;
   }
   return total - free;
+}
+
+namespace {
+
+RuntimeContext retain_primary() {
+  int ordinal = 0;
+  if (cudaGetDevice(&ordinal) != cudaSuccess) {
+    cudaGetLastError();
+    throw std::runtime_error("CUDA: no current device");
+  }
+  auto get = driver_entry<PFN_cuDeviceGet_v2000>("cuDeviceGet", 2000);
+  auto retain = driver_entry<PFN_cuDevicePrimaryCtxRetain_v7000>("cuDevicePrimaryCtxRetain", 7000);
+  CUdevice device = 0;
+  CUcontext primary = nullptr;
+  if (get(&device, ordinal) != CUDA_SUCCESS || retain(&primary, device) != CUDA_SUCCESS)
+    throw std::runtime_error("CUDA: cannot reach the runtime's primary context");
+  return {primary, static_cast<int>(device)};
+}
+
+}  // namespace
+
+const RuntimeContext& runtime_context() {
+  static const RuntimeContext c = retain_primary();
+  return c;
 }
 
 }  // namespace aeromosaic::cuda

@@ -181,34 +181,12 @@ void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::s
 
 namespace {
 
-// The driver calls a copy between contexts needs, from the driver the
-// runtime loaded (the library links no libcuda of its own).
+// The driver calls a copy between contexts needs.
 struct PeerCopy {
-  PFN_cuMemcpy3DPeer_v4000 copy = nullptr;
-  PFN_cuCtxPushCurrent_v4000 push = nullptr;
-  PFN_cuCtxPopCurrent_v4000 pop = nullptr;
-  CUcontext primary = nullptr;  // the runtime's context on the current device
-
-  PeerCopy() {
-    PFN_cuDevicePrimaryCtxRetain_v7000 retain = nullptr;
-    PFN_cuDeviceGet_v2000 get = nullptr;
-    auto entry = [](const char* name, unsigned version, auto& fn) {
-      cudaDriverEntryPointQueryResult found;
-      check(cudaGetDriverEntryPointByVersion(name, reinterpret_cast<void**>(&fn), version, cudaEnableDefault, &found),
-            name);
-      if (!fn) throw std::runtime_error(std::string("CUDA driver lacks ") + name);
-    };
-    entry("cuMemcpy3DPeer", 4000, copy);
-    entry("cuDevicePrimaryCtxRetain", 7000, retain);
-    entry("cuDeviceGet", 2000, get);
-    entry("cuCtxPushCurrent", 4000, push);
-    entry("cuCtxPopCurrent", 4000, pop);
-    int ordinal = 0;
-    check(cudaGetDevice(&ordinal), "cudaGetDevice");
-    CUdevice device = 0;
-    if (get(&device, ordinal) != CUDA_SUCCESS || retain(&primary, device) != CUDA_SUCCESS)
-      throw std::runtime_error("CUDA: cannot reach the runtime's primary context");
-  }
+  PFN_cuMemcpy3DPeer_v4000 copy = driver_entry<PFN_cuMemcpy3DPeer_v4000>("cuMemcpy3DPeer", 4000);
+  PFN_cuCtxPushCurrent_v4000 push = driver_entry<PFN_cuCtxPushCurrent_v4000>("cuCtxPushCurrent", 4000);
+  PFN_cuCtxPopCurrent_v4000 pop = driver_entry<PFN_cuCtxPopCurrent_v4000>("cuCtxPopCurrent", 4000);
+  CUcontext primary = static_cast<CUcontext>(runtime_context().context);
 };
 
 const PeerCopy& peer_copy() {

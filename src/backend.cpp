@@ -30,6 +30,12 @@ bool cuda_available() { return cuda::device_count() > 0; }
 
 std::size_t cuda_memory_used() { return cuda_available() ? cuda::device_memory_used() : 0; }
 
+CudaContext cuda_context() {
+  if (!cuda_available()) return {};
+  const cuda::RuntimeContext& c = cuda::runtime_context();
+  return {c.context, c.device};
+}
+
 std::string cuda_unavailable_reason() {
   if (cuda_available()) return "";
   return "no usable CUDA device: " + cuda::device_error();
@@ -40,6 +46,8 @@ std::string cuda_unavailable_reason() {
 bool cuda_available() { return false; }
 
 std::size_t cuda_memory_used() { return 0; }
+
+CudaContext cuda_context() { return {}; }
 
 std::string cuda_unavailable_reason() {
   return "this build has no CUDA backends (configure with -Dcuda=enabled where nvcc is installed)";

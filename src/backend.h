@@ -21,6 +21,16 @@ std::string cuda_unavailable_reason();
 // soak runs to watch; 0 without CUDA.
 std::size_t cuda_memory_used();
 
+// The CUDA context the backends run in (a CUcontext: the runtime's primary
+// context) and its device ordinal, for a host framework to allocate frames
+// in: device frames of this context reach the CUDA extractor with no copy
+// between contexts. {nullptr, -1} when CUDA is not available.
+struct CudaContext {
+  void* context = nullptr;
+  int device = -1;
+};
+CudaContext cuda_context();
+
 const char* to_string(Backend backend);
 
 // The backend a request runs on: Auto is the CPU, as the CUDA backends have

@@ -33,10 +33,11 @@ class CudaOrbExtractor final : public FeatureExtractor {
   void extract(const GrayView& image, Features& out) override {
     orb_.extract(image.data, image.width, image.height, image.stride, false, out);
   }
-  // A frame of the runtime's own context is read where it is; one of another
-  // context is first copied on the device into memory of ours.
+  // A frame of the runtime's own context (null, or cuda_context()'s, which
+  // a pipeline shares) is read where it is; one of another context is first
+  // copied on the device into memory of ours.
   void extract_device(const GrayView& image, const void* context, Features& out) override {
-    if (!context || !image.data || image.width <= 0 || image.height <= 0) {
+    if (!context || context == cuda_context().context || !image.data || image.width <= 0 || image.height <= 0) {
       orb_.extract(image.data, image.width, image.height, image.stride, true, out);
       return;
     }

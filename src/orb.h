@@ -86,7 +86,8 @@ class FeatureExtractor {
   virtual void extract(const GrayView& image, Features& out) = 0;
   // The same for a frame in CUDA device memory: `image.data` is a device
   // pointer, `image.stride` its pitch, and `context` the CUcontext that owns
-  // it (a GstCuda context, say), null for the CUDA runtime's own. Only the
+  // it (a GstCuda context, say), null for the CUDA runtime's own
+  // (cuda_context() in backend.h, which a pipeline can share). Only the
   // CUDA extractor takes one; the others throw std::logic_error.
   virtual void extract_device(const GrayView& image, const void* context, Features& out);
   virtual Backend backend() const = 0;

@@ -31,11 +31,14 @@
 
 #include <exception>
 #include <memory>
+#include <mutex>
 #include <stdexcept>
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
 #include <gst/cuda/gstcudacontext.h>
+#include <gst/cuda/gstcudaloader.h>
 #include <gst/cuda/gstcudamemory.h>
+#include <gst/cuda/gstcudautils.h>
 #endif
 
 #include "common/aeroenums.h"
@@ -74,6 +77,11 @@ struct State {
   aeromosaic::gst::FrameConverter converter;
   guint64 frame_id = 0;
   bool cuda_input = false;                   // the caps say memory:CUDAMemory
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  std::mutex cuda_context_lock;              // (GStreamer's debug log takes the object lock)
+  GstCudaContext* cuda_context = nullptr;    // shared with CUDA neighbours, under cuda_context_lock
+  ~State() { gst_clear_object(&cuda_context); }
+#endif
 };
 
 }  // namespace
@@ -216,6 +224,64 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
   return GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
 }
 
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+// The CUDA context offered to neighbours that ask (cudaupload, a hardware
+// decoder): for the CUDA extractor, the engine's own context wrapped, so
+// that upstream allocates its frames where the kernels read them and no
+// copy between contexts is needed. One set on the element first (by the
+// application, or a neighbour's have-context through the bin) is kept.
+// Returns a reference, or null when there is none to offer.
+static GstCudaContext* shared_cuda_context(GstOrbExtract* self) {
+  State& st = *self->state;
+  GST_OBJECT_LOCK(self);
+  const bool cuda = aeromosaic::resolve(gst_aero_backend_to_engine(st.backend)) == aeromosaic::Backend::Cuda;
+  GST_OBJECT_UNLOCK(self);
+  std::string failure;
+  bool created = false;
+  GstCudaContext* ctx = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(st.cuda_context_lock);
+    if (!st.cuda_context && cuda) {
+      try {
+        const aeromosaic::CudaContext c = aeromosaic::cuda_context();
+        if (c.context && gst_cuda_load_library())
+          st.cuda_context = gst_cuda_context_new_wrapped(static_cast<CUcontext>(c.context), c.device);
+        created = st.cuda_context != nullptr;
+      } catch (const std::exception& e) {
+        failure = e.what();
+      }
+    }
+    if (st.cuda_context) ctx = GST_CUDA_CONTEXT(gst_object_ref(st.cuda_context));
+  }
+  if (!failure.empty()) GST_WARNING_OBJECT(self, "no CUDA context to share: %s", failure.c_str());
+  if (created) GST_INFO_OBJECT(self, "sharing the CUDA extractor's context %" GST_PTR_FORMAT, ctx);
+  return ctx;
+}
+#endif
+
+static void gst_orb_extract_set_context(GstElement* element, GstContext* context) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  GstOrbExtract* self = GST_ORB_EXTRACT(element);
+  {
+    std::lock_guard<std::mutex> lock(self->state->cuda_context_lock);
+    gst_cuda_handle_set_context(element, context, -1, &self->state->cuda_context);
+  }
+#endif
+  GST_ELEMENT_CLASS(gst_orb_extract_parent_class)->set_context(element, context);
+}
+
+static gboolean gst_orb_extract_query(GstBaseTransform* trans, GstPadDirection direction, GstQuery* query) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  if (GST_QUERY_TYPE(query) == GST_QUERY_CONTEXT) {
+    GstCudaContext* ctx = shared_cuda_context(GST_ORB_EXTRACT(trans));
+    const gboolean answered = ctx && gst_cuda_handle_context_query(GST_ELEMENT(trans), query, ctx);
+    if (ctx) gst_object_unref(ctx);
+    if (answered) return TRUE;
+  }
+#endif
+  return GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->query(trans, direction, query);
+}
+
 // The luma plane of a frame in CUDA memory, read on the device by the CUDA
 // extractor. Returns false (nothing done) when the buffer is not such a
 // frame or the extractor is not the CUDA one: the caller maps it to the host
@@ -350,6 +416,8 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
   trans_class->stop = GST_DEBUG_FUNCPTR(gst_orb_extract_stop);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_orb_extract_transform_ip);
   trans_class->propose_allocation = GST_DEBUG_FUNCPTR(gst_orb_extract_propose_allocation);
+  trans_class->query = GST_DEBUG_FUNCPTR(gst_orb_extract_query);
+  element_class->set_context = GST_DEBUG_FUNCPTR(gst_orb_extract_set_context);
   GST_VIDEO_FILTER_CLASS(klass)->set_info = GST_DEBUG_FUNCPTR(gst_orb_extract_set_info);
   trans_class->passthrough_on_same_caps = FALSE;
   trans_class->transform_ip_on_passthrough = FALSE;

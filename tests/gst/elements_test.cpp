@@ -10,6 +10,10 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+#include <gst/cuda/gstcudacontext.h>
+#include <gst/cuda/gstcudamemory.h>
+#endif
 
 #include "backend.h"
 #include "flight.h"
@@ -150,6 +154,36 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
     gst_buffer_unref(out);
     gst_harness_teardown(h);
   }
+}
+
+// cudaupload asks its neighbours for a CUDA context: orbextract backend=cuda
+// offers the extractor's own, so the frames arrive in memory the kernels
+// read where it is (no copy between contexts).
+TEST(OrbExtract, SharesItsCudaContextWithUpstream) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  GstElementFactory* upload = gst_element_factory_find("cudaupload");
+  if (!upload) GTEST_SKIP() << "no cudaupload element (GStreamer's nvcodec plugin)";
+  gst_object_unref(upload);
+  const cv::Mat img = texture(640, 480);
+  GstHarness* h = harness_with_bus("cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda");
+  gst_harness_set_src_caps_str(h, caps_string("NV12", 640, 480).c_str());
+  for (int i = 0; i < 2; ++i) {
+    GstBuffer* out = push_pull(h, img, "NV12");
+    ASSERT_NE(out, nullptr);
+    GstMemory* mem = gst_buffer_peek_memory(out, 0);
+    ASSERT_TRUE(gst_is_cuda_memory(mem));
+    EXPECT_EQ(gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context), cuda_context().context);
+    GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+    ASSERT_NE(m, nullptr);
+    EXPECT_GT(m->n_features, 500u);
+    gst_buffer_unref(out);
+  }
+  EXPECT_EQ(pop_error(h->element, GST_MESSAGE_ERROR), "");
+  gst_harness_teardown(h);
+#else
+  GTEST_SKIP() << "a build without GstCuda";
+#endif
 }
 
 // The transforms of a short flight through `launch` (H_world and match count per frame).

@@ -6,7 +6,7 @@ gtest_nomain_dep = dependency('gtest', main: false)
 
 gst_app_dep = dependency('gstreamer-app-1.0', version: '>= 1.22', required: get_option('tests'))
 element_tests = executable('element-tests', 'elements_test.cpp', 'faults_test.cpp',
-  dependencies: [aeromosaic_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep],
+  dependencies: [aeromosaic_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep, gst_cuda_dep],
   link_language: 'cpp')
 
 # Hermetic plugin loading: a folder of links to the few system plugins the
