@@ -22,7 +22,10 @@ const char* to_string(Backend backend) {
   return "?";
 }
 
-Backend resolve(Backend backend) { return backend == Backend::Auto ? Backend::Cpu : backend; }
+Backend resolve(Backend backend) {
+  if (backend != Backend::Auto) return backend;
+  return cuda_available() ? Backend::Cuda : Backend::Cpu;
+}
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 

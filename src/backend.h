@@ -33,8 +33,8 @@ CudaContext cuda_context();
 
 const char* to_string(Backend backend);
 
-// The backend a request runs on: Auto is the CPU, as the CUDA backends have
-// not been verified on a GPU yet (docs/gpu.md); Cpu and Cuda are themselves.
+// The backend a request runs on: Auto is CUDA where cuda_available(), else
+// the CPU; Cpu and Cuda are themselves.
 Backend resolve(Backend backend);
 
 }  // namespace aeromosaic

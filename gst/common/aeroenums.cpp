@@ -12,7 +12,7 @@ GType register_enum(const char* name, const GEnumValue* values) {
 GType gst_aero_backend_get_type(void) {
   static GType type = 0;
   static const GEnumValue values[] = {
-      {GST_AERO_BACKEND_AUTO, "CPU until the CUDA extractor is verified on a GPU (docs/gpu.md)", "auto"},
+      {GST_AERO_BACKEND_AUTO, "CUDA where a CUDA build finds a device, else CPU", "auto"},
       {GST_AERO_BACKEND_CPU, "CPU", "cpu"},
       {GST_AERO_BACKEND_CUDA, "CUDA (an error at start when unavailable)", "cuda"},
       {0, nullptr, nullptr}};

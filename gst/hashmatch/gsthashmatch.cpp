@@ -434,8 +434,8 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
                           "reference keyframe", 0.0, 1.0, kDefaults.keyframe_overlap, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where matching runs: cpu and auto on the CPU; cuda the CUDA matcher (the CPU's matches, bit "
-                        "for bit, tested on an H100; an error at start without a CUDA build or device)",
+                        "Where matching runs: cpu on the CPU; cuda the CUDA matcher (the CPU's matches, bit for bit; "
+                        "an error at start without a CUDA build or device); auto is cuda where available, else cpu",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",

@@ -491,8 +491,9 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where frames are warped, blended and the preview rendered: cpu and auto on the CPU; cuda "
-                        "in device memory (tested on an H100; an error at start without a CUDA build or device)",
+                        "Where frames are warped, blended and the preview rendered: cpu on the CPU; cuda in device "
+                        "memory (an error at start without a CUDA build or device); auto is cuda where available, "
+                        "else cpu",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
   g_object_class_install_property(gobject_class, PROP_DEVICE_MEMORY_LIMIT,
       g_param_spec_uint64("device-memory-limit", "Device memory limit",

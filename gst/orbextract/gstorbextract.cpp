@@ -395,9 +395,8 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                        kDefaults.min_fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where extraction runs: cpu and auto are cv::ORB; cuda the CUDA extractor (its fix for a CUDA "
-                        "compiler fault not yet run on a GPU, see docs/gpu.md; an error at start without a CUDA build "
-                        "or device)",
+                        "Where extraction runs: cpu is cv::ORB; cuda the CUDA extractor (an error at start without a "
+                        "CUDA build or device); auto is cuda where available, else cpu",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
 
   GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(VIDEO_FORMATS));

@@ -164,8 +164,9 @@ TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
 
 // Every build: auto is cv::ORB, and without a device the CUDA extractor is
 // a clear error.
-TEST(CudaOrb, AutoIsCpuAndCudaWithoutADeviceIsAClearError) {
-  EXPECT_EQ(make_feature_extractor(OrbOptions{}, Backend::Auto)->backend(), Backend::Cpu);
+TEST(CudaOrb, AutoIsCudaWhereAvailableAndCudaWithoutADeviceIsAClearError) {
+  EXPECT_EQ(make_feature_extractor(OrbOptions{}, Backend::Auto)->backend(),
+            cuda_available() ? Backend::Cuda : Backend::Cpu);
   if (cuda_available()) GTEST_SKIP() << "a CUDA device is present";
   EXPECT_THROW(make_feature_extractor(OrbOptions{}, Backend::Cuda), std::runtime_error);
 }

@@ -246,7 +246,8 @@ TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
 
 // Every build: without a device the CUDA canvas is a clear error.
 TEST(CudaCanvas, WithoutADeviceTheCudaCanvasIsAClearError) {
-  EXPECT_EQ(Canvas(options(Backend::Auto, 64, BlendMode::Feather)).backend(), Backend::Cpu);
+  EXPECT_EQ(Canvas(options(Backend::Auto, 64, BlendMode::Feather)).backend(),
+            cuda_available() ? Backend::Cuda : Backend::Cpu);
   if (cuda_available()) GTEST_SKIP() << "a CUDA device is present";
   try {
     Canvas c(options(Backend::Cuda, 64, BlendMode::Feather));

@@ -206,6 +206,8 @@ TEST(Matchers, EmptyInputsAndBadOptions) {
 }
 
 TEST(Matchers, CudaBackendWithoutDeviceIsAClearError) {
+  EXPECT_EQ(make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Auto)->backend(),
+            cuda_available() ? Backend::Cuda : Backend::Cpu);
   if (cuda_available()) GTEST_SKIP() << "a CUDA device is present";
   try {
     make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
@@ -213,7 +215,6 @@ TEST(Matchers, CudaBackendWithoutDeviceIsAClearError) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("CUDA"), std::string::npos) << e.what();
   }
-  EXPECT_EQ(make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Auto)->backend(), Backend::Cpu);
 }
 
 }  // namespace
