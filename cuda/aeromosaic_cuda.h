@@ -25,6 +25,14 @@ struct RuntimeContext {
 };
 const RuntimeContext& runtime_context();
 
+// Page-locked host memory (cudaMallocHost): copies from it to the device are
+// direct DMA, asynchronous to the host. pinned_alloc throws
+// std::runtime_error on failure; is_pinned says whether `p` lies in such
+// memory (of any page-locked allocation or registration).
+void* pinned_alloc(std::size_t bytes);
+void pinned_free(void* p);
+bool is_pinned(const void* p);
+
 }  // namespace aeromosaic::cuda
 
 #include <cstddef>

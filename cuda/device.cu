@@ -64,6 +64,25 @@ RuntimeContext retain_primary() {
 
 }  // namespace
 
+void* pinned_alloc(std::size_t bytes) {
+  void* p = nullptr;
+  check(cudaMallocHost(&p, bytes > 0 ? bytes : 1), "cudaMallocHost");
+  return p;
+}
+
+void pinned_free(void* p) {
+  if (p) cudaFreeHost(p);
+}
+
+bool is_pinned(const void* p) {
+  cudaPointerAttributes a{};
+  if (cudaPointerGetAttributes(&a, p) != cudaSuccess) {
+    cudaGetLastError();
+    return false;
+  }
+  return a.type == cudaMemoryTypeHost;
+}
+
 const RuntimeContext& runtime_context() {
   static const RuntimeContext c = retain_primary();
   return c;

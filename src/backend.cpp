@@ -33,6 +33,15 @@ bool cuda_available() { return cuda::device_count() > 0; }
 
 std::size_t cuda_memory_used() { return cuda_available() ? cuda::device_memory_used() : 0; }
 
+void* cuda_pinned_alloc(std::size_t bytes) {
+  if (!cuda_available()) throw std::runtime_error("no pinned memory: " + cuda_unavailable_reason());
+  return cuda::pinned_alloc(bytes);
+}
+
+void cuda_pinned_free(void* p) { cuda::pinned_free(p); }
+
+bool cuda_is_pinned(const void* p) { return cuda_available() && cuda::is_pinned(p); }
+
 CudaContext cuda_context() {
   if (!cuda_available()) return {};
   const cuda::RuntimeContext& c = cuda::runtime_context();
@@ -51,6 +60,14 @@ bool cuda_available() { return false; }
 std::size_t cuda_memory_used() { return 0; }
 
 CudaContext cuda_context() { return {}; }
+
+void* cuda_pinned_alloc(std::size_t) {
+  throw std::runtime_error("no pinned memory: " + cuda_unavailable_reason());
+}
+
+void cuda_pinned_free(void*) {}
+
+bool cuda_is_pinned(const void*) { return false; }
 
 std::string cuda_unavailable_reason() {
   return "this build has no CUDA backends (configure with -Dcuda=enabled where nvcc is installed)";

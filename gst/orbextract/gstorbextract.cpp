@@ -44,6 +44,7 @@
 #include "common/aeroenums.h"
 #include "common/featuresmeta.h"
 #include "common/frameconvert.h"
+#include "common/pinnedallocator.h"
 #include "orb.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
@@ -217,11 +218,32 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
 
 // CUDA memory stays where it is: upstream allocates its own CUDA pool, so
 // the query goes on downstream instead of getting a system-memory pool here.
+// System memory for the CUDA extractor: where downstream proposes neither a
+// pool nor an allocator (fakesink, appsink, the other elements of this
+// plugin), the answer names the pinned allocator, so upstream's pool
+// allocates page-locked memory and each frame's upload is a direct DMA.
 static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
   GstCaps* caps = nullptr;
   gst_query_parse_allocation(query, &caps, nullptr);
   if (caps && has_cuda_memory(caps)) return gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(trans), query);
-  return GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
+  const gboolean answered =
+      GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
+  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
+  GST_OBJECT_LOCK(self);
+  const GstAeroBackend backend = self->state->backend;
+  GST_OBJECT_UNLOCK(self);
+  if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
+      gst_query_get_n_allocation_params(query) > 0 || gst_query_get_n_allocation_pools(query) > 0)
+    return answered;
+  GstAllocator* pinned = gst_aero_pinned_allocator_get();
+  if (!pinned) return answered;
+  GstAllocationParams params;
+  gst_allocation_params_init(&params);
+  params.align = 63;
+  gst_query_add_allocation_param(query, pinned, &params);
+  gst_object_unref(pinned);
+  GST_DEBUG_OBJECT(self, "proposing page-locked memory for the frames");
+  return TRUE;
 }
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA

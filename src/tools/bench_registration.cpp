@@ -11,9 +11,11 @@
 //   portable     our ORB stages on the CPU, CPU hash tables, RANSAC (3
 //                registrations only: it is the reference, not a contender)
 //   CUDA         CUDA ORB from a host frame, CUDA hash tables, RANSAC
+//   CUDA, pinned frame  as CUDA, the frame in page-locked host memory (as
+//                orbextract backend=cuda has upstream elements allocate)
 //   CUDA, device frame  as CUDA, the frame already in GPU memory (as from a
 //                hardware decoder)
-// Both CUDA rows hand the descriptors from extractor to matcher on the device.
+// The CUDA rows hand the descriptors from extractor to matcher on the device.
 // Stages are wall-clock medians (a CUDA row's upload: CUDA events, taken
 // out of its extract); "total" is the wall-clock median of the whole
 // registration. The CUDA stage table splits the extractor by CUDA events.
@@ -212,20 +214,30 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name) {
 // CUDA ORB and the CUDA hash matcher; with `resident` the frames are uploaded
 // before timing, so only the descriptors' and keypoints' trips are left.
 // Either way the matcher reads the extractor's device copy of the descriptors.
-Stages run_cuda(const OrbOptions& oo, const Frames& f, bool resident) {
+// Where a CUDA row's frames are: ordinary (pageable) host memory, page-locked
+// host memory (as orbextract has upstream allocate), or the device.
+enum class Source { Pageable, Pinned, Device };
+
+Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source) {
   CudaOrb orb(oo);
   auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
   std::vector<std::unique_ptr<cuda::DeviceFrame>> on_device;
-  if (resident)
-    for (const cv::Mat& g : f.gray) {
+  std::vector<std::shared_ptr<std::uint8_t>> pinned;
+  for (const cv::Mat& g : f.gray) {
+    if (source == Source::Device) {
       on_device.push_back(std::make_unique<cuda::DeviceFrame>());
       on_device.back()->upload(g.data, g.cols, g.rows, g.step[0]);
+    } else if (source == Source::Pinned) {
+      const std::size_t bytes = g.step[0] * static_cast<std::size_t>(g.rows);
+      pinned.emplace_back(static_cast<std::uint8_t*>(cuda_pinned_alloc(bytes)), cuda_pinned_free);
+      std::memcpy(pinned.back().get(), g.data, bytes);
     }
+  }
   return run(
       [&](std::size_t i, Features& out) {
         const cv::Mat& g = f.gray[i];
-        if (resident) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
-        else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
+        if (source == Source::Device) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
+        else orb.extract(source == Source::Pinned ? pinned[i].get() : g.data, g.cols, g.rows, g.step[0], false, out);
         return double(orb.device().timing().upload_ms);
       },
       *matcher, f);
@@ -304,9 +316,10 @@ int main(int argc, char** argv) {
 #ifdef AEROMOSAIC_HAVE_CUDA
     if (gpu) {
       std::fprintf(stderr, "%s: CUDA\n", r.name);
-      run_cuda(oo, f, false);  // warm-up: module load, allocations
-      rows.push_back(summarize(r.name, "CUDA ORB + CUDA hash + RANSAC", run_cuda(oo, f, false)));
-      rows.push_back(summarize(r.name, "CUDA, frame already on the device", run_cuda(oo, f, true)));
+      run_cuda(oo, f, Source::Pageable);  // warm-up: module load, allocations
+      rows.push_back(summarize(r.name, "CUDA ORB + CUDA hash + RANSAC", run_cuda(oo, f, Source::Pageable)));
+      rows.push_back(summarize(r.name, "CUDA, frame in pinned host memory", run_cuda(oo, f, Source::Pinned)));
+      rows.push_back(summarize(r.name, "CUDA, frame already on the device", run_cuda(oo, f, Source::Device)));
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif

@@ -186,6 +186,38 @@ TEST(OrbExtract, SharesItsCudaContextWithUpstream) {
 #endif
 }
 
+// For the CUDA extractor, system memory upstream allocates after asking
+// orbextract is page-locked (its upload a direct DMA); for the CPU one it is
+// plain memory. Either way the features are those of the frame.
+TEST(OrbExtract, CudaBackendOffersPinnedMemoryUpstream) {
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  const cv::Mat img = texture(640, 480);
+  cv::Mat gray;
+  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+  for (const char* backend : {"cuda", "cpu"}) {
+    const bool cuda = std::string(backend) == "cuda";
+    const Features ref = features_of(img, *(cuda ? make_portable_orb_extractor(OrbOptions{})
+                                                 : make_feature_extractor(OrbOptions{}, Backend::Cpu)));
+    GstHarness* h = gst_harness_new_parse((std::string("orbextract backend=") + backend).c_str());
+    gst_harness_set_src_caps_str(h, caps_string("GRAY8", 640, 480).c_str());
+    GstBuffer* in = gst_harness_create_buffer(h, 640 * 480);
+    GstMapInfo map;
+    ASSERT_TRUE(gst_buffer_map(in, &map, GST_MAP_WRITE));
+    EXPECT_EQ(cuda_is_pinned(map.data), cuda) << backend;
+    for (int y = 0; y < 480; ++y) std::memcpy(map.data + y * 640, gray.ptr(y), 640);
+    gst_buffer_unmap(in, &map);
+    ASSERT_EQ(gst_harness_push(h, in), GST_FLOW_OK);
+    GstBuffer* out = gst_harness_pull(h);
+    ASSERT_NE(out, nullptr);
+    GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+    ASSERT_NE(m, nullptr);
+    ASSERT_EQ(m->n_features, ref.size()) << backend;
+    EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32)) << backend;
+    gst_buffer_unref(out);
+    gst_harness_teardown(h);
+  }
+}
+
 // The transforms of a short flight through `launch` (H_world and match count per frame).
 std::vector<std::vector<double>> register_frames(const std::string& launch) {
   std::vector<std::vector<double>> results;

@@ -1,0 +1,67 @@
+#include "pinnedallocator.h"
+
+#include <cstring>
+#include <exception>
+
+#include "backend.h"
+
+struct _GstAeroPinnedAllocator {
+  GstAllocator parent;
+};
+
+GST_DEBUG_CATEGORY_STATIC(aero_pinned_debug);
+#define GST_CAT_DEFAULT aero_pinned_debug
+
+G_DEFINE_TYPE_WITH_CODE(GstAeroPinnedAllocator, gst_aero_pinned_allocator, GST_TYPE_ALLOCATOR,
+                        GST_DEBUG_CATEGORY_INIT(aero_pinned_debug, "aeropinned", 0,
+                                                "page-locked host memory for CUDA uploads"));
+
+namespace {
+
+void free_pinned(gpointer data) { aeromosaic::cuda_pinned_free(data); }
+
+// System memory wrapped around a pinned block: GStreamer's own map, share
+// and copy apply, and the block goes back to CUDA when the memory is freed.
+GstMemory* alloc_pinned(GstAllocator*, gsize size, GstAllocationParams* params) {
+  const gsize maxsize = params->prefix + size + params->padding;
+  void* block = nullptr;
+  try {
+    block = aeromosaic::cuda_pinned_alloc(maxsize + params->align);
+  } catch (const std::exception& e) {
+    GST_WARNING("pinned allocation of %" G_GSIZE_FORMAT " bytes failed: %s", maxsize, e.what());
+    return nullptr;
+  }
+  // cudaMallocHost's blocks are page aligned; `align` is a mask.
+  guint8* data = static_cast<guint8*>(block);
+  const gsize shift = (params->align + 1 - (reinterpret_cast<guintptr>(data) & params->align)) & params->align;
+  data += shift;
+  if (params->prefix && (params->flags & GST_MEMORY_FLAG_ZERO_PREFIXED)) std::memset(data, 0, params->prefix);
+  if (params->padding && (params->flags & GST_MEMORY_FLAG_ZERO_PADDED))
+    std::memset(data + params->prefix + size, 0, params->padding);
+  return gst_memory_new_wrapped(params->flags, data, maxsize, params->prefix, size, block, free_pinned);
+}
+
+// Never called: the memories are the system allocator's (wrapped).
+void free_memory(GstAllocator*, GstMemory*) {}
+
+}  // namespace
+
+static void gst_aero_pinned_allocator_class_init(GstAeroPinnedAllocatorClass* klass) {
+  GstAllocatorClass* allocator_class = GST_ALLOCATOR_CLASS(klass);
+  allocator_class->alloc = alloc_pinned;
+  allocator_class->free = free_memory;
+}
+
+static void gst_aero_pinned_allocator_init(GstAeroPinnedAllocator*) {}
+
+GstAllocator* gst_aero_pinned_allocator_get(void) {
+  if (!aeromosaic::cuda_available()) return nullptr;
+  static GstAllocator* allocator = nullptr;
+  if (g_once_init_enter(&allocator)) {
+    GstAllocator* a = GST_ALLOCATOR(g_object_new(GST_TYPE_AERO_PINNED_ALLOCATOR, nullptr));
+    gst_object_ref_sink(a);
+    GST_OBJECT_FLAG_SET(a, GST_OBJECT_FLAG_MAY_BE_LEAKED);
+    g_once_init_leave(&allocator, a);
+  }
+  return GST_ALLOCATOR(gst_object_ref(allocator));
+}

@@ -1,0 +1,17 @@
+/* A GstAllocator of page-locked host memory, which orbextract backend=cuda
+ * offers upstream in its allocation answer: frames written there reach the
+ * device by direct DMA. */
+#pragma once
+
+#include <gst/gst.h>
+
+G_BEGIN_DECLS
+
+#define GST_TYPE_AERO_PINNED_ALLOCATOR (gst_aero_pinned_allocator_get_type())
+G_DECLARE_FINAL_TYPE(GstAeroPinnedAllocator, gst_aero_pinned_allocator, GST, AERO_PINNED_ALLOCATOR, GstAllocator)
+
+/* The process's one pinned allocator (a new reference), or NULL where CUDA
+ * is not available. */
+GstAllocator* gst_aero_pinned_allocator_get(void);
+
+G_END_DECLS
