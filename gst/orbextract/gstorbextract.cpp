@@ -218,10 +218,11 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
 
 // CUDA memory stays where it is: upstream allocates its own CUDA pool, so
 // the query goes on downstream instead of getting a system-memory pool here.
-// System memory for the CUDA extractor: where downstream proposes neither a
-// pool nor an allocator (fakesink, appsink, the other elements of this
-// plugin), the answer names the pinned allocator, so upstream's pool
-// allocates page-locked memory and each frame's upload is a direct DMA.
+// System memory for the CUDA extractor: where downstream proposes no pool
+// and no allocator but plain system memory (fakesink, appsink, the other
+// elements of this plugin), the answer names the pinned allocator instead,
+// so upstream's pool allocates page-locked memory and each frame's upload
+// is a direct DMA.
 static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
   GstCaps* caps = nullptr;
   gst_query_parse_allocation(query, &caps, nullptr);
@@ -233,14 +234,23 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
   const GstAeroBackend backend = self->state->backend;
   GST_OBJECT_UNLOCK(self);
   if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
-      gst_query_get_n_allocation_params(query) > 0 || gst_query_get_n_allocation_pools(query) > 0)
+      gst_query_get_n_allocation_pools(query) > 0)
     return answered;
-  GstAllocator* pinned = gst_aero_pinned_allocator_get();
-  if (!pinned) return answered;
   GstAllocationParams params;
   gst_allocation_params_init(&params);
-  params.align = 63;
-  gst_query_add_allocation_param(query, pinned, &params);
+  const bool has_param = gst_query_get_n_allocation_params(query) > 0;
+  if (has_param) {
+    GstAllocator* proposed = nullptr;
+    gst_query_parse_nth_allocation_param(query, 0, &proposed, &params);
+    const bool system = !proposed || g_strcmp0(proposed->mem_type, GST_ALLOCATOR_SYSMEM) == 0;
+    if (proposed) gst_object_unref(proposed);
+    if (!system) return answered;
+  }
+  GstAllocator* pinned = gst_aero_pinned_allocator_get();
+  if (!pinned) return answered;
+  params.align = MAX(params.align, 63);
+  if (has_param) gst_query_set_nth_allocation_param(query, 0, pinned, &params);
+  else gst_query_add_allocation_param(query, pinned, &params);
   gst_object_unref(pinned);
   GST_DEBUG_OBJECT(self, "proposing page-locked memory for the frames");
   return TRUE;

@@ -22,11 +22,24 @@
 #include "orb.h"
 #include "trajectory.h"
 #include "gst_test_util.h"
+#include "../engine/same_features.h"
 
 namespace aeromosaic {
 namespace {
 
 using namespace gsttest;
+
+// The features a meta carries, for comparing with an extractor's.
+Features features_of(const GstAeroFeaturesMeta* m) {
+  Features f;
+  f.resize(m->n_features);
+  for (guint i = 0; i < m->n_features; ++i) {
+    const GstAeroKeypoint& k = m->keypoints[i];
+    f.keypoints[i] = {k.x, k.y, k.size, k.angle, k.response, k.octave};
+  }
+  std::memcpy(f.descriptor_words.data(), m->descriptors, m->n_features * 32);
+  return f;
+}
 
 // The features `extractor` finds in the gray version of `bgr`: what
 // orbextract must attach for that frame.
@@ -60,7 +73,8 @@ TEST(OrbExtract, AttachesFeaturesAndPassesVideoUnchanged) {
   EXPECT_GT(m->n_features, 500u);
   EXPECT_LE(m->n_features, 2000u);
   EXPECT_EQ(reinterpret_cast<guintptr>(m->descriptors) % 64, 0u);
-  EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_SYSTEM);
+  // The default backend (auto) is CUDA where a device is present.
+  EXPECT_EQ(m->memory_type, cuda_available() ? GST_AERO_MEMORY_CUDA : GST_AERO_MEMORY_SYSTEM);
   for (guint i = 0; i < m->n_features; ++i) {
     ASSERT_LT(m->keypoints[i].x, 640.f);
     ASSERT_LT(m->keypoints[i].y, 480.f);
@@ -116,9 +130,7 @@ TEST(OrbExtract, CudaBackendMatchesPortableOrFailsClearlyWithoutGpu) {
   GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
   ASSERT_NE(m, nullptr);
   const Features ref = features_of(img, *make_portable_orb_extractor(OrbOptions{}));
-  ASSERT_EQ(m->n_features, ref.size());
-  EXPECT_EQ(0, std::memcmp(m->keypoints, ref.keypoints.data(), ref.size() * sizeof(GstAeroKeypoint)));
-  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+  expect_same_features(ref, features_of(m), "orbextract backend=cuda");
   EXPECT_EQ(m->memory_type, GST_AERO_MEMORY_CUDA);
   EXPECT_NE(m->device_descriptors, nullptr);
   gst_buffer_unref(out);
@@ -145,8 +157,7 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
     ASSERT_NE(out, nullptr) << backend;
     GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
     ASSERT_NE(m, nullptr) << backend;
-    ASSERT_EQ(m->n_features, ref.size()) << backend;
-    EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32)) << backend;
+    expect_same_features(ref, features_of(m), backend);
     EXPECT_EQ(m->memory_type, std::string(backend) == "cuda" ? GST_AERO_MEMORY_CUDA : GST_AERO_MEMORY_SYSTEM);
     // The CPU backend says that it downloads every frame; the CUDA one is silent.
     const std::string warning = pop_error(h->element, GST_MESSAGE_WARNING);
@@ -211,8 +222,7 @@ TEST(OrbExtract, CudaBackendOffersPinnedMemoryUpstream) {
     ASSERT_NE(out, nullptr);
     GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
     ASSERT_NE(m, nullptr);
-    ASSERT_EQ(m->n_features, ref.size()) << backend;
-    EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32)) << backend;
+    expect_same_features(ref, features_of(m), backend);
     gst_buffer_unref(out);
     gst_harness_teardown(h);
   }

@@ -108,7 +108,9 @@ struct BusMessage {
 // its own, a bus to read back what the elements said.
 class Rig {
  public:
-  explicit Rig(const std::string& name, const std::string& chain = "orbextract ! ") : dir_(temp_dir(name)) {
+  // cv::ORB by default, so that the faults meet the same features on every
+  // host (backend=auto is the CUDA extractor where a GPU is present).
+  explicit Rig(const std::string& name, const std::string& chain = "orbextract backend=cpu ! ") : dir_(temp_dir(name)) {
     const std::string launch = chain + "hashmatch trajectory-location=" + trajectory_path() +
                                " ! mosaicstitch stitch-mode=all location=" + mosaic_path();
     h_ = harness_with_bus(launch.c_str());
