@@ -29,6 +29,13 @@ void FrameConverter::reset() {
   buffer_ = nullptr;
 }
 
+void FrameConverter::set_allocator(GstAllocator* allocator) {
+  if (allocator == allocator_) return;
+  reset();
+  if (allocator_) gst_object_unref(allocator_);
+  allocator_ = allocator ? GST_ALLOCATOR(gst_object_ref(allocator)) : nullptr;
+}
+
 cv::Mat FrameConverter::view(const GstVideoFrame* frame, GstVideoFormat format) {
   const GstVideoInfo* info = &frame->info;
   const int w = GST_VIDEO_INFO_WIDTH(info), h = GST_VIDEO_INFO_HEIGHT(info);
@@ -58,7 +65,8 @@ cv::Mat FrameConverter::view(const GstVideoFrame* frame, GstVideoFormat format) 
     if (!converter_)
       throw std::runtime_error(std::string("cannot convert ") + gst_video_format_to_string(in_format) + " to " +
                                gst_video_format_to_string(format));
-    buffer_ = gst_buffer_new_allocate(nullptr, GST_VIDEO_INFO_SIZE(&out_), nullptr);
+    buffer_ = gst_buffer_new_allocate(allocator_, GST_VIDEO_INFO_SIZE(&out_), nullptr);
+    if (!buffer_) throw std::runtime_error("cannot allocate the conversion buffer");
   }
   if (!gst_video_frame_map(&out_frame_, &out_, buffer_, GST_MAP_READWRITE))
     throw std::runtime_error("cannot map the conversion buffer");

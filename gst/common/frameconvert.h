@@ -13,7 +13,10 @@ class FrameConverter {
   FrameConverter() = default;
   FrameConverter(const FrameConverter&) = delete;
   FrameConverter& operator=(const FrameConverter&) = delete;
-  ~FrameConverter() { reset(); }
+  ~FrameConverter() {
+    reset();
+    set_allocator(nullptr);
+  }
 
   // A view of `frame` as `format` (GST_VIDEO_FORMAT_GRAY8 or _BGR). The view
   // borrows the frame itself when no conversion is needed (GRAY8 from the luma
@@ -21,11 +24,15 @@ class FrameConverter {
   // Throws std::runtime_error when the conversion cannot be set up.
   cv::Mat view(const GstVideoFrame* frame, GstVideoFormat format);
   void reset();
+  // Where the internal buffer is allocated from (null: system memory); takes
+  // effect at the next conversion set-up.
+  void set_allocator(GstAllocator* allocator);
 
  private:
   GstVideoConverter* converter_ = nullptr;
   GstVideoInfo in_{}, out_{};
   GstBuffer* buffer_ = nullptr;
+  GstAllocator* allocator_ = nullptr;
   GstVideoFrame out_frame_{};
   bool mapped_ = false;
 };

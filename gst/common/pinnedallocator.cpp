@@ -54,6 +54,27 @@ static void gst_aero_pinned_allocator_class_init(GstAeroPinnedAllocatorClass* kl
 
 static void gst_aero_pinned_allocator_init(GstAeroPinnedAllocator*) {}
 
+gboolean gst_aero_offer_pinned_memory(GstQuery* query) {
+  if (gst_query_get_n_allocation_pools(query) > 0) return FALSE;
+  GstAllocationParams params;
+  gst_allocation_params_init(&params);
+  const bool has_param = gst_query_get_n_allocation_params(query) > 0;
+  if (has_param) {
+    GstAllocator* proposed = nullptr;
+    gst_query_parse_nth_allocation_param(query, 0, &proposed, &params);
+    const bool system = !proposed || g_strcmp0(proposed->mem_type, GST_ALLOCATOR_SYSMEM) == 0;
+    if (proposed) gst_object_unref(proposed);
+    if (!system) return FALSE;
+  }
+  GstAllocator* pinned = gst_aero_pinned_allocator_get();
+  if (!pinned) return FALSE;
+  params.align = MAX(params.align, 63);
+  if (has_param) gst_query_set_nth_allocation_param(query, 0, pinned, &params);
+  else gst_query_add_allocation_param(query, pinned, &params);
+  gst_object_unref(pinned);
+  return TRUE;
+}
+
 GstAllocator* gst_aero_pinned_allocator_get(void) {
   if (!aeromosaic::cuda_available()) return nullptr;
   static GstAllocator* allocator = nullptr;

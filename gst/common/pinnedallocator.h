@@ -14,4 +14,10 @@ G_DECLARE_FINAL_TYPE(GstAeroPinnedAllocator, gst_aero_pinned_allocator, GST, AER
  * is not available. */
 GstAllocator* gst_aero_pinned_allocator_get(void);
 
+/* Puts the pinned allocator in an allocation answer where nothing better
+ * is there: no pool, and no allocator or plain system memory as the first
+ * one (a pool or allocator of downstream's own, a display sink's say, is
+ * left alone). Returns whether it did. */
+gboolean gst_aero_offer_pinned_memory(GstQuery* query);
+
 G_END_DECLS

@@ -56,6 +56,7 @@
 
 #include "common/aeroenums.h"
 #include "common/frameconvert.h"
+#include "common/pinnedallocator.h"
 #include "meta/aeromosaicmeta.h"
 #include "mosaic.h"
 
@@ -227,6 +228,28 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
     return FALSE;
   }
   GST_INFO_OBJECT(self, "mosaic tiles on %s", aeromosaic::to_string(st.mosaic->canvas().backend()));
+  // Frames converted for a device canvas land in page-locked memory, so
+  // their upload is a direct DMA.
+  GstAllocator* pinned =
+      st.mosaic->canvas().backend() == aeromosaic::Backend::Cuda ? gst_aero_pinned_allocator_get() : nullptr;
+  st.converter.set_allocator(pinned);
+  if (pinned) gst_object_unref(pinned);
+  return TRUE;
+}
+
+// For a device canvas, upstream is offered page-locked memory as orbextract
+// does, so a BGR frame reaches the canvas's upload without a copy.
+static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
+  const gboolean answered =
+      GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->propose_allocation(trans, decide, query);
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  GST_OBJECT_LOCK(self);
+  const GstAeroBackend backend = self->state->backend;
+  GST_OBJECT_UNLOCK(self);
+  if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
+      !gst_aero_offer_pinned_memory(query))
+    return answered;
+  GST_DEBUG_OBJECT(self, "proposing page-locked memory for the frames");
   return TRUE;
 }
 
@@ -525,6 +548,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   trans_class->set_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_set_caps);
   trans_class->get_unit_size = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_get_unit_size);
   trans_class->transform = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform);
+  trans_class->propose_allocation = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_propose_allocation);
   trans_class->passthrough_on_same_caps = FALSE;
   gst_type_mark_as_plugin_api(GST_TYPE_AERO_BLEND, static_cast<GstPluginAPIFlags>(0));
   gst_type_mark_as_plugin_api(GST_TYPE_AERO_BACKEND, static_cast<GstPluginAPIFlags>(0));

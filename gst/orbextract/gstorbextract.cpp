@@ -234,24 +234,8 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
   const GstAeroBackend backend = self->state->backend;
   GST_OBJECT_UNLOCK(self);
   if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
-      gst_query_get_n_allocation_pools(query) > 0)
+      !gst_aero_offer_pinned_memory(query))
     return answered;
-  GstAllocationParams params;
-  gst_allocation_params_init(&params);
-  const bool has_param = gst_query_get_n_allocation_params(query) > 0;
-  if (has_param) {
-    GstAllocator* proposed = nullptr;
-    gst_query_parse_nth_allocation_param(query, 0, &proposed, &params);
-    const bool system = !proposed || g_strcmp0(proposed->mem_type, GST_ALLOCATOR_SYSMEM) == 0;
-    if (proposed) gst_object_unref(proposed);
-    if (!system) return answered;
-  }
-  GstAllocator* pinned = gst_aero_pinned_allocator_get();
-  if (!pinned) return answered;
-  params.align = MAX(params.align, 63);
-  if (has_param) gst_query_set_nth_allocation_param(query, 0, pinned, &params);
-  else gst_query_add_allocation_param(query, pinned, &params);
-  gst_object_unref(pinned);
   GST_DEBUG_OBJECT(self, "proposing page-locked memory for the frames");
   return TRUE;
 }

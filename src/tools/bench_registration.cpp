@@ -24,7 +24,8 @@
 // then a 1280x720 preview of the whole mosaic, as mosaicstitch does per
 // stitched frame (host clock; the CUDA calls return when their work is done),
 // and for CUDA the device's own split of the warp (CUDA events): the frame's
-// upload, then the warp and blend kernel.
+// upload, then the warp and blend kernel; CUDA twice, the frames in ordinary
+// and in page-locked host memory.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -174,24 +175,38 @@ Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
       *matcher, f);
 }
 
-// The frames stitched at their true places on `backend`.
+// The frames stitched at their true places on `backend`; with `pinned`
+// the colour frames are in page-locked host memory (as mosaicstitch
+// backend=cuda has upstream allocate them, or converts into).
 struct StitchRow {
   std::string resolution;
   Backend backend;
+  bool pinned;
   double warp, preview, tiles;
   double upload = 0, kernel = 0;  // device time within `warp` (CUDA)
 };
 
-StitchRow stitch(const Frames& f, Backend backend, const char* name) {
+StitchRow stitch(const Frames& f, Backend backend, const char* name, bool pinned = false) {
   CanvasOptions o;
   o.backend = backend;
   Mosaic mosaic(o);
   cv::Mat preview(720, 1280, CV_8UC4);
   std::vector<double> warp, render, upload, kernel;
+  std::vector<std::shared_ptr<std::uint8_t>> blocks;
+  std::vector<cv::Mat> frames;
+  for (const cv::Mat& bgr : f.bgr) {
+    if (!pinned) {
+      frames.push_back(bgr);
+      continue;
+    }
+    blocks.emplace_back(static_cast<std::uint8_t*>(cuda_pinned_alloc(bgr.total() * 3)), cuda_pinned_free);
+    frames.emplace_back(bgr.rows, bgr.cols, CV_8UC3, blocks.back().get());
+    bgr.copyTo(frames.back());
+  }
   const Eigen::Matrix3d to_first = f.truth[0].inverse();
-  for (std::size_t i = 0; i < f.bgr.size(); ++i) {
+  for (std::size_t i = 0; i < frames.size(); ++i) {
     const auto t0 = Clock::now();
-    mosaic.add(f.bgr[i], 0, to_first * f.truth[i]);
+    mosaic.add(frames[i], 0, to_first * f.truth[i]);
     warp.push_back(ms_since(t0));
     if (const TileDevice* d = mosaic.canvas().device()) {
       upload.push_back(d->timing().upload_ms);
@@ -201,7 +216,7 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name) {
     mosaic.render_preview(preview);
     render.push_back(ms_since(t1));
   }
-  StitchRow r{name, backend, median(warp), median(render), double(mosaic.canvas().tiles())};
+  StitchRow r{name, backend, pinned, median(warp), median(render), double(mosaic.canvas().tiles())};
   if (!upload.empty()) {
     r.upload = median(upload);
     r.kernel = median(kernel);
@@ -328,6 +343,7 @@ int main(int argc, char** argv) {
     if (gpu) {
       stitch(f, Backend::Cuda, r.name);  // warm-up
       stitch_rows.push_back(stitch(f, Backend::Cuda, r.name));
+      stitch_rows.push_back(stitch(f, Backend::Cuda, r.name, true));
     }
   }
   std::printf("### Registration of one frame (ms, medians; speed-up: total against the cv::ORB row)\n\n");
@@ -365,8 +381,8 @@ int main(int argc, char** argv) {
       std::snprintf(upload, sizeof upload, "%.3f", r.upload);
       std::snprintf(kernel, sizeof kernel, "%.3f", r.kernel);
     }
-    std::printf("| %s | %s | %.3f | %s | %s | %.3f | %.3f | %.1fx | %.0f |\n", r.resolution.c_str(),
-                to_string(r.backend), r.warp, upload, kernel, r.preview, total,
+    std::printf("| %s | %s%s | %.3f | %s | %s | %.3f | %.3f | %.1fx | %.0f |\n", r.resolution.c_str(),
+                to_string(r.backend), r.pinned ? ", pinned frame" : "", r.warp, upload, kernel, r.preview, total,
                 total > 0 ? stitch_base / total : 0.0, r.tiles);
   }
   if (!gpu) std::printf("\n(no CUDA rows: %s)\n", cuda_unavailable_reason().c_str());

@@ -492,6 +492,23 @@ TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
   EXPECT_LT(cv::norm(cpu.preview, gpu.preview, cv::NORM_L1) / double(cpu.preview.total() * 4), 3.0);
 }
 
+// A device canvas has upstream allocate page-locked frames (uploaded by
+// direct DMA); a host canvas plain memory.
+TEST(MosaicStitch, CudaBackendOffersPinnedMemoryUpstream) {
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  for (const char* backend : {"cuda", "cpu"}) {
+    GstHarness* h = gst_harness_new_parse((std::string("mosaicstitch backend=") + backend).c_str());
+    gst_harness_set_src_caps_str(h, caps_string("BGR", 320, 240).c_str());
+    GstBuffer* in = gst_harness_create_buffer(h, 320 * 240 * 3);
+    GstMapInfo map;
+    ASSERT_TRUE(gst_buffer_map(in, &map, GST_MAP_READ));
+    EXPECT_EQ(cuda_is_pinned(map.data), std::string(backend) == "cuda") << backend;
+    gst_buffer_unmap(in, &map);
+    gst_buffer_unref(in);
+    gst_harness_teardown(h);
+  }
+}
+
 TEST(MosaicStitch, EosWithoutFramesWarnsAndWritesNothing) {
   const std::string dir = temp_dir("empty");
   const std::string loc = dir + "/m.png";
