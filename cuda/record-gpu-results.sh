@@ -2,9 +2,10 @@
 # Writes docs/benchmarks-gpu.md from the files a cuda/gpu-run.sh run left in
 # its $OUT folder (fetched to this machine), so the GPU figures in docs/ say
 # which card and which commit produced them.
-#   cuda/record-gpu-results.sh OUT_DIR [COMMIT] [NOTE.md]
+#   cuda/record-gpu-results.sh OUT_DIR [COMMIT] [NOTE.md] [DOC]
 # OUT_DIR: results.tar unpacked; COMMIT: the bundle's commit; NOTE.md: what
-# the reader must know about this run, placed under the header.
+# the reader must know about this run, placed under the header; DOC: the
+# page written (default docs/benchmarks-gpu.md; one per card kept apart).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 dir=$1
@@ -21,11 +22,12 @@ summary() {
 tests=$(summary "$dir/engine-tests.log")
 element_tests=$(summary "$dir/element-tests.log")
 note=${3:-}
+doc=${4:-$root/docs/benchmarks-gpu.md}
 # The failed tests by name, engine and elements.
 failed=$(cat "$dir/engine-tests.log" "$dir/element-tests.log" 2>/dev/null |
   sed -n 's/^\[  FAILED  \] \([A-Za-z0-9_/.]*\) (.*/\1/p' | sort -u | tr '\n' ' ')
 {
-  echo "# GPU benchmarks"
+  echo "# GPU benchmarks: ${card%%,*}"
   echo
   echo "Measured by \`cuda/gpu-run.sh\` (bundle from \`cuda/make-gpu-bundle.sh\`, commit $commit) on a"
   echo "GPU host: **$card** (name, driver, memory, SM clock, max SM clock, as \`nvidia-smi\`"
@@ -55,7 +57,7 @@ failed=$(cat "$dir/engine-tests.log" "$dir/element-tests.log" 2>/dev/null |
   section "The matchers alone" bench-matcher.md "\`aeromosaic-bench-matcher\`:" '/^### /,$p'
   section "Through GStreamer" pipelines.md "" p
   [ -f "$dir/soak.md" ] && section "Memory over a long run" soak.md "" p
-} > "$root/docs/benchmarks-gpu.md.tmp"
+} > "$doc.tmp"
 # Replaced only once complete, so a failed run leaves the last figures.
-mv "$root/docs/benchmarks-gpu.md.tmp" "$root/docs/benchmarks-gpu.md"
-echo "wrote docs/benchmarks-gpu.md ($card)"
+mv "$doc.tmp" "$doc"
+echo "wrote $doc ($card)"
