@@ -31,9 +31,9 @@ struct CudaContext {
 };
 CudaContext cuda_context();
 
-// Page-locked host memory, from which the CUDA extractor's upload of a frame
-// is a direct, asynchronous DMA (orbextract offers it to upstream elements
-// as their buffers' memory). cuda_pinned_alloc throws std::runtime_error
+// Page-locked host memory, from which the CUDA backends' upload of a frame
+// is a direct, asynchronous DMA (orbextract and mosaicstitch offer it to
+// upstream elements as their buffers' memory). cuda_pinned_alloc throws std::runtime_error
 // where CUDA is not available; cuda_is_pinned is false there.
 void* cuda_pinned_alloc(std::size_t bytes);
 void cuda_pinned_free(void* p);

@@ -1,6 +1,6 @@
-/* A GstAllocator of page-locked host memory, which orbextract backend=cuda
- * offers upstream in its allocation answer: frames written there reach the
- * device by direct DMA. */
+/* A GstAllocator of page-locked host memory, which orbextract and
+ * mosaicstitch offer upstream in their allocation answer when their work is
+ * on CUDA: frames written there reach the device by direct DMA. */
 #pragma once
 
 #include <gst/gst.h>

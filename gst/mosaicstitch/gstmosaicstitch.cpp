@@ -30,8 +30,9 @@
  * scaled to fit it, with the full resolution in `location`.tiles/ as PNG
  * pieces listed in the sidecar.
  *
- * With `backend=cuda` the tiles frames land on live in device memory: each
- * stitched frame is uploaded once and warped and blended into all its tiles
+ * With `backend=cuda` (what `auto` is where a device is present) the tiles
+ * frames land on live in device memory: each stitched frame is uploaded once
+ * (from page-locked memory, offered upstream) and warped and blended into all its tiles
  * in one launch, and the preview is rendered there. Past
  * `device-memory-limit` the least recently used tiles move to host memory
  * (and on, past `memory-limit`, to disk) and come back when a frame lands on

@@ -10,9 +10,12 @@
  * with its stride); RGB input is converted to gray internally. In builds with
  * GstCuda the luma formats are also taken in CUDA memory
  * (video/x-raw(memory:CUDAMemory), from cudaupload or a hardware decoder):
- * backend=cuda reads them on the device, backend=cpu has them downloaded.
- * With backend=cuda the descriptors also stay on the device, recorded in the
- * meta for hashmatch backend=cuda.
+ * backend=cuda reads them on the device (and offers those elements its own
+ * CUDA context, so no copy between contexts is needed), backend=cpu has them
+ * downloaded. For system memory, backend=cuda offers upstream page-locked
+ * memory, from which a frame's upload is a direct DMA. With backend=cuda the
+ * descriptors also stay on the device, recorded in the meta for hashmatch
+ * backend=cuda. backend=auto (the default) is cuda where a device is present.
  *
  * With `grid` on (the default), the frame is cut into `grid-cols` x
  * `grid-rows` cells with an equal share of `max-features` each, and cells left
