@@ -55,31 +55,40 @@ void select_candidates(const OrbOptions& o, int width, int height, const std::ve
   const int cols = o.grid_cols, rows = o.grid_rows, cells = cols * rows;
   const int quota = std::max(1, o.max_features / cells);
   const float cw = static_cast<float>(width) / cols, ch = static_cast<float>(height) / rows;
-  auto cell_of = [&](const Candidate& c) {
+  const std::size_t n = sorted.size();
+  std::vector<int> cell(n);
+  std::vector<int> counts(static_cast<std::size_t>(cells), 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Candidate& c = sorted[i];
     const int cx = std::min(cols - 1, std::max(0, static_cast<int>(c.x / cw)));
     const int cy = std::min(rows - 1, std::max(0, static_cast<int>(c.y / ch)));
-    return static_cast<std::size_t>(cy * cols + cx);
-  };
-  std::vector<int> counts(static_cast<std::size_t>(cells), 0);
-  for (const Candidate& c : sorted)
-    if (c.fast > o.fast_threshold) ++counts[cell_of(c)];
-  std::vector<const Candidate*> admitted;
-  admitted.reserve(sorted.size());
-  for (const Candidate& c : sorted)
-    if (c.fast > o.fast_threshold || counts[cell_of(c)] * 4 < quota) admitted.push_back(&c);
+    cell[i] = cy * cols + cx;
+    if (c.fast > o.fast_threshold) ++counts[static_cast<std::size_t>(cell[i])];
+  }
+  // 0: left out; 1: admitted; 2: taken. Admitted and taken in input order,
+  // so the taken ones come out in `stronger` order with no sort.
+  std::vector<unsigned char> state(n, 0);
+  for (std::size_t i = 0; i < n; ++i)
+    if (sorted[i].fast > o.fast_threshold || counts[static_cast<std::size_t>(cell[i])] * 4 < quota) state[i] = 1;
   std::fill(counts.begin(), counts.end(), 0);
-  std::vector<char> taken(admitted.size(), 0);
-  for (std::size_t i = 0; i < admitted.size() && chosen.size() < limit; ++i) {
-    int& n = counts[cell_of(*admitted[i])];
-    if (n < quota) {
-      ++n;
-      taken[i] = 1;
-      chosen.push_back(*admitted[i]);
+  std::size_t taken = 0;
+  for (std::size_t i = 0; i < n && taken < limit; ++i) {
+    if (state[i] != 1) continue;
+    int& k = counts[static_cast<std::size_t>(cell[i])];
+    if (k < quota) {
+      ++k;
+      state[i] = 2;
+      ++taken;
     }
   }
-  for (std::size_t i = 0; i < admitted.size() && chosen.size() < limit; ++i)
-    if (!taken[i]) chosen.push_back(*admitted[i]);
-  std::sort(chosen.begin(), chosen.end(), stronger);
+  for (std::size_t i = 0; i < n && taken < limit; ++i)
+    if (state[i] == 1) {
+      state[i] = 2;
+      ++taken;
+    }
+  chosen.reserve(taken);
+  for (std::size_t i = 0; i < n; ++i)
+    if (state[i] == 2) chosen.push_back(sorted[i]);
 }
 
 }  // namespace aeromosaic::orb

@@ -169,5 +169,67 @@ TEST(PortableOrb, RegistersAFlightAsWellAsCvOrb) {
   testing::expect_as_good(ours, cv);
 }
 
+
+// The grid selection against its rule written out plainly (weak corners
+// only in cells short of a quarter of their quota; up to the quota per cell
+// by strength; the rest by strength; at most max_features; stronger order),
+// on random candidates crowded into some cells and missing from others.
+TEST(OrbSelect, GridSelectionFollowsItsRule) {
+  std::mt19937 rng(5);
+  for (int round = 0; round < 20; ++round) {
+    OrbOptions o;
+    o.max_features = 200 + round * 37;
+    o.grid_cols = 1 + round % 8;
+    o.grid_rows = 1 + round % 5;
+    const int w = 640, h = 480;
+    std::vector<orb::Candidate> c;
+    const int n = 500 + int(rng() % 4000);
+    for (int i = 0; i < n; ++i) {
+      // A quarter of the frame holds most corners.
+      const bool crowd = rng() % 4 != 0;
+      const float x = std::uniform_real_distribution<float>(0, crowd ? w / 3.0f : float(w))(rng);
+      const float y = std::uniform_real_distribution<float>(0, crowd ? h / 3.0f : float(h))(rng);
+      const int fast = o.min_fast_threshold + 1 + int(rng() % 40);
+      c.push_back({x, y, i % 997, i / 997, int(rng() % 8), fast, std::uniform_real_distribution<float>(0, 1)(rng)});
+    }
+    std::sort(c.begin(), c.end(), orb::stronger);
+    std::vector<orb::Candidate> got;
+    orb::select_candidates(o, w, h, c, got);
+
+    const int cells = o.grid_cols * o.grid_rows, quota = std::max(1, o.max_features / cells);
+    auto cell_of = [&](const orb::Candidate& k) {
+      const int cx = std::min(o.grid_cols - 1, int(k.x / (float(w) / o.grid_cols)));
+      const int cy = std::min(o.grid_rows - 1, int(k.y / (float(h) / o.grid_rows)));
+      return cy * o.grid_cols + cx;
+    };
+    std::vector<int> strong(cells, 0), per_cell(cells, 0);
+    for (const auto& k : c)
+      if (k.fast > o.fast_threshold) ++strong[cell_of(k)];
+    std::vector<orb::Candidate> admitted, want, rest;
+    for (const auto& k : c)
+      if (k.fast > o.fast_threshold || strong[cell_of(k)] * 4 < quota) admitted.push_back(k);
+    for (const auto& k : admitted) {
+      if (want.size() >= std::size_t(o.max_features)) break;
+      if (per_cell[cell_of(k)] < quota) {
+        ++per_cell[cell_of(k)];
+        want.push_back(k);
+      } else {
+        rest.push_back(k);
+      }
+    }
+    for (const auto& k : rest)
+      if (want.size() < std::size_t(o.max_features)) want.push_back(k);
+    std::sort(want.begin(), want.end(), orb::stronger);
+
+    ASSERT_EQ(got.size(), want.size()) << "round " << round;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      ASSERT_EQ(got[i].lx, want[i].lx) << "round " << round << " rank " << i;
+      ASSERT_EQ(got[i].ly, want[i].ly) << "round " << round << " rank " << i;
+      ASSERT_EQ(got[i].level, want[i].level) << "round " << round << " rank " << i;
+    }
+    EXPECT_LE(got.size(), std::size_t(o.max_features));
+  }
+}
+
 }  // namespace
 }  // namespace aeromosaic
