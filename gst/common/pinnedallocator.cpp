@@ -54,8 +54,10 @@ static void gst_aero_pinned_allocator_class_init(GstAeroPinnedAllocatorClass* kl
 
 static void gst_aero_pinned_allocator_init(GstAeroPinnedAllocator*) {}
 
-gboolean gst_aero_offer_pinned_memory(GstQuery* query) {
-  if (gst_query_get_n_allocation_pools(query) > 0) return FALSE;
+gboolean gst_aero_offer_pinned_memory(GstQuery* query, GstAeroBackend backend) {
+  if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
+      gst_query_get_n_allocation_pools(query) > 0)
+    return FALSE;
   GstAllocationParams params;
   gst_allocation_params_init(&params);
   const bool has_param = gst_query_get_n_allocation_params(query) > 0;
@@ -72,6 +74,7 @@ gboolean gst_aero_offer_pinned_memory(GstQuery* query) {
   if (has_param) gst_query_set_nth_allocation_param(query, 0, pinned, &params);
   else gst_query_add_allocation_param(query, pinned, &params);
   gst_object_unref(pinned);
+  GST_DEBUG("proposing page-locked memory for the frames");
   return TRUE;
 }
 

@@ -5,6 +5,8 @@
 
 #include <gst/gst.h>
 
+#include "aeroenums.h"
+
 G_BEGIN_DECLS
 
 #define GST_TYPE_AERO_PINNED_ALLOCATOR (gst_aero_pinned_allocator_get_type())
@@ -14,10 +16,11 @@ G_DECLARE_FINAL_TYPE(GstAeroPinnedAllocator, gst_aero_pinned_allocator, GST, AER
  * is not available. */
 GstAllocator* gst_aero_pinned_allocator_get(void);
 
-/* Puts the pinned allocator in an allocation answer where nothing better
- * is there: no pool, and no allocator or plain system memory as the first
- * one (a pool or allocator of downstream's own, a display sink's say, is
- * left alone). Returns whether it did. */
-gboolean gst_aero_offer_pinned_memory(GstQuery* query);
+/* For an element whose `backend` resolves to CUDA, puts the pinned
+ * allocator in an allocation answer where nothing better is there: no pool,
+ * and no allocator or plain system memory as the first one (a pool or
+ * allocator of downstream's own, a display sink's say, is left alone).
+ * Returns whether it did. */
+gboolean gst_aero_offer_pinned_memory(GstQuery* query, GstAeroBackend backend);
 
 G_END_DECLS

@@ -236,11 +236,7 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
   GST_OBJECT_LOCK(self);
   const GstAeroBackend backend = self->state->backend;
   GST_OBJECT_UNLOCK(self);
-  if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda ||
-      !gst_aero_offer_pinned_memory(query))
-    return answered;
-  GST_DEBUG_OBJECT(self, "proposing page-locked memory for the frames");
-  return TRUE;
+  return gst_aero_offer_pinned_memory(query, backend) || answered;
 }
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
