@@ -61,17 +61,20 @@ void usage() {
 struct Sample {
   int frame;
   double rss, canvas, ms;
+  double device = 0;  // MiB of device memory in use, with a CUDA backend
 };
 
-// Resident memory and canvas memory (left axis, MiB) and time per frame
-// (right axis, ms) over the flight.
+// Resident memory, canvas memory and, with a CUDA backend, device memory
+// (left axis, MiB) and time per frame (right axis, ms) over the flight.
 void plot(const std::vector<Sample>& samples, double limit_mib, const std::string& title, const std::string& path) {
-  const int W = 960, H = 480, L = 70, R = 70, T = 60, B = 50;
+  const int W = 960, H = 480, L = 70, R = 70, T = 76, B = 50;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   double mmax = limit_mib, tmax = 0;
+  bool device = false;
   for (const Sample& s : samples) {
-    mmax = std::max(mmax, s.rss);
+    mmax = std::max({mmax, s.rss, s.device});
     tmax = std::max(tmax, s.ms);
+    device = device || s.device > 0;
   }
   mmax *= 1.15;
   tmax *= 1.5;
@@ -90,19 +93,21 @@ void plot(const std::vector<Sample>& samples, double limit_mib, const std::strin
     cv::putText(img, cv::format("%.0f", fmax * k / 4), {x - 15, H - B + 20}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1);
   }
   cv::putText(img, "frame", {W / 2 - 20, H - 10}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1);
-  const cv::Scalar rss{200, 80, 40}, canvas{40, 160, 40}, ms{40, 40, 200}, lim{150, 150, 150};
+  const cv::Scalar rss{200, 80, 40}, canvas{40, 160, 40}, ms{40, 40, 200}, lim{150, 150, 150}, dev{170, 60, 170};
   cv::line(img, {L, Y(limit_mib, mmax)}, {W - R, Y(limit_mib, mmax)}, lim, 1, cv::LINE_AA);
   for (std::size_t i = 1; i < samples.size(); ++i) {
     const Sample &a = samples[i - 1], &b = samples[i];
     cv::line(img, {X(a.frame), Y(a.rss, mmax)}, {X(b.frame), Y(b.rss, mmax)}, rss, 2, cv::LINE_AA);
     cv::line(img, {X(a.frame), Y(a.canvas, mmax)}, {X(b.frame), Y(b.canvas, mmax)}, canvas, 2, cv::LINE_AA);
     cv::line(img, {X(a.frame), Y(a.ms, tmax)}, {X(b.frame), Y(b.ms, tmax)}, ms, 2, cv::LINE_AA);
+    if (device) cv::line(img, {X(a.frame), Y(a.device, mmax)}, {X(b.frame), Y(b.device, mmax)}, dev, 2, cv::LINE_AA);
   }
   const std::pair<const char*, cv::Scalar> legend[] = {{"resident memory, MiB (left)", rss},
-                                                       {"canvas tiles in memory, MiB (left)", canvas},
+                                                       {"canvas tiles in host memory, MiB (left)", canvas},
                                                        {"memory-limit", lim},
-                                                       {"time per frame, ms (right)", ms}};
-  for (int i = 0; i < 4; ++i) {
+                                                       {"time per frame, ms (right)", ms},
+                                                       {"device memory in use, MiB (left)", dev}};
+  for (int i = 0; i < (device ? 5 : 4); ++i) {
     cv::line(img, {L + 10 + 240 * (i % 2), 40 + 14 * (i / 2)}, {L + 30 + 240 * (i % 2), 40 + 14 * (i / 2)},
              legend[i].second, 2);
     cv::putText(img, legend[i].first, {L + 36 + 240 * (i % 2), 44 + 14 * (i / 2)}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
@@ -257,7 +262,7 @@ int main(int argc, char** argv) {
       rss_max = std::max(rss_max, rss);
       dev_max = std::max(dev_max, dev);
       if (first_ms == 0.0) first_ms = ms;
-      samples.push_back({i + 1, rss, cmib, ms});
+      samples.push_back({i + 1, rss, cmib, ms, dev});
       last_ms = ms;
       std::printf("frame %6d/%d: rss %7.1f MiB, canvas %5.1f MiB (%llu tiles, %llu on disk), %d segments, %.2f ms/frame",
                   i + 1, o.frames, rss, cmib, static_cast<unsigned long long>(canvas.tiles),
