@@ -75,6 +75,10 @@ run() {  # name, source, pipeline tail
   run "cpu-extract-match" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu trajectory-location=/tmp/t-cpu.jsonl ! fakesink"
   run "cuda-extract-match" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cuda.jsonl ! fakesink"
   run "cudaupload-nv12-cuda-extract-match" "$nv12" "cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda trajectory-location=/tmp/t-cudamem.jsonl ! fakesink"
+  # videoconvert allocates its output from the elements' answer: page-locked
+  # memory on CUDA, so these two differ in the upload as well.
+  run "videoconvert-nv12-cpu-extract-match" "$nv12" "videoconvert ! video/x-raw,format=GRAY8 ! orbextract backend=cpu ! hashmatch backend=cpu ! fakesink"
+  run "videoconvert-nv12-cuda-extract-match" "$nv12" "videoconvert ! video/x-raw,format=GRAY8 ! orbextract backend=cuda ! hashmatch backend=cuda ! fakesink"
   run "cpu-extract-match-stitch-all" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu ! mosaicstitch stitch-mode=all backend=cpu location=/tmp/m-cpu.png ! fakesink"
   run "cuda-extract-match-stitch-all" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda.png ! fakesink"
   echo
