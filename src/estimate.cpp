@@ -182,6 +182,15 @@ double squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, const E
   return (q.hnormalized() - d).squaredNorm();
 }
 
+// The same for an H whose last row is 0 0 1 (every model but the
+// homography): the homogeneous coordinate is exactly 1, so the sums and
+// their result are those above without the division.
+double affine_squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, const Eigen::Vector2d& d) {
+  const double x = H(0, 0) * s.x() + H(0, 1) * s.y() + H(0, 2) - d.x();
+  const double y = H(1, 0) * s.x() + H(1, 1) * s.y() + H(1, 2) - d.y();
+  return x * x + y * y;
+}
+
 }  // namespace
 
 bool fit_model(Model model, const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n,
@@ -215,6 +224,10 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
   if (n < k) return false;
 
   rng_.seed(options_.seed);
+  const bool affine = options_.model != Model::Homography;
+  auto error = [affine](const Eigen::Matrix3d& M, const Eigen::Vector2d& s, const Eigen::Vector2d& d) {
+    return affine ? affine_squared_error(M, s, d) : squared_error(M, s, d);
+  };
   const double t2 = options_.threshold * options_.threshold;
   const double log_fail = std::log(1.0 - options_.confidence);
   long long needed = options_.max_iterations;
@@ -242,7 +255,7 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
     double score = 0;
     int inl = 0;
     for (int i = 0; i < n; ++i) {
-      const double e = squared_error(H, src[i], dst[i]);
+      const double e = error(H, src[i], dst[i]);
       if (e < t2) {
         score += e;
         ++inl;
@@ -272,7 +285,7 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
   // only when it lowers the truncated error.
   auto score_of = [&](const Eigen::Matrix3d& M) {
     double score = 0;
-    for (int i = 0; i < n; ++i) score += std::min(squared_error(M, src[i], dst[i]), t2);
+    for (int i = 0; i < n; ++i) score += std::min(error(M, src[i], dst[i]), t2);
     return score;
   };
   double sum = 0;
@@ -282,7 +295,7 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
     mask_.assign(src.size(), 0);
     sum = 0;
     for (int i = 0; i < n; ++i) {
-      const double e = squared_error(M, src[i], dst[i]);
+      const double e = error(M, src[i], dst[i]);
       if (e < t2) {
         mask_[i] = 1;
         in_src_.push_back(src[i]);
