@@ -148,6 +148,21 @@ static void gst_orb_extract_get_property(GObject* object, guint prop_id, GValue*
   GST_OBJECT_UNLOCK(self);
 }
 
+// The backend property, read from any thread.
+static GstAeroBackend backend_of(GstOrbExtract* self) {
+  GST_OBJECT_LOCK(self);
+  const GstAeroBackend backend = self->state->backend;
+  GST_OBJECT_UNLOCK(self);
+  return backend;
+}
+
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+// Whether the backend property resolves to the CUDA extractor.
+static bool wants_cuda(GstOrbExtract* self) {
+  return aeromosaic::resolve(gst_aero_backend_to_engine(backend_of(self))) == aeromosaic::Backend::Cuda;
+}
+#endif
+
 // (Re)creates the extractor when the options changed. Posts the error and
 // returns FALSE when they are refused.
 static gboolean gst_orb_extract_update(GstOrbExtract* self) {
@@ -206,10 +221,7 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (self->state->cuda_input) {
     gst_cuda_memory_init_once();
-    GST_OBJECT_LOCK(self);
-    const GstAeroBackend backend = self->state->backend;
-    GST_OBJECT_UNLOCK(self);
-    if (aeromosaic::resolve(gst_aero_backend_to_engine(backend)) != aeromosaic::Backend::Cuda)
+    if (!wants_cuda(self))
       GST_ELEMENT_WARNING(self, STREAM, FORMAT,
                           ("orbextract on the CPU takes CUDA memory by downloading every frame: set backend=cuda to "
                            "keep frames on the device"),
@@ -232,11 +244,7 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
   if (caps && has_cuda_memory(caps)) return gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(trans), query);
   const gboolean answered =
       GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
-  GstOrbExtract* self = GST_ORB_EXTRACT(trans);
-  GST_OBJECT_LOCK(self);
-  const GstAeroBackend backend = self->state->backend;
-  GST_OBJECT_UNLOCK(self);
-  return gst_aero_offer_pinned_memory(query, backend) || answered;
+  return gst_aero_offer_pinned_memory(query, backend_of(GST_ORB_EXTRACT(trans))) || answered;
 }
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
@@ -248,9 +256,7 @@ static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQ
 // Returns a reference, or null when there is none to offer.
 static GstCudaContext* shared_cuda_context(GstOrbExtract* self) {
   State& st = *self->state;
-  GST_OBJECT_LOCK(self);
-  const bool cuda = aeromosaic::resolve(gst_aero_backend_to_engine(st.backend)) == aeromosaic::Backend::Cuda;
-  GST_OBJECT_UNLOCK(self);
+  const bool cuda = wants_cuda(self);
   std::string failure;
   bool created = false;
   GstCudaContext* ctx = nullptr;

@@ -175,6 +175,19 @@ Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
       *matcher, f);
 }
 
+// Copies of frames in page-locked host memory, alive as long as this is.
+struct PinnedFrames {
+  std::vector<std::shared_ptr<std::uint8_t>> blocks;
+  std::vector<cv::Mat> frames;
+  explicit PinnedFrames(const std::vector<cv::Mat>& from) {
+    for (const cv::Mat& m : from) {
+      blocks.emplace_back(static_cast<std::uint8_t*>(cuda_pinned_alloc(m.total() * m.elemSize())), cuda_pinned_free);
+      frames.emplace_back(m.rows, m.cols, m.type(), blocks.back().get());
+      m.copyTo(frames.back());
+    }
+  }
+};
+
 // The frames stitched at their true places on `backend`; with `pinned`
 // the colour frames are in page-locked host memory (as mosaicstitch
 // backend=cuda has upstream allocate them, or converts into).
@@ -192,17 +205,8 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name, bool pinned
   Mosaic mosaic(o);
   cv::Mat preview(720, 1280, CV_8UC4);
   std::vector<double> warp, render, upload, kernel;
-  std::vector<std::shared_ptr<std::uint8_t>> blocks;
-  std::vector<cv::Mat> frames;
-  for (const cv::Mat& bgr : f.bgr) {
-    if (!pinned) {
-      frames.push_back(bgr);
-      continue;
-    }
-    blocks.emplace_back(static_cast<std::uint8_t*>(cuda_pinned_alloc(bgr.total() * 3)), cuda_pinned_free);
-    frames.emplace_back(bgr.rows, bgr.cols, CV_8UC3, blocks.back().get());
-    bgr.copyTo(frames.back());
-  }
+  const PinnedFrames copies(pinned ? f.bgr : std::vector<cv::Mat>{});
+  const std::vector<cv::Mat>& frames = pinned ? copies.frames : f.bgr;
   const Eigen::Matrix3d to_first = f.truth[0].inverse();
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const auto t0 = Clock::now();
@@ -237,22 +241,17 @@ Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source) {
   CudaOrb orb(oo);
   auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
   std::vector<std::unique_ptr<cuda::DeviceFrame>> on_device;
-  std::vector<std::shared_ptr<std::uint8_t>> pinned;
-  for (const cv::Mat& g : f.gray) {
-    if (source == Source::Device) {
+  if (source == Source::Device)
+    for (const cv::Mat& g : f.gray) {
       on_device.push_back(std::make_unique<cuda::DeviceFrame>());
       on_device.back()->upload(g.data, g.cols, g.rows, g.step[0]);
-    } else if (source == Source::Pinned) {
-      const std::size_t bytes = g.step[0] * static_cast<std::size_t>(g.rows);
-      pinned.emplace_back(static_cast<std::uint8_t*>(cuda_pinned_alloc(bytes)), cuda_pinned_free);
-      std::memcpy(pinned.back().get(), g.data, bytes);
     }
-  }
+  const PinnedFrames pinned(source == Source::Pinned ? f.gray : std::vector<cv::Mat>{});
   return run(
       [&](std::size_t i, Features& out) {
-        const cv::Mat& g = f.gray[i];
+        const cv::Mat& g = source == Source::Pinned ? pinned.frames[i] : f.gray[i];
         if (source == Source::Device) orb.extract(on_device[i]->data(), g.cols, g.rows, on_device[i]->pitch(), true, out);
-        else orb.extract(source == Source::Pinned ? pinned[i].get() : g.data, g.cols, g.rows, g.step[0], false, out);
+        else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
         return double(orb.device().timing().upload_ms);
       },
       *matcher, f);
