@@ -191,6 +191,45 @@ double affine_squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, 
   return x * x + y * y;
 }
 
+// Squared errors of correspondences [begin, end) under H, into e.
+void squared_errors(bool affine, const Eigen::Matrix3d& H, const Eigen::Vector2d* src, const Eigen::Vector2d* dst,
+                    int begin, int end, double* e) {
+  if (affine) {
+    const double a = H(0, 0), b = H(0, 1), c = H(0, 2), d = H(1, 0), f = H(1, 1), g = H(1, 2);
+    for (int i = begin; i < end; ++i) {
+      const double x = a * src[i].x() + b * src[i].y() + c - dst[i].x();
+      const double y = d * src[i].x() + f * src[i].y() + g - dst[i].y();
+      e[i - begin] = x * x + y * y;
+    }
+  } else {
+    for (int i = begin; i < end; ++i) e[i - begin] = squared_error(H, src[i], dst[i]);
+  }
+}
+
+// MSAC score of H (each error, truncated at t2, summed in input order) and
+// its inliers, in blocks: the errors of a block first, a loop the compiler
+// vectorises, then their sum. Stops, with a score of at least `stop`, once
+// the sum reaches `stop`. `errors`, when given, gets every error (n).
+double truncated_score(bool affine, const Eigen::Matrix3d& H, const Eigen::Vector2d* src, const Eigen::Vector2d* dst,
+                       int n, double t2, double stop, int& inliers, double* errors = nullptr) {
+  constexpr int kBlock = 64;
+  double block[kBlock];
+  double score = 0;
+  inliers = 0;
+  for (int begin = 0; begin < n; begin += kBlock) {
+    const int end = std::min(n, begin + kBlock);
+    double* e = errors ? errors + begin : block;
+    squared_errors(affine, H, src, dst, begin, end, e);
+    for (int j = 0; j < end - begin; ++j) {
+      const bool in = e[j] < t2;
+      score += in ? e[j] : t2;
+      inliers += in;
+    }
+    if (score >= stop) break;
+  }
+  return score;
+}
+
 }  // namespace
 
 bool fit_model(Model model, const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n,
@@ -225,9 +264,6 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
 
   rng_.seed(options_.seed);
   const bool affine = options_.model != Model::Homography;
-  auto error = [affine](const Eigen::Matrix3d& M, const Eigen::Vector2d& s, const Eigen::Vector2d& d) {
-    return affine ? affine_squared_error(M, s, d) : squared_error(M, s, d);
-  };
   const double t2 = options_.threshold * options_.threshold;
   const double log_fail = std::log(1.0 - options_.confidence);
   long long needed = options_.max_iterations;
@@ -252,18 +288,9 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
     }
     if (degenerate(options_.model, s, d)) continue;
     if (!fit_model(options_.model, s, d, k, H)) continue;
-    double score = 0;
+    // A hypothesis that reaches the best score so far cannot win.
     int inl = 0;
-    for (int i = 0; i < n; ++i) {
-      const double e = error(H, src[i], dst[i]);
-      if (e < t2) {
-        score += e;
-        ++inl;
-      } else {
-        score += t2;
-      }
-      if (score >= r.score) break;  // cannot win any more
-    }
+    const double score = truncated_score(affine, H, src.data(), dst.data(), n, t2, r.score, inl);
     if (score < r.score) {
       r.score = score;
       r.H = H;
@@ -282,40 +309,40 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
   if (best_inliers < k) return false;
 
   // Refit on the inliers, re-selecting them after each pass; a refit is kept
-  // only when it lowers the truncated error.
-  auto score_of = [&](const Eigen::Matrix3d& M) {
-    double score = 0;
-    for (int i = 0; i < n; ++i) score += std::min(error(M, src[i], dst[i]), t2);
-    return score;
-  };
+  // only when it lowers the truncated error. The errors of the model kept
+  // select its inliers.
+  errors_.resize(src.size());
+  refit_errors_.resize(src.size());
   double sum = 0;
-  auto collect = [&](const Eigen::Matrix3d& M) {
+  auto collect = [&](const std::vector<double>& e) {
     in_src_.clear();
     in_dst_.clear();
     mask_.assign(src.size(), 0);
     sum = 0;
-    for (int i = 0; i < n; ++i) {
-      const double e = error(M, src[i], dst[i]);
-      if (e < t2) {
+    for (int i = 0; i < n; ++i)
+      if (e[i] < t2) {
         mask_[i] = 1;
         in_src_.push_back(src[i]);
         in_dst_.push_back(dst[i]);
-        sum += e;
+        sum += e[i];
       }
-    }
   };
+  const double unbounded = std::numeric_limits<double>::infinity();
+  int inl = 0;
   Eigen::Matrix3d best = r.H;
-  double score = score_of(best);
-  collect(best);
+  double score = truncated_score(affine, best, src.data(), dst.data(), n, t2, unbounded, inl, errors_.data());
+  collect(errors_);
   for (int pass = 0; pass < options_.refine_passes; ++pass) {
     Eigen::Matrix3d refit;
     if (!fit_model(options_.model, in_src_.data(), in_dst_.data(), static_cast<int>(in_src_.size()), refit))
       break;
-    const double refit_score = score_of(refit);
+    const double refit_score =
+        truncated_score(affine, refit, src.data(), dst.data(), n, t2, unbounded, inl, refit_errors_.data());
     if (!(refit_score <= score)) break;
     best = refit;
     score = refit_score;
-    collect(best);
+    std::swap(errors_, refit_errors_);
+    collect(errors_);
   }
   r.H = best;
   r.inliers = mask_;

@@ -63,6 +63,7 @@ class RansacEstimator {
   std::vector<int> sample_;
   std::vector<Eigen::Vector2d> in_src_, in_dst_;
   std::vector<std::uint8_t> mask_;
+  std::vector<double> errors_, refit_errors_;
 };
 
 // Solves the model exactly from a minimal sample or, with more points, in the
