@@ -182,16 +182,10 @@ double squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, const E
   return (q.hnormalized() - d).squaredNorm();
 }
 
-// The same for an H whose last row is 0 0 1 (every model but the
-// homography): the homogeneous coordinate is exactly 1, so the sums and
-// their result are those above without the division.
-double affine_squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, const Eigen::Vector2d& d) {
-  const double x = H(0, 0) * s.x() + H(0, 1) * s.y() + H(0, 2) - d.x();
-  const double y = H(1, 0) * s.x() + H(1, 1) * s.y() + H(1, 2) - d.y();
-  return x * x + y * y;
-}
-
-// Squared errors of correspondences [begin, end) under H, into e.
+// Squared errors of correspondences [begin, end) under H, into e. With
+// `affine` H's last row is 0 0 1 (every model but the homography): the
+// homogeneous coordinate is exactly 1, so the sums and their result are
+// squared_error's without the division.
 void squared_errors(bool affine, const Eigen::Matrix3d& H, const Eigen::Vector2d* src, const Eigen::Vector2d* dst,
                     int begin, int end, double* e) {
   if (affine) {
