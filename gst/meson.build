@@ -31,12 +31,16 @@ if cuda_enabled and cuda_toolkit_include != ''
   endif
 endif
 
+# The frame converter is also tested on its own (tests/gst/frameconvert_test.cpp).
+frameconvert_src = files('common/frameconvert.cpp')
+gst_common_inc = include_directories('common')
+
 plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
 gst_plugin = shared_library('gstaeromosaic',
   'plugin.cpp',
   'common/aeroenums.cpp',
   'common/featuresmeta.cpp',
-  'common/frameconvert.cpp',
+  frameconvert_src,
   'common/pinnedallocator.cpp',
   'orbextract/gstorbextract.cpp',
   'hashmatch/gsthashmatch.cpp',

@@ -1,6 +1,8 @@
 /* Converts mapped video frames of any raw format into the one format an
  * engine stage needs (GRAY8 for features, BGR for the canvas), with the
- * frame's real strides, through GstVideoConverter. */
+ * frame's real strides, through GstVideoConverter (with a worker thread per
+ * core), or cv::cvtColor where the conversion only moves bytes (GRAY8 and the
+ * RGB formats to BGR), which gives the same bytes. */
 #pragma once
 
 #include <gst/video/video.h>
@@ -35,6 +37,7 @@ class FrameConverter {
   GstAllocator* allocator_ = nullptr;
   GstVideoFrame out_frame_{};
   bool mapped_ = false;
+  int shuffle_ = -1;  // a cv::cvtColor code where the conversion only moves bytes
 };
 
 // Whether the format's first plane is an 8-bit luma plane usable as GRAY8.

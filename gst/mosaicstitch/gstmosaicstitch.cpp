@@ -365,12 +365,10 @@ static void render_preview(const aeromosaic::Mosaic& mosaic, GstVideoFrame* out)
             GST_VIDEO_FRAME_PLANE_DATA(out, 0), static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(out, 0)));
   mosaic.render_preview(m);  // BGR order
   if (channels == 4) {
-    // Opaque alpha where the format has it; x formats ignore it.
-    std::vector<cv::Mat> planes;
-    cv::split(m, planes);
-    planes[3].setTo(255);
-    if (f == GST_VIDEO_FORMAT_RGBx || f == GST_VIDEO_FORMAT_RGBA) std::swap(planes[0], planes[2]);
-    cv::merge(planes, m);
+    // Opaque alpha where the format has it (x formats ignore it); the
+    // background the engine leaves is all zero. In place, a pass each.
+    if (f == GST_VIDEO_FORMAT_RGBx || f == GST_VIDEO_FORMAT_RGBA) cv::cvtColor(m, m, cv::COLOR_BGRA2RGBA);
+    m |= cv::Scalar(0, 0, 0, 255);
   } else if (f == GST_VIDEO_FORMAT_RGB) {
     cv::cvtColor(m, m, cv::COLOR_BGR2RGB);
   }

@@ -413,6 +413,55 @@ TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
   std::filesystem::remove_all(dir);
 }
 
+// The preview of one keyframe in each output format: the same picture, each
+// channel where the format puts it, alpha opaque everywhere.
+TEST(MosaicStitch, PreviewIsTheSamePictureInEveryOutputFormat) {
+  const std::string dir = temp_dir("formats");
+  const cv::Mat frame = texture(320, 240);
+  cv::Mat want;  // the BGR preview, the reference
+  for (const char* format : {"BGR", "RGB", "BGRx", "RGBx", "BGRA", "RGBA"}) {
+    SCOPED_TRACE(format);
+    const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + dir + "/m.png";
+    GstHarness* h = gst_harness_new_parse(launch.c_str());
+    gst_harness_set_src_caps_str(h, caps_string("BGR", frame.cols, frame.rows).c_str());
+    gst_harness_set_sink_caps_str(h, caps_string(format, 200, 180).c_str());
+    GstBuffer* preview = push_pull(h, frame, "BGR");
+    ASSERT_NE(preview, nullptr);
+    GstVideoInfo info;
+    gst_video_info_set_format(&info, gst_video_format_from_string(format), 200, 180);
+    GstVideoFrame vf;
+    ASSERT_TRUE(gst_video_frame_map(&vf, &info, preview, GST_MAP_READ));
+    const GstVideoFormatInfo* fi = info.finfo;
+    const int ps = GST_VIDEO_FRAME_COMP_PSTRIDE(&vf, 0);
+    cv::Mat bgr(180, 200, CV_8UC3);
+    int transparent = 0;
+    for (int y = 0; y < 180; ++y) {
+      const guint8* row = static_cast<const guint8*>(GST_VIDEO_FRAME_PLANE_DATA(&vf, 0)) + y * GST_VIDEO_FRAME_PLANE_STRIDE(&vf, 0);
+      for (int x = 0; x < 200; ++x) {
+        const guint8* px = row + x * ps;
+        bgr.at<cv::Vec3b>(y, x) = {px[GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_B)],
+                                   px[GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_G)],
+                                   px[GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_R)]};
+        if (ps == 4) transparent += px[6 - GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_R) -
+                                       GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_G) -
+                                       GST_VIDEO_FORMAT_INFO_POFFSET(fi, GST_VIDEO_COMP_B)] != 255;
+      }
+    }
+    gst_video_frame_unmap(&vf);
+    gst_buffer_unref(preview);
+    gst_harness_teardown(h);
+    EXPECT_EQ(transparent, 0);
+    if (want.empty()) {
+      want = bgr;
+      // The frame fills the preview's width, centred: mostly drawn, not black.
+      EXPECT_GT(cv::countNonZero(want.reshape(1)), 200 * 150);
+    } else {
+      EXPECT_EQ(cv::norm(bgr, want, cv::NORM_INF), 0.0);
+    }
+  }
+  std::filesystem::remove_all(dir);
+}
+
 // Nothing stitched is lost when the pipeline stops without EOS (an upstream
 // error, NULL from an application).
 TEST(MosaicStitch, MosaicWrittenWhenStoppedWithoutEos) {
