@@ -79,6 +79,9 @@ run() {  # name, source, pipeline tail
   # memory on CUDA, so these two differ in the upload as well.
   run "videoconvert-nv12-cpu-extract-match" "$nv12" "videoconvert ! video/x-raw,format=GRAY8 ! orbextract backend=cpu ! hashmatch backend=cpu ! fakesink"
   run "videoconvert-nv12-cuda-extract-match" "$nv12" "videoconvert ! video/x-raw,format=GRAY8 ! orbextract backend=cuda ! hashmatch backend=cuda ! fakesink"
+  # The default: keyframes stitched (the others only registered), a preview per keyframe.
+  run "cpu-extract-match-stitch" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu ! mosaicstitch backend=cpu location=/tmp/mk-cpu.png ! fakesink"
+  run "cuda-extract-match-stitch" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch backend=cuda location=/tmp/mk-cuda.png ! fakesink"
   run "cpu-extract-match-stitch-all" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu ! mosaicstitch stitch-mode=all backend=cpu location=/tmp/m-cpu.png ! fakesink"
   run "cuda-extract-match-stitch-all" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda.png ! fakesink"
   echo
