@@ -84,7 +84,8 @@ run() {  # name, source, pipeline tail
   run "cuda-extract-match-stitch" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch backend=cuda location=/tmp/mk-cuda.png ! fakesink"
   run "cpu-extract-match-stitch-all" "$gray" "orbextract backend=cpu ! hashmatch backend=cpu ! mosaicstitch stitch-mode=all backend=cpu location=/tmp/m-cpu.png ! fakesink"
   run "cuda-extract-match-stitch-all" "$gray" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda.png ! fakesink"
-  # Colour: NV12 frames, features from their luma plane, the mosaic in colour.
+  # NV12 frames (the flight as NV12): features from the luma plane, the frames
+  # converted to colour on the device.
   run "nv12-cuda-extract-match-stitch-all" "$nv12" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda-nv12.png ! fakesink"
   echo
   echo "Accuracy of the trajectories against the renderer's truth:"
