@@ -169,7 +169,6 @@ TEST(PortableOrb, RegistersAFlightAsWellAsCvOrb) {
   testing::expect_as_good(ours, cv);
 }
 
-
 // The grid selection against its rule written out plainly (weak corners
 // only in cells short of a quarter of their quota; up to the quota per cell
 // by strength; the rest by strength; at most max_features; stronger order),
