@@ -82,7 +82,7 @@ cv::Mat FrameConverter::view(const GstVideoFrame* frame, GstVideoFormat format) 
     gst_video_frame_unmap(&out_frame_);
     mapped_ = false;
   }
-  if (!converter_ || !gst_video_info_is_equal(&in_, info) || GST_VIDEO_INFO_FORMAT(&out_) != format) {
+  if (!buffer_ || !gst_video_info_is_equal(&in_, info) || GST_VIDEO_INFO_FORMAT(&out_) != format) {
     reset();
     in_ = *info;
     gst_video_info_set_format(&out_, format, static_cast<guint>(w), static_cast<guint>(h));
@@ -92,8 +92,8 @@ cv::Mat FrameConverter::view(const GstVideoFrame* frame, GstVideoFormat format) 
     GST_VIDEO_INFO_PAR_N(&out_) = GST_VIDEO_INFO_PAR_N(&in_);
     GST_VIDEO_INFO_PAR_D(&out_) = GST_VIDEO_INFO_PAR_D(&in_);
     shuffle_ = format == GST_VIDEO_FORMAT_BGR ? bgr_shuffle(in_format) : -1;
-    converter_ = gst_video_converter_new(&in_, &out_, converter_options());
-    if (!converter_)
+    if (shuffle_ < 0) converter_ = gst_video_converter_new(&in_, &out_, converter_options());
+    if (shuffle_ < 0 && !converter_)
       throw std::runtime_error(std::string("cannot convert ") + gst_video_format_to_string(in_format) + " to " +
                                gst_video_format_to_string(format));
     buffer_ = gst_buffer_new_allocate(allocator_, GST_VIDEO_INFO_SIZE(&out_), nullptr);
