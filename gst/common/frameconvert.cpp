@@ -105,8 +105,8 @@ cv::Mat FrameConverter::view(const GstVideoFrame* frame, GstVideoFormat format) 
   cv::Mat out(h, w, format == GST_VIDEO_FORMAT_GRAY8 ? CV_8UC1 : CV_8UC3, GST_VIDEO_FRAME_PLANE_DATA(&out_frame_, 0),
               static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(&out_frame_, 0)));
   if (shuffle_ >= 0) {
-    const int channels = in_format == GST_VIDEO_FORMAT_GRAY8 ? 1 : in_format == GST_VIDEO_FORMAT_RGB ? 3 : 4;
-    const cv::Mat in(h, w, CV_MAKETYPE(CV_8U, channels), GST_VIDEO_FRAME_PLANE_DATA(frame, 0),
+    // Packed formats: the bytes of a pixel are its channels.
+    const cv::Mat in(h, w, CV_MAKETYPE(CV_8U, GST_VIDEO_FRAME_COMP_PSTRIDE(frame, 0)), GST_VIDEO_FRAME_PLANE_DATA(frame, 0),
                      static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(frame, 0)));
     cv::cvtColor(in, out, shuffle_);
     // Same size and type, so cvtColor wrote into the buffer rather than its own.
