@@ -87,8 +87,21 @@ class CudaTiles final : public TileDevice {
     timing_.upload_ms = timing_.warp_ms = 0;
     const int width = frame.width, height = frame.height;
     if (jobs.empty() || width <= 0 || height <= 0) return;
-    const std::size_t row = std::size_t(width) * 3;
-    frame_.reserve(row * height);
+    // The frame's planes go up as they are, one after another (each row
+    // 256-byte aligned), so a grey frame costs a third of its BGR bytes and
+    // an NV12 or I420 one half; the kernel converts each sample.
+    FrameView on_device = frame;
+    std::size_t offset[3] = {}, total = 0;
+    const int planes = frame_planes(frame.layout);
+    for (int i = 0; i < planes; ++i) {
+      std::size_t row;
+      int rows;
+      frame_plane_size(frame.layout, width, height, i, row, rows);
+      on_device.pitch[i] = (row + 255) / 256 * 256;
+      offset[i] = total;
+      total += on_device.pitch[i] * std::size_t(rows);
+    }
+    frame_.reserve(total);
     host_jobs_.resize(jobs.size());
     for (std::size_t i = 0; i < jobs.size(); ++i) {
       std::uint8_t* p = base(jobs[i].slot);
@@ -98,9 +111,15 @@ class CudaTiles final : public TileDevice {
     }
     jobs_.reserve(jobs.size());
     stream_.record(0);
-    check(cudaMemcpy2DAsync(frame_.ptr, row, frame.bgr, frame.pitch, row, height, cudaMemcpyHostToDevice,
-                            stream_.stream),
-          "uploading a frame to stitch");
+    for (int i = 0; i < planes; ++i) {
+      std::size_t row;
+      int rows;
+      frame_plane_size(frame.layout, width, height, i, row, rows);
+      on_device.plane[i] = frame_.ptr + offset[i];
+      check(cudaMemcpy2DAsync(frame_.ptr + offset[i], on_device.pitch[i], frame.plane[i], frame.pitch[i], row,
+                              std::size_t(rows), cudaMemcpyHostToDevice, stream_.stream),
+            "uploading a frame to stitch");
+    }
     check(cudaMemcpyAsync(jobs_.ptr, host_jobs_.data(), jobs.size() * sizeof(DeviceJob), cudaMemcpyHostToDevice,
                           stream_.stream),
           "uploading warp jobs");
@@ -109,8 +128,7 @@ class CudaTiles final : public TileDevice {
     // The grid's third dimension is the tile (at most 65535 a launch).
     for (std::size_t first = 0; first < jobs.size(); first += 65535) {
       const dim3 grid((tile_ + 31) / 32, (tile_ + 7) / 8, unsigned(std::min<std::size_t>(jobs.size() - first, 65535)));
-      warp_kernel<<<grid, block, 0, stream_.stream>>>(FrameView{frame_.ptr, row, width, height}, jobs_.ptr + first,
-                                                      tile_, overwrite);
+      warp_kernel<<<grid, block, 0, stream_.stream>>>(on_device, jobs_.ptr + first, tile_, overwrite);
       check(cudaGetLastError(), "warp kernel");
     }
     stream_.record(2);

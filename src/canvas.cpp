@@ -183,15 +183,23 @@ const cv::Mat& Canvas::feather_weights(cv::Size size) {
   return weights_;
 }
 
+bool Canvas::takes(FrameLayout layout) const { return device_ || layout == FrameLayout::Bgr; }
+
 WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
-  WarpStats stats;
   CV_Assert(bgr.type() == CV_8UC3);
-  if (bgr.empty()) return stats;
+  return warp(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), H);
+}
+
+WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
+  WarpStats stats;
+  if (!takes(frame.layout))
+    throw std::invalid_argument("the CPU mosaic canvas takes BGR frames only (the CUDA one converts grey and YUV)");
+  if (frame.width <= 0 || frame.height <= 0) return stats;
   ++clock_;
   // Frame corners in world coordinates give the tiles to visit.
   double minx = 1e300, miny = 1e300, maxx = -1e300, maxy = -1e300;
-  const double cx[4] = {0, double(bgr.cols), double(bgr.cols), 0};
-  const double cy[4] = {0, 0, double(bgr.rows), double(bgr.rows)};
+  const double cx[4] = {0, double(frame.width), double(frame.width), 0};
+  const double cy[4] = {0, 0, double(frame.height), double(frame.height)};
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
     if (q.z() <= 1e-9 || !q.allFinite()) return stats;  // not a valid placement
@@ -207,8 +215,9 @@ WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
       std::abs(miny) > reach || std::abs(maxy) > reach)
     return stats;
   if (device_) {
-    warp_on_device(bgr, H, stats);
+    warp_on_device(frame, H, stats);
   } else {
+    const cv::Mat bgr(frame.height, frame.width, CV_8UC3, const_cast<std::uint8_t*>(frame.plane[0]), frame.pitch[0]);
     const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(minx)), T);
     const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::ceil(maxx)), T);
     const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(miny)), T);
@@ -276,14 +285,14 @@ bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y
 // tile pixel gets weight where its source point lies within a pixel of the
 // frame: the quad of the frame grown by one pixel meets the tile's pixel
 // centres), brought to the device, and drawn in one launch.
-void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats) {
+void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
   const std::int64_t T = options_.tile_size;
   double qx[4], qy[4], bx0 = 1e300, bx1 = -1e300, by0 = 1e300, by1 = -1e300;
   // Source points in (-1, width) x (-1, height) get weight: the open quad,
   // shrunk by a hair so that a pixel centre on its edge does not count.
   constexpr double e = 1e-6;
-  const double cx[4] = {-1 + e, bgr.cols - e, bgr.cols - e, -1 + e};
-  const double cy[4] = {-1 + e, -1 + e, bgr.rows - e, bgr.rows - e};
+  const double cx[4] = {-1 + e, frame.width - e, frame.width - e, -1 + e};
+  const double cy[4] = {-1 + e, -1 + e, frame.height - e, frame.height - e};
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
     if (q.z() <= 1e-9 || !q.allFinite()) return;
@@ -322,7 +331,7 @@ void Canvas::warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpSt
       jobs.push_back(job);
     }
   }
-  device_->warp(FrameView{bgr.data, bgr.step, bgr.cols, bgr.rows}, jobs, options_.blend == BlendMode::Overwrite);
+  device_->warp(frame, jobs, options_.blend == BlendMode::Overwrite);
 }
 
 Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {

@@ -18,6 +18,8 @@
 namespace aeromosaic {
 
 class TileDevice;
+struct FrameView;
+enum class FrameLayout : std::uint8_t;
 
 enum class BlendMode {
   Overwrite,  // the newest frame wins wherever it has pixels
@@ -80,10 +82,16 @@ class Canvas {
   Canvas& operator=(const Canvas&) = delete;
   const CanvasOptions& options() const { return options_; }
 
-  // Warps a BGR 8-bit frame by H (frame px -> world px) into the tiles it
-  // touches. Throws std::runtime_error when a tile cannot be spilled to disk
-  // (the canvas stays as it was before that tile).
+  // Warps a frame by H (frame px -> world px) into the tiles it touches.
+  // Throws std::runtime_error when a tile cannot be spilled to disk (the
+  // canvas stays as it was before that tile), std::invalid_argument for a
+  // layout the canvas does not take.
+  WarpStats warp(const FrameView& frame, const Eigen::Matrix3d& H);
+  // The same for a BGR 8-bit image.
   WarpStats warp(const cv::Mat& bgr, const Eigen::Matrix3d& H);
+  // Whether warp() takes frames of `layout`: the CPU canvas takes BGR, a
+  // tile device converts grey and YUV frames itself, sample by sample.
+  bool takes(FrameLayout layout) const;
 
   // Bounding box of the pixels covered so far (empty before the first warp).
   WorldRect bounds() const { return covered_; }
@@ -130,7 +138,7 @@ class Canvas {
   Tile* device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
   // Moves the least recently used device tile not drawn by this warp to host memory.
   void evict_device_tile(WarpStats& stats);
-  void warp_on_device(const cv::Mat& bgr, const Eigen::Matrix3d& H, WarpStats& stats);
+  void warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats);
   void render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // The least recently used tile that `eligible` accepts, null when none.
   template <typename Eligible>

@@ -62,9 +62,14 @@ Eigen::Vector2d Mosaic::segment_offset(int segment) const {
 }
 
 WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world) {
+  CV_Assert(bgr.type() == CV_8UC3);
+  return add(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), segment, H_world);
+}
+
+WarpStats Mosaic::add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world) {
   if (segment < 0) throw std::invalid_argument("segment id must not be negative");
-  for (const auto& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(bgr.cols, 0), Eigen::Vector2d(bgr.cols, bgr.rows),
-                        Eigen::Vector2d(0, bgr.rows)}) {
+  const double w = frame.width, h = frame.height;
+  for (const auto& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(w, h), Eigen::Vector2d(0, h)}) {
     const Eigen::Vector3d q = H_world * Eigen::Vector3d(c.x(), c.y(), 1.0);
     if (!(q.z() > 1e-9) || !q.allFinite() || std::abs(q.x() / q.z()) > kSegmentReach ||
         std::abs(q.y() / q.z()) > kSegmentReach)
@@ -74,7 +79,7 @@ WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_
   Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
   T(0, 2) = o.x();
   T(1, 2) = o.y();
-  const WarpStats s = canvas_.warp(bgr, T * H_world);
+  const WarpStats s = canvas_.warp(frame, T * H_world);
   if (s.tiles_touched > 0) {
     ++frames_;
     Segment& seg = bounds_[segment];

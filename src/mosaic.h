@@ -27,6 +27,8 @@ class Mosaic {
   // the segment's first keyframe px). A placement more than 4 million px from
   // the segment's origin is a broken transform: nothing is drawn.
   WarpStats add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world);
+  // The same for a frame of any layout the canvas takes (Canvas::takes).
+  WarpStats add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world);
 
   const Canvas& canvas() const { return canvas_; }
   std::int64_t frames() const { return frames_; }

@@ -16,6 +16,12 @@
 
 namespace aeromosaic {
 
+// Rounded half to even and saturated, as cv::saturate_cast<uchar>.
+AEROMOSAIC_HOST_DEVICE inline std::uint8_t saturate_u8(float v) {
+  const int r = int(rintf(v));
+  return std::uint8_t(r < 0 ? 0 : r > 255 ? 255 : r);
+}
+
 // One step of blending a warped pixel into a tile pixel. `colour`/`weight`
 // are the tile's, `sample` the warped frame's colour and `a` its feather
 // weight (bilinear, so it fades at the frame's edge: below 0.5 the colour is
@@ -32,21 +38,107 @@ AEROMOSAIC_HOST_DEVICE inline void blend_pixel(std::uint8_t* colour, float& weig
   }
   const float s = a / (a + weight);
   for (int c = 0; c < 3; ++c) {
-    const float v = float(colour[c]) + s * (float(sample[c]) - float(colour[c]));
-    // Round half to even and saturate, as cv::saturate_cast<uchar>.
-    const int r = int(rintf(v));
-    colour[c] = std::uint8_t(r < 0 ? 0 : r > 255 ? 255 : r);
+    colour[c] = saturate_u8(float(colour[c]) + s * (float(sample[c]) - float(colour[c])));
   }
   const float w = weight + a;
   weight = w < 1e6f ? w : 1e6f;
 }
 
-// A BGR frame, `pitch` bytes a row.
-struct FrameView {
-  const std::uint8_t* bgr;
-  std::size_t pitch;
-  int width, height;
+// How a frame's samples are laid out. Bgr: one plane of 3 bytes a pixel;
+// Gray: one plane of luma; Nv12: luma, then interleaved Cb Cr at half
+// resolution each way; I420: luma, Cb and Cr planes at half resolution.
+enum class FrameLayout : std::uint8_t { Bgr, Gray, Nv12, I420 };
+
+// The Y'CbCr to R'G'B' matrix of a YUV frame: the luma weights of red and
+// blue (BT.601: 0.299, 0.114; BT.709: 0.2126, 0.0722) and whether the
+// samples use the full 0-255 range or the studio range (luma 16-235,
+// chroma 16-240).
+struct YuvMatrix {
+  float kr = 0.299f, kb = 0.114f;
+  bool full_range = false;
 };
+
+// A frame to stitch: `plane[i]` with `pitch[i]` bytes a row, as `layout`
+// says (unused planes null).
+struct FrameView {
+  FrameLayout layout = FrameLayout::Bgr;
+  const std::uint8_t* plane[3] = {nullptr, nullptr, nullptr};
+  std::size_t pitch[3] = {0, 0, 0};
+  int width = 0, height = 0;
+  YuvMatrix yuv;
+};
+
+inline FrameView bgr_frame(const std::uint8_t* data, std::size_t pitch, int width, int height) {
+  FrameView f;
+  f.plane[0] = data;
+  f.pitch[0] = pitch;
+  f.width = width;
+  f.height = height;
+  return f;
+}
+
+// The planes of a layout, and plane i's size in bytes a row and rows.
+inline int frame_planes(FrameLayout layout) {
+  return layout == FrameLayout::I420 ? 3 : layout == FrameLayout::Nv12 ? 2 : 1;
+}
+inline void frame_plane_size(FrameLayout layout, int width, int height, int i, std::size_t& row_bytes, int& rows) {
+  const int cw = (width + 1) / 2, chh = (height + 1) / 2;
+  if (i == 0) {
+    row_bytes = std::size_t(width) * (layout == FrameLayout::Bgr ? 3 : 1);
+    rows = height;
+  } else {
+    row_bytes = std::size_t(cw) * (layout == FrameLayout::Nv12 ? 2 : 1);
+    rows = chh;
+  }
+}
+
+// Pixel (x, y) of the frame (inside it) as BGR. Luma alone gives grey
+// (as GRAY2BGR); YUV takes the chroma of the pixel's 2x2 block (as
+// cv::cvtColor does) and the standard's equations for `yuv`:
+// R = Y + 2 (1 - Kr) Cr, B = Y + 2 (1 - Kb) Cb,
+// G = Y - (2 Kb (1 - Kb) Cb + 2 Kr (1 - Kr) Cr) / (1 - Kr - Kb),
+// Y, Cb, Cr first scaled from the studio range where it is used.
+AEROMOSAIC_HOST_DEVICE inline void frame_pixel(const FrameView& f, int x, int y, std::uint8_t* bgr) {
+  if (f.layout == FrameLayout::Bgr) {
+    const std::uint8_t* p = f.plane[0] + std::size_t(y) * f.pitch[0] + 3 * std::size_t(x);
+    bgr[0] = p[0];
+    bgr[1] = p[1];
+    bgr[2] = p[2];
+    return;
+  }
+  const std::uint8_t luma = f.plane[0][std::size_t(y) * f.pitch[0] + std::size_t(x)];
+  if (f.layout == FrameLayout::Gray) {
+    bgr[0] = bgr[1] = bgr[2] = luma;
+    return;
+  }
+  const std::size_t cx = std::size_t(x >> 1), cy = std::size_t(y >> 1);
+  int u, v;
+  if (f.layout == FrameLayout::Nv12) {
+    const std::uint8_t* c = f.plane[1] + cy * f.pitch[1] + 2 * cx;
+    u = c[0];
+    v = c[1];
+  } else {
+    u = f.plane[1][cy * f.pitch[1] + cx];
+    v = f.plane[2][cy * f.pitch[2] + cx];
+  }
+  float Y, Cb, Cr;
+  if (f.yuv.full_range) {
+    Y = float(luma);
+    Cb = float(u - 128);
+    Cr = float(v - 128);
+  } else {
+    Y = float(int(luma) - 16) * (255.f / 219.f);
+    Cb = float(u - 128) * (255.f / 224.f);
+    Cr = float(v - 128) * (255.f / 224.f);
+  }
+  const float kr = f.yuv.kr, kb = f.yuv.kb, kg = 1.f - kr - kb;
+  const float r = Y + 2.f * (1.f - kr) * Cr;
+  const float b = Y + 2.f * (1.f - kb) * Cb;
+  const float g = Y - (2.f * kb * (1.f - kb) * Cb + 2.f * kr * (1.f - kr) * Cr) / kg;
+  bgr[0] = saturate_u8(b);
+  bgr[1] = saturate_u8(g);
+  bgr[2] = saturate_u8(r);
+}
 
 // The host Canvas's feather weight map: 1 + the distance to the nearest
 // frame edge inside the frame, 0 outside (the constant border of the warp).
@@ -74,17 +166,15 @@ AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* 
   for (int k = 0; k < 4; ++k) {
     const int px = x0 + (k & 1), py = y0 + (k >> 1);
     if (px < 0 || py < 0 || px >= f.width || py >= f.height) continue;
-    const std::uint8_t* p = f.bgr + std::size_t(py) * f.pitch + 3 * std::size_t(px);
+    std::uint8_t p[3];
+    frame_pixel(f, px, py, p);
     a += w4[k] * feather_weight(px, py, f.width, f.height);
     c[0] += w4[k] * p[0];
     c[1] += w4[k] * p[1];
     c[2] += w4[k] * p[2];
   }
   std::uint8_t sample[3];
-  for (int k = 0; k < 3; ++k) {
-    const int v = int(rintf(c[k]));
-    sample[k] = std::uint8_t(v > 255 ? 255 : v);
-  }
+  for (int k = 0; k < 3; ++k) sample[k] = saturate_u8(c[k]);
   blend_pixel(colour, weight, sample, a, overwrite);
 }
 
@@ -199,7 +289,8 @@ class TileDevice {
   virtual void upload(int slot, const HostTile& tile) = 0;
   // Waits for the slot's pending work and copies its pixels to the host.
   virtual void download(int slot, const HostTile& tile) = 0;
-  // Warps a BGR frame (host memory) into every job's tile with warp_pixel.
+  // Warps a frame of any layout (host memory) into every job's tile with
+  // warp_pixel.
   virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) = 0;
   // Renders with render_pixel into `bgra` (out_w x out_h, `stride` bytes a
   // row); `placed` is sorted by key.

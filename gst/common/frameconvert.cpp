@@ -23,6 +23,33 @@ bool has_luma_plane(GstVideoFormat f) {
   }
 }
 
+bool frame_view(const GstVideoFrame* frame, FrameView& view) {
+  FrameLayout layout;
+  switch (GST_VIDEO_FRAME_FORMAT(frame)) {
+    case GST_VIDEO_FORMAT_BGR: layout = FrameLayout::Bgr; break;
+    case GST_VIDEO_FORMAT_GRAY8: layout = FrameLayout::Gray; break;
+    case GST_VIDEO_FORMAT_NV12: layout = FrameLayout::Nv12; break;
+    case GST_VIDEO_FORMAT_I420: layout = FrameLayout::I420; break;
+    default: return false;
+  }
+  view = FrameView{};
+  view.layout = layout;
+  view.width = GST_VIDEO_FRAME_WIDTH(frame);
+  view.height = GST_VIDEO_FRAME_HEIGHT(frame);
+  for (int i = 0; i < frame_planes(layout); ++i) {
+    view.plane[i] = static_cast<const std::uint8_t*>(GST_VIDEO_FRAME_PLANE_DATA(frame, i));
+    view.pitch[i] = static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(frame, i));
+  }
+  const GstVideoColorimetry& c = GST_VIDEO_INFO_COLORIMETRY(&frame->info);
+  gdouble kr, kb;
+  if (gst_video_color_matrix_get_Kr_Kb(c.matrix, &kr, &kb)) {
+    view.yuv.kr = static_cast<float>(kr);
+    view.yuv.kb = static_cast<float>(kb);
+  }
+  view.yuv.full_range = c.range == GST_VIDEO_COLOR_RANGE_0_255;
+  return true;
+}
+
 namespace {
 
 // GstVideoConverter takes these to BGR by moving bytes alone (the same bytes:

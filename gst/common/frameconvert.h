@@ -8,6 +8,8 @@
 #include <gst/video/video.h>
 #include <opencv2/core.hpp>
 
+#include "tile_device.h"
+
 namespace aeromosaic::gst {
 
 class FrameConverter {
@@ -42,5 +44,11 @@ class FrameConverter {
 
 // Whether the format's first plane is an 8-bit luma plane usable as GRAY8.
 bool has_luma_plane(GstVideoFormat format);
+
+// The frame as the engine's FrameView when its format is one of the
+// layouts (BGR, GRAY8, NV12, I420), borrowing its planes, with the
+// Y'CbCr matrix and range of its caps' colorimetry (BT.601 where the caps
+// name no matrix); false for any other format.
+bool frame_view(const GstVideoFrame* frame, FrameView& view);
 
 }  // namespace aeromosaic::gst

@@ -399,15 +399,21 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   }
   aeromosaic::WarpStats stats;
   try {
-    const cv::Mat bgr = st.converter.view(&in, GST_VIDEO_FORMAT_BGR);
-    if (tm->width && (static_cast<int>(tm->width) != bgr.cols || static_cast<int>(tm->height) != bgr.rows)) {
+    // The device canvas takes grey and YUV frames as they are (and converts
+    // each sample where it reads it); the CPU canvas takes BGR.
+    aeromosaic::FrameView frame;
+    if (!aeromosaic::gst::frame_view(&in, frame) || !st.mosaic->canvas().takes(frame.layout)) {
+      const cv::Mat bgr = st.converter.view(&in, GST_VIDEO_FORMAT_BGR);
+      frame = aeromosaic::bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows);
+    }
+    if (tm->width && (static_cast<int>(tm->width) != frame.width || static_cast<int>(tm->height) != frame.height)) {
       // The transform refers to another frame size (a scaler between): map it.
       Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
-      S(0, 0) = double(tm->width) / bgr.cols;
-      S(1, 1) = double(tm->height) / bgr.rows;
+      S(0, 0) = double(tm->width) / frame.width;
+      S(1, 1) = double(tm->height) / frame.height;
       H = H * S;
     }
-    stats = st.mosaic->add(bgr, tm->segment_id, H);
+    stats = st.mosaic->add(frame, tm->segment_id, H);
   } catch (const std::exception& e) {
     gst_video_frame_unmap(&in);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));

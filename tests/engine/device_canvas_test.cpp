@@ -4,18 +4,22 @@
 // lost, and clear errors. Every test runs on the host emulation of the
 // device (HostTiles: the kernels' per-pixel code on the CPU) and on CUDA
 // (skipped without a GPU); on a GPU the two must agree bit for bit.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <stdexcept>
 #include <string>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "canvas.h"
 #include "host_tiles.h"
 #include "mosaic.h"
 #include "test_util.h"
+#include "tile_device.h"
 
 namespace aeromosaic {
 namespace {
@@ -216,6 +220,124 @@ TEST_P(DeviceCanvas, MosaicExportFromDeviceTiles) {
   EXPECT_LT(d.mean_abs, 0.05);
 }
 
+// Planes of a YUV 4:2:0 frame with padded rows: luma w x h, chroma
+// (w + 1) / 2 x (h + 1) / 2 each, as NV12 and as I420 of the same samples.
+struct Yuv420 {
+  cv::Mat y, u, v;  // padded: the frame is the top-left of each
+  cv::Mat uv;       // NV12's interleaved chroma, padded
+  int width, height;
+  FrameView nv12(const YuvMatrix& m = {}) const {
+    FrameView f;
+    f.layout = FrameLayout::Nv12;
+    f.plane[0] = y.data;
+    f.pitch[0] = y.step;
+    f.plane[1] = uv.data;
+    f.pitch[1] = uv.step;
+    f.width = width;
+    f.height = height;
+    f.yuv = m;
+    return f;
+  }
+  FrameView i420(const YuvMatrix& m = {}) const {
+    FrameView f = nv12(m);
+    f.layout = FrameLayout::I420;
+    f.plane[1] = u.data;
+    f.pitch[1] = u.step;
+    f.plane[2] = v.data;
+    f.pitch[2] = v.step;
+    return f;
+  }
+};
+
+// Luma from the terrain's grey, chroma from its colour (so edges have
+// colour), every row padded by a few bytes.
+Yuv420 yuv420_of(const cv::Mat& bgr) {
+  Yuv420 f;
+  f.width = bgr.cols;
+  f.height = bgr.rows;
+  const int cw = (f.width + 1) / 2, ch = (f.height + 1) / 2;
+  cv::Mat grey, small, ycrcb;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  cv::resize(bgr, small, cv::Size(cw, ch), 0, 0, cv::INTER_AREA);
+  cv::cvtColor(small, ycrcb, cv::COLOR_BGR2YCrCb);
+  f.y = cv::Mat(f.height, f.width + 7, CV_8UC1, cv::Scalar(99));
+  f.u = cv::Mat(ch, cw + 5, CV_8UC1, cv::Scalar(7));
+  f.v = cv::Mat(ch, cw + 3, CV_8UC1, cv::Scalar(250));
+  f.uv = cv::Mat(ch, 2 * cw + 6, CV_8UC1, cv::Scalar(1));
+  // Luma in the studio range, as cameras deliver it.
+  grey.convertTo(f.y(cv::Rect(0, 0, f.width, f.height)), CV_8U, 219.0 / 255.0, 16.0);
+  for (int r = 0; r < ch; ++r)
+    for (int c = 0; c < cw; ++c) {
+      const cv::Vec3b p = ycrcb.at<cv::Vec3b>(r, c);
+      const auto studio = [](int x) { return cv::saturate_cast<std::uint8_t>(128 + (x - 128) * 224.0 / 255.0); };
+      f.u.at<std::uint8_t>(r, c) = f.uv.at<std::uint8_t>(r, 2 * c) = studio(p[2]);
+      f.v.at<std::uint8_t>(r, c) = f.uv.at<std::uint8_t>(r, 2 * c + 1) = studio(p[1]);
+    }
+  return f;
+}
+
+// The frame as BGR, pixel by pixel through frame_pixel.
+cv::Mat bgr_of(const FrameView& f) {
+  cv::Mat out(f.height, f.width, CV_8UC3);
+  for (int y = 0; y < f.height; ++y)
+    for (int x = 0; x < f.width; ++x) frame_pixel(f, x, y, out.ptr<std::uint8_t>(y) + 3 * x);
+  return out;
+}
+
+// Grey and YUV frames are drawn as their BGR conversion: a grey frame bit for
+// bit as the GRAY2BGR frame, NV12 bit for bit as I420 of the same samples,
+// and both within 2 levels of OpenCV's conversion of the frame; odd sizes
+// and padded rows included.
+TEST_P(DeviceCanvas, GreyAndYuvFramesDrawTheirBgrConversion) {
+  const CanvasOptions o = options(Backend::Cpu, 128, BlendMode::Feather);
+  for (const cv::Size size : {cv::Size(321, 203), cv::Size(320, 200)}) {
+    SCOPED_TRACE(::testing::Message() << size.width << "x" << size.height);
+    const View v = view(3);
+    const cv::Mat bgr = v.bgr(cv::Rect(0, 0, size.width, size.height)).clone();
+    // Grey, in a padded buffer.
+    cv::Mat padded(size.height, size.width + 9, CV_8UC1, cv::Scalar(200)), grey3;
+    const cv::Mat grey = padded(cv::Rect(0, 0, size.width, size.height));
+    cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(grey, grey3, cv::COLOR_GRAY2BGR);
+    FrameView g;
+    g.layout = FrameLayout::Gray;
+    g.plane[0] = grey.data;
+    g.pitch[0] = grey.step;
+    g.width = size.width;
+    g.height = size.height;
+    const std::unique_ptr<Canvas> a = canvas(o), b = canvas(o);
+    a->warp(g, v.H);
+    b->warp(grey3, v.H);
+    expect_identical_mosaics(*a, *b);
+
+    const Yuv420 yuv = yuv420_of(bgr);
+    const std::unique_ptr<Canvas> n = canvas(o), i = canvas(o), c = canvas(o);
+    n->warp(yuv.nv12(), v.H);
+    i->warp(yuv.i420(), v.H);
+    expect_identical_mosaics(*n, *i);
+    // Each sample converted where it is read: the frame converted first draws the same.
+    const std::unique_ptr<Canvas> pre = canvas(o);
+    pre->warp(bgr_of(yuv.nv12()), v.H);
+    expect_identical_mosaics(*n, *pre);
+    // OpenCV's BT.601 studio-range conversion of the same samples (even
+    // sizes: OpenCV's 4:2:0 conversions take no odd one).
+    if (size.width % 2 == 0 && size.height % 2 == 0) {
+      cv::Mat planar(size.height * 3 / 2, size.width, CV_8UC1), converted;
+      yuv.y(cv::Rect(0, 0, size.width, size.height)).copyTo(planar(cv::Rect(0, 0, size.width, size.height)));
+      const cv::Mat u = yuv.u(cv::Rect(0, 0, size.width / 2, size.height / 2)).clone();
+      const cv::Mat w = yuv.v(cv::Rect(0, 0, size.width / 2, size.height / 2)).clone();
+      std::memcpy(planar.ptr(size.height), u.data, u.total());
+      std::memcpy(planar.ptr(size.height) + u.total(), w.data, w.total());
+      cv::cvtColor(planar, converted, cv::COLOR_YUV2BGR_I420);
+      c->warp(converted, v.H);
+      const Difference d = compare(c->compose(), n->compose());
+      EXPECT_EQ(d.coverage_mismatch, 0.0);
+      EXPECT_LT(d.mean_abs, 0.5);
+      EXPECT_GT(d.within_two, 0.999);
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(TileDevices, DeviceCanvas, ::testing::Values(Tiles::Host, Tiles::Cuda),
                          [](const ::testing::TestParamInfo<Tiles>& i) {
                            return std::string(i.param == Tiles::Host ? "host" : "cuda");
@@ -242,6 +364,76 @@ TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
   host.render_preview(pa);
   gpu.render_preview(pb);
   EXPECT_EQ(cv::norm(pa, pb, cv::NORM_INF), 0.0);
+}
+
+// The device's conversion of one YUV sample: BT.601 studio range within a
+// level of OpenCV's (which rounds its fixed-point coefficients; it also
+// takes luma below 16 as 16, where the standard's equations go on below
+// black, so luma from 16), and the standard's equations for BT.709 and full
+// range.
+TEST(FramePixel, YuvOfBt601StudioRangeAsOpenCvConvertsIt) {
+  cv::Mat planar(3, 2, CV_8UC1), bgr;  // a 2x2 I420 frame: 4 luma, 1 Cb, 1 Cr
+  std::uint8_t y[4], u, v;
+  FrameView f;
+  f.layout = FrameLayout::I420;
+  f.plane[0] = y;
+  f.pitch[0] = 2;
+  f.plane[1] = &u;
+  f.plane[2] = &v;
+  f.pitch[1] = f.pitch[2] = 1;
+  f.width = f.height = 2;
+  int worst = 0;
+  for (int Y = 16; Y < 256; Y += 5)
+    for (int U = 0; U < 256; U += 15)
+      for (int V = 0; V < 256; V += 15) {
+        y[0] = y[1] = y[2] = y[3] = std::uint8_t(Y);
+        u = std::uint8_t(U);
+        v = std::uint8_t(V);
+        planar.setTo(Y);
+        planar.at<std::uint8_t>(2, 0) = u;
+        planar.at<std::uint8_t>(2, 1) = v;
+        cv::cvtColor(planar, bgr, cv::COLOR_YUV2BGR_I420);
+        std::uint8_t p[3];
+        frame_pixel(f, 1, 1, p);
+        for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(int(p[c]) - int(bgr.at<cv::Vec3b>(1, 1)[c])));
+      }
+  EXPECT_LE(worst, 1);
+  // BT.709, full range: white, black, and pure red's Y'CbCr.
+  f.yuv = YuvMatrix{0.2126f, 0.0722f, true};
+  const auto at = [&](int Y, int U, int V) {
+    y[3] = std::uint8_t(Y);
+    u = std::uint8_t(U);
+    v = std::uint8_t(V);
+    std::uint8_t p[3];
+    frame_pixel(f, 1, 1, p);
+    return cv::Vec3b(p[0], p[1], p[2]);
+  };
+  EXPECT_EQ(at(255, 128, 128), cv::Vec3b(255, 255, 255));
+  EXPECT_EQ(at(0, 128, 128), cv::Vec3b(0, 0, 0));
+  // Red (1, 0, 0): Y = Kr, Cb = -Kr / (2 (1 - Kb)), Cr = 1/2.
+  const double kr = 0.2126, kb = 0.0722;
+  const cv::Vec3b red = at(int(std::lround(255 * kr)), int(std::lround(128 - 255 * kr / (2 * (1 - kb)))), 255);
+  EXPECT_LE(std::abs(int(red[2]) - 255), 1);
+  EXPECT_LE(int(red[1]), 1);
+  EXPECT_LE(int(red[0]), 1);
+}
+
+// The CPU canvas draws BGR frames; grey and YUV are the device's.
+TEST(CpuCanvas, TakesBgrFramesOnly) {
+  Canvas c(options(Backend::Cpu, 64, BlendMode::Feather));
+  EXPECT_TRUE(c.takes(FrameLayout::Bgr));
+  EXPECT_FALSE(c.takes(FrameLayout::Gray));
+  EXPECT_FALSE(c.takes(FrameLayout::Nv12));
+  const cv::Mat grey(32, 32, CV_8UC1, cv::Scalar(128));
+  FrameView g;
+  g.layout = FrameLayout::Gray;
+  g.plane[0] = grey.data;
+  g.pitch[0] = grey.step;
+  g.width = g.height = 32;
+  EXPECT_THROW(c.warp(g, Eigen::Matrix3d::Identity()), std::invalid_argument);
+  EXPECT_EQ(c.tiles(), 0u);
+  Canvas d(options(Backend::Cpu, 64, BlendMode::Feather), std::make_unique<testing::HostTiles>(64, 1 << 20));
+  EXPECT_TRUE(d.takes(FrameLayout::Gray) && d.takes(FrameLayout::Nv12) && d.takes(FrameLayout::I420));
 }
 
 // Every build: without a device the CUDA canvas is a clear error.

@@ -484,10 +484,12 @@ struct Stitched {
   cv::Mat image, preview;
 };
 
-Stitched stitch_flight(const std::string& backend) {
-  const std::string dir = temp_dir("stitch-" + backend);
+// The flight as `format` frames (videoconvert from BGR before the elements).
+Stitched stitch_flight(const std::string& backend, const std::string& format = "BGR") {
+  const std::string dir = temp_dir("stitch-" + backend + "-" + format);
   const std::string loc = dir + "/m.png";
-  const std::string launch = "orbextract ! hashmatch ! mosaicstitch stitch-mode=all backend=" + backend +
+  const std::string launch = "videoconvert ! video/x-raw,format=" + format +
+                             " ! orbextract ! hashmatch ! mosaicstitch stitch-mode=all backend=" + backend +
                              " location=" + loc;
   GstHarness* h = gst_harness_new_parse(launch.c_str());
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
@@ -512,33 +514,43 @@ Stitched stitch_flight(const std::string& backend) {
   return out;
 }
 
-// backend=cuda draws the mosaic of backend=cpu (a grey level apart where an
-// interpolation rounds differently), file and preview; without a GPU it is
-// a clear error at start.
+// backend=cuda draws the mosaic of backend=cpu, file and preview, from BGR
+// (a grey level apart where an interpolation rounds differently) and from
+// GRAY8, NV12 and I420, which the device converts sample by sample where
+// the CPU path takes videoconvert's BGR (GStreamer 1.22 maps studio-range
+// luma a little short and interpolates chroma: a few levels apart, bounded
+// at 4 on average); without a GPU it is a clear error at start.
 TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
   if (!cuda_available()) {
     EXPECT_NE(start_error("mosaicstitch", "backend", 2).find("CUDA"), std::string::npos);
     GTEST_SKIP() << "no CUDA device: checked the error only";
   }
-  const Stitched cpu = stitch_flight("cpu"), gpu = stitch_flight("cuda");
-  ASSERT_FALSE(cpu.image.empty());
-  ASSERT_EQ(gpu.image.size(), cpu.image.size());
-  ASSERT_EQ(gpu.image.type(), CV_8UC4);
-  std::size_t both = 0, one = 0;
-  double sum = 0;
-  for (int y = 0; y < cpu.image.rows; ++y)
-    for (int x = 0; x < cpu.image.cols; ++x) {
-      const cv::Vec4b p = cpu.image.at<cv::Vec4b>(y, x), q = gpu.image.at<cv::Vec4b>(y, x);
-      if ((p[3] != 0) != (q[3] != 0)) ++one;
-      if (!p[3] || !q[3]) continue;
-      ++both;
-      for (int c = 0; c < 3; ++c) sum += std::abs(int(p[c]) - int(q[c]));
-    }
-  ASSERT_GT(both, 0u);
-  EXPECT_LT(double(one) / double(cpu.image.total()), 0.0005);
-  EXPECT_LT(sum / double(3 * both), 0.05);
-  ASSERT_FALSE(gpu.preview.empty());
-  EXPECT_LT(cv::norm(cpu.preview, gpu.preview, cv::NORM_L1) / double(cpu.preview.total() * 4), 3.0);
+  for (const std::string format : {"BGR", "GRAY8", "NV12", "I420"}) {
+    SCOPED_TRACE(format);
+    const Stitched cpu = stitch_flight("cpu", format), gpu = stitch_flight("cuda", format);
+    ASSERT_FALSE(cpu.image.empty());
+    ASSERT_EQ(gpu.image.size(), cpu.image.size());
+    ASSERT_EQ(gpu.image.type(), CV_8UC4);
+    std::size_t both = 0, one = 0;
+    double sum = 0;
+    for (int y = 0; y < cpu.image.rows; ++y)
+      for (int x = 0; x < cpu.image.cols; ++x) {
+        const cv::Vec4b p = cpu.image.at<cv::Vec4b>(y, x), q = gpu.image.at<cv::Vec4b>(y, x);
+        if ((p[3] != 0) != (q[3] != 0)) ++one;
+        if (!p[3] || !q[3]) continue;
+        ++both;
+        for (int c = 0; c < 3; ++c) sum += std::abs(int(p[c]) - int(q[c]));
+      }
+    ASSERT_GT(both, 0u);
+    const bool yuv = format == "NV12" || format == "I420";
+    const double mean = sum / double(3 * both);
+    ASSERT_FALSE(gpu.preview.empty());
+    const double preview = cv::norm(cpu.preview, gpu.preview, cv::NORM_L1) / double(cpu.preview.total() * 4);
+    std::printf("[ mosaicstitch %s ] mean difference %.3f, preview %.3f\n", format.c_str(), mean, preview);
+    EXPECT_LT(double(one) / double(cpu.image.total()), 0.0005);
+    EXPECT_LT(mean, yuv ? 4.0 : 0.05);
+    EXPECT_LT(preview, yuv ? 6.0 : 3.0);
+  }
 }
 
 // A device canvas has upstream allocate page-locked frames (uploaded by

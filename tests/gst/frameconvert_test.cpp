@@ -1,5 +1,7 @@
 // FrameConverter against GstVideoConverter as videoconvert runs it (defaults,
 // one thread): the same bytes for every input format the elements take.
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <random>
 
@@ -17,8 +19,11 @@ struct RandomFrame {
   GstBuffer* buffer = nullptr;
   GstVideoFrame frame{};
 
-  RandomFrame(GstVideoFormat format, int w, int h, unsigned seed) {
+  RandomFrame(GstVideoFormat format, int w, int h, unsigned seed, const char* colorimetry = nullptr) {
     gst_video_info_set_format(&info, format, static_cast<guint>(w), static_cast<guint>(h));
+    if (colorimetry) {
+      EXPECT_TRUE(gst_video_colorimetry_from_string(&info.colorimetry, colorimetry)) << colorimetry;
+    }
     buffer = gst_buffer_new_allocate(nullptr, GST_VIDEO_INFO_SIZE(&info), nullptr);
     GstMapInfo map;
     gst_buffer_map(buffer, &map, GST_MAP_WRITE);
@@ -78,6 +83,83 @@ TEST(FrameConverter, GivesVideoconvertsBytesForEveryInputFormat) {
         EXPECT_EQ(differing_rows, 0);
       }
     }
+  }
+}
+
+// frame_view borrows the planes of BGR, GRAY8, NV12 and I420 frames with the
+// caps' Y'CbCr matrix and range, and each pixel then converts as the
+// standard's equations do in double precision (within a level).
+TEST(FrameConverter, FrameViewConvertsYuvByItsColorimetry) {
+  struct Case {
+    GstVideoFormat format;
+    const char* colorimetry;
+    double kr, kb;
+    bool full;
+  };
+  const Case cases[] = {{GST_VIDEO_FORMAT_I420, "bt601", 0.299, 0.114, false},
+                        {GST_VIDEO_FORMAT_NV12, "bt709", 0.2126, 0.0722, false},
+                        {GST_VIDEO_FORMAT_NV12, "1:0:0:0", 0.299, 0.114, true},  // full range, no matrix named
+                        {GST_VIDEO_FORMAT_I420, "1:3:5:1", 0.2126, 0.0722, true}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.colorimetry);
+    RandomFrame f(c.format, 37, 23, 11, c.colorimetry);
+    FrameView v;
+    ASSERT_TRUE(frame_view(&f.frame, v));
+    EXPECT_EQ(v.layout, c.format == GST_VIDEO_FORMAT_NV12 ? FrameLayout::Nv12 : FrameLayout::I420);
+    EXPECT_EQ(v.width, 37);
+    EXPECT_EQ(v.height, 23);
+    for (int i = 0; i < frame_planes(v.layout); ++i) {
+      EXPECT_EQ(v.plane[i], GST_VIDEO_FRAME_PLANE_DATA(&f.frame, i));
+      EXPECT_EQ(v.pitch[i], std::size_t(GST_VIDEO_FRAME_PLANE_STRIDE(&f.frame, i)));
+    }
+    EXPECT_NEAR(v.yuv.kr, c.kr, 1e-6);
+    EXPECT_NEAR(v.yuv.kb, c.kb, 1e-6);
+    EXPECT_EQ(v.yuv.full_range, c.full);
+    int worst = 0;
+    for (int y = 0; y < 23; ++y)
+      for (int x = 0; x < 37; ++x) {
+        const guint8* Yp = static_cast<const guint8*>(GST_VIDEO_FRAME_PLANE_DATA(&f.frame, 0));
+        const guint8* P1 = static_cast<const guint8*>(GST_VIDEO_FRAME_PLANE_DATA(&f.frame, 1));
+        const guint8* P2 = static_cast<const guint8*>(GST_VIDEO_FRAME_PLANE_DATA(&f.frame, 2));
+        const int s0 = GST_VIDEO_FRAME_PLANE_STRIDE(&f.frame, 0), s1 = GST_VIDEO_FRAME_PLANE_STRIDE(&f.frame, 1),
+                  s2 = GST_VIDEO_FRAME_PLANE_STRIDE(&f.frame, 2);
+        const int Y = Yp[y * s0 + x];
+        int U, V;
+        if (c.format == GST_VIDEO_FORMAT_NV12) {
+          U = P1[(y / 2) * s1 + 2 * (x / 2)];
+          V = P1[(y / 2) * s1 + 2 * (x / 2) + 1];
+        } else {
+          U = P1[(y / 2) * s1 + x / 2];
+          V = P2[(y / 2) * s2 + x / 2];
+        }
+        const double ys = c.full ? Y : (Y - 16) * 255.0 / 219.0;
+        const double cb = c.full ? U - 128 : (U - 128) * 255.0 / 224.0;
+        const double cr = c.full ? V - 128 : (V - 128) * 255.0 / 224.0;
+        const double kg = 1 - c.kr - c.kb;
+        const double rgb[3] = {ys + 2 * (1 - c.kr) * cr,
+                               ys - (2 * c.kb * (1 - c.kb) * cb + 2 * c.kr * (1 - c.kr) * cr) / kg,
+                               ys + 2 * (1 - c.kb) * cb};
+        guint8 bgr[3];
+        frame_pixel(v, x, y, bgr);
+        for (int k = 0; k < 3; ++k) {
+          const int expected = int(std::lround(std::min(255.0, std::max(0.0, rgb[2 - k]))));
+          worst = std::max(worst, std::abs(int(bgr[k]) - expected));
+        }
+      }
+    EXPECT_LE(worst, 1);
+  }
+  // BGR and GRAY8 are borrowed too; packed YUV and RGB orders are not layouts.
+  for (GstVideoFormat g : {GST_VIDEO_FORMAT_BGR, GST_VIDEO_FORMAT_GRAY8}) {
+    RandomFrame f(g, 9, 5, 3);
+    FrameView v;
+    ASSERT_TRUE(frame_view(&f.frame, v));
+    EXPECT_EQ(v.layout, g == GST_VIDEO_FORMAT_BGR ? FrameLayout::Bgr : FrameLayout::Gray);
+    EXPECT_EQ(v.plane[0], GST_VIDEO_FRAME_PLANE_DATA(&f.frame, 0));
+  }
+  for (GstVideoFormat g : {GST_VIDEO_FORMAT_YUY2, GST_VIDEO_FORMAT_RGB, GST_VIDEO_FORMAT_NV21}) {
+    RandomFrame f(g, 9, 5, 3);
+    FrameView v;
+    EXPECT_FALSE(frame_view(&f.frame, v));
   }
 }
 
