@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 
 namespace aeromosaic::cuda {
@@ -24,6 +25,13 @@ struct RuntimeContext {
   int device;
 };
 const RuntimeContext& runtime_context();
+
+// Copies `rows` rows of `row_bytes` from device memory of another CUDA
+// context (`context` is its CUcontext, e.g. GstCuda's) into `dst`, memory
+// of the runtime's context, device to device, and waits for the copy.
+// Throws std::runtime_error when it fails.
+void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* context, const std::uint8_t* src,
+                       std::size_t src_pitch, std::size_t row_bytes, std::size_t rows);
 
 // Page-locked host memory (cudaMallocHost): copies from it to the device are
 // direct DMA, asynchronous to the host. pinned_alloc throws

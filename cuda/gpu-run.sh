@@ -87,6 +87,8 @@ run() {  # name, source, pipeline tail
   # NV12 frames (the flight as NV12): features from the luma plane, the frames
   # converted to colour on the device.
   run "nv12-cuda-extract-match-stitch-all" "$nv12" "orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cuda-nv12.png ! fakesink"
+  # NV12 in CUDA memory all the way to the mosaic: the frame never returns to the host.
+  run "cudaupload-nv12-cuda-extract-match-stitch-all" "$nv12" "cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/m-cudamem.png ! fakesink"
   echo
   echo "Accuracy of the trajectories against the renderer's truth:"
   echo

@@ -89,7 +89,9 @@ class CudaTiles final : public TileDevice {
     if (jobs.empty() || width <= 0 || height <= 0) return;
     // The frame's planes go up as they are, one after another (each row
     // 256-byte aligned), so a grey frame costs a third of its BGR bytes and
-    // an NV12 or I420 one half; the kernel converts each sample.
+    // an NV12 or I420 one half; the kernel converts each sample. A frame in
+    // device memory is copied on the device (between contexts where it is
+    // another's), so the buffer it came in can go back at once.
     FrameView on_device = frame;
     std::size_t offset[3] = {}, total = 0;
     const int planes = frame_planes(frame.layout);
@@ -116,9 +118,14 @@ class CudaTiles final : public TileDevice {
       int rows;
       frame_plane_size(frame.layout, width, height, i, row, rows);
       on_device.plane[i] = frame_.ptr + offset[i];
-      check(cudaMemcpy2DAsync(frame_.ptr + offset[i], on_device.pitch[i], frame.plane[i], frame.pitch[i], row,
-                              std::size_t(rows), cudaMemcpyHostToDevice, stream_.stream),
-            "uploading a frame to stitch");
+      if (frame.on_device && frame.device_context && frame.device_context != cuda::runtime_context().context)
+        cuda::copy_from_context(frame_.ptr + offset[i], on_device.pitch[i], frame.device_context, frame.plane[i],
+                                frame.pitch[i], row, std::size_t(rows));
+      else
+        check(cudaMemcpy2DAsync(frame_.ptr + offset[i], on_device.pitch[i], frame.plane[i], frame.pitch[i], row,
+                                std::size_t(rows), frame.on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice,
+                                stream_.stream),
+              "uploading a frame to stitch");
     }
     check(cudaMemcpyAsync(jobs_.ptr, host_jobs_.data(), jobs.size() * sizeof(DeviceJob), cudaMemcpyHostToDevice,
                           stream_.stream),
@@ -165,6 +172,7 @@ class CudaTiles final : public TileDevice {
   }
 
   const Timing& timing() const override { return timing_; }
+  bool takes_device_memory() const override { return true; }
 
  private:
   // The slot's device memory: colour, then (256-byte aligned) weight.

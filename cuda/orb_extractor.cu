@@ -179,47 +179,10 @@ void DeviceFrame::upload(const std::uint8_t* host, int width, int height, std::s
   check(cudaStreamSynchronize(nullptr), "frame upload");
 }
 
-namespace {
-
-// The driver calls a copy between contexts needs.
-struct PeerCopy {
-  PFN_cuMemcpy3DPeer_v4000 copy = driver_entry<PFN_cuMemcpy3DPeer_v4000>("cuMemcpy3DPeer", 4000);
-  PFN_cuCtxPushCurrent_v4000 push = driver_entry<PFN_cuCtxPushCurrent_v4000>("cuCtxPushCurrent", 4000);
-  PFN_cuCtxPopCurrent_v4000 pop = driver_entry<PFN_cuCtxPopCurrent_v4000>("cuCtxPopCurrent", 4000);
-  CUcontext primary = static_cast<CUcontext>(runtime_context().context);
-};
-
-const PeerCopy& peer_copy() {
-  static const PeerCopy p;
-  return p;
-}
-
-}  // namespace
-
 void DeviceFrame::copy_from(const void* context, const std::uint8_t* device, std::size_t pitch, int width, int height) {
-  const PeerCopy& peer = peer_copy();
   allocate(width, height);
-  CUDA_MEMCPY3D_PEER c = {};
-  c.srcMemoryType = CU_MEMORYTYPE_DEVICE;
-  c.srcDevice = reinterpret_cast<CUdeviceptr>(device);
-  c.srcContext = static_cast<CUcontext>(const_cast<void*>(context));
-  c.srcPitch = pitch;
-  c.srcHeight = static_cast<std::size_t>(height);
-  c.dstMemoryType = CU_MEMORYTYPE_DEVICE;
-  c.dstDevice = reinterpret_cast<CUdeviceptr>(data_);
-  c.dstContext = peer.primary;
-  c.dstPitch = pitch_;
-  c.dstHeight = static_cast<std::size_t>(height);
-  c.WidthInBytes = static_cast<std::size_t>(width);
-  c.Height = static_cast<std::size_t>(height);
-  c.Depth = 1;
-  // With the runtime's context current for the call, whatever context the
-  // calling thread had (a GStreamer element's, say).
-  if (peer.push(peer.primary) != CUDA_SUCCESS) throw std::runtime_error("CUDA: cannot make the primary context current");
-  const CUresult r = peer.copy(&c);
-  CUcontext popped = nullptr;
-  peer.pop(&popped);
-  if (r != CUDA_SUCCESS) throw std::runtime_error("CUDA frame copy between contexts failed (CUresult " + std::to_string(r) + ")");
+  copy_from_context(data_, pitch_, context, device, pitch, static_cast<std::size_t>(width),
+                    static_cast<std::size_t>(height));
 }
 
 // ---- DeviceOrb ----

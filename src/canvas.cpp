@@ -184,6 +184,7 @@ const cv::Mat& Canvas::feather_weights(cv::Size size) {
 }
 
 bool Canvas::takes(FrameLayout layout) const { return device_ || layout == FrameLayout::Bgr; }
+bool Canvas::takes_device_memory() const { return device_ && device_->takes_device_memory(); }
 
 WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
   CV_Assert(bgr.type() == CV_8UC3);
@@ -194,6 +195,8 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
   WarpStats stats;
   if (!takes(frame.layout))
     throw std::invalid_argument("the CPU mosaic canvas takes BGR frames only (the CUDA one converts grey and YUV)");
+  if (frame.on_device && !takes_device_memory())
+    throw std::invalid_argument("this mosaic canvas reads frames in host memory only (the CUDA one reads device memory)");
   if (frame.width <= 0 || frame.height <= 0) return stats;
   ++clock_;
   // Frame corners in world coordinates give the tiles to visit.

@@ -92,6 +92,8 @@ class Canvas {
   // Whether warp() takes frames of `layout`: the CPU canvas takes BGR, a
   // tile device converts grey and YUV frames itself, sample by sample.
   bool takes(FrameLayout layout) const;
+  // Whether warp() takes frames in CUDA device memory (the CUDA canvas).
+  bool takes_device_memory() const;
 
   // Bounding box of the pixels covered so far (empty before the first warp).
   WorldRect bounds() const { return covered_; }

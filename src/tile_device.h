@@ -59,13 +59,17 @@ struct YuvMatrix {
 };
 
 // A frame to stitch: `plane[i]` with `pitch[i]` bytes a row, as `layout`
-// says (unused planes null).
+// says (unused planes null), in host memory, or in CUDA device memory where
+// `on_device` (of the CUDA context `device_context`, a CUcontext; null for
+// the runtime's own).
 struct FrameView {
   FrameLayout layout = FrameLayout::Bgr;
   const std::uint8_t* plane[3] = {nullptr, nullptr, nullptr};
   std::size_t pitch[3] = {0, 0, 0};
   int width = 0, height = 0;
   YuvMatrix yuv;
+  bool on_device = false;
+  const void* device_context = nullptr;
 };
 
 inline FrameView bgr_frame(const std::uint8_t* data, std::size_t pitch, int width, int height) {
@@ -289,8 +293,10 @@ class TileDevice {
   virtual void upload(int slot, const HostTile& tile) = 0;
   // Waits for the slot's pending work and copies its pixels to the host.
   virtual void download(int slot, const HostTile& tile) = 0;
-  // Warps a frame of any layout (host memory) into every job's tile with
-  // warp_pixel.
+  // Whether warp() reads frames in CUDA device memory.
+  virtual bool takes_device_memory() const = 0;
+  // Warps a frame of any layout (in host memory, or device memory where
+  // takes_device_memory()) into every job's tile with warp_pixel.
   virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) = 0;
   // Renders with render_pixel into `bgra` (out_w x out_h, `stride` bytes a
   // row); `placed` is sorted by key.

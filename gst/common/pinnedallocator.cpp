@@ -5,6 +5,10 @@
 
 #include "backend.h"
 
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+#include <gst/cuda/gstcudamemory.h>
+#endif
+
 struct _GstAeroPinnedAllocator {
   GstAllocator parent;
 };
@@ -88,4 +92,14 @@ GstAllocator* gst_aero_pinned_allocator_get(void) {
     g_once_init_leave(&allocator, a);
   }
   return GST_ALLOCATOR(gst_object_ref(allocator));
+}
+
+gboolean gst_aero_caps_have_cuda_memory(GstCaps* caps) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  GstCapsFeatures* f = caps && gst_caps_get_size(caps) ? gst_caps_get_features(caps, 0) : nullptr;
+  return f && gst_caps_features_contains(f, GST_CAPS_FEATURE_MEMORY_CUDA_MEMORY);
+#else
+  (void)caps;
+  return FALSE;
+#endif
 }

@@ -23,4 +23,8 @@ GstAllocator* gst_aero_pinned_allocator_get(void);
  * Returns whether it did. */
 gboolean gst_aero_offer_pinned_memory(GstQuery* query, GstAeroBackend backend);
 
+/* Whether the first structure of `caps` carries memory:CUDAMemory (always
+ * FALSE in builds without GstCuda). */
+gboolean gst_aero_caps_have_cuda_memory(GstCaps* caps);
+
 G_END_DECLS

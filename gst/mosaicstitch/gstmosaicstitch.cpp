@@ -37,6 +37,11 @@
  * `device-memory-limit` the least recently used tiles move to host memory
  * (and on, past `memory-limit`, to disk) and come back when a frame lands on
  * them; the export at EOS reads them wherever they are, at full resolution.
+ * GRAY8, NV12 and I420 frames go to the device as they are and are converted
+ * there, by the caps' colorimetry. In builds with GstCuda those formats are
+ * also taken in CUDA memory (video/x-raw(memory:CUDAMemory), from cudaupload
+ * or a hardware decoder): backend=cuda reads them on the device, backend=cpu
+ * has them downloaded.
  *
  * Reads: #GstAeroTransformMeta (required: a buffer without it is an error).
  *
@@ -54,6 +59,11 @@
 
 #include <gst/video/video.h>
 #include <opencv2/imgproc.hpp>
+
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+#include <gst/cuda/gstcudacontext.h>
+#include <gst/cuda/gstcudamemory.h>
+#endif
 
 #include "common/aeroenums.h"
 #include "common/frameconvert.h"
@@ -105,6 +115,7 @@ struct State {
   std::string out_location;
   aeromosaic::gst::FrameConverter converter;
   GstVideoInfo in_info{}, out_info{};
+  bool cuda_input = false;            // the sink caps say memory:CUDAMemory
   aeromosaic::CanvasOptions options;  // the mosaic's
   bool warned_limit = false;
   bool warned_device_limit = false;
@@ -120,6 +131,19 @@ struct _GstMosaicStitch {
 
 #define SINK_FORMATS "{ BGR, RGB, BGRx, RGBx, BGRA, RGBA, xRGB, xBGR, ARGB, ABGR, GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, YUY2, UYVY }"
 #define SRC_FORMATS "{ BGRx, RGBx, BGRA, RGBA, BGR, RGB }"
+// Frames in CUDA memory (cudaupload, a hardware decoder) in the layouts the
+// device canvas reads, in builds with GstCuda.
+#define CUDA_SINK_FORMATS "{ GRAY8, NV12, I420 }"
+
+// The sink pad's caps (a new reference).
+static GstCaps* sink_caps() {
+  GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SINK_FORMATS));
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  caps = gst_caps_merge(caps, gst_caps_from_string(GST_VIDEO_CAPS_MAKE_WITH_FEATURES(
+                                  GST_CAPS_FEATURE_MEMORY_CUDA_MEMORY, CUDA_SINK_FORMATS)));
+#endif
+  return caps;
+}
 
 G_DEFINE_TYPE_WITH_CODE(GstMosaicStitch, gst_mosaic_stitch, GST_TYPE_BASE_TRANSFORM,
                         GST_DEBUG_CATEGORY_INIT(gst_mosaic_stitch_debug, "mosaicstitch", 0, "mosaic compositing"));
@@ -240,7 +264,11 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
 
 // For a device canvas, upstream is offered page-locked memory as orbextract
 // does, so a BGR frame reaches the canvas's upload without a copy.
+// CUDA memory: upstream allocates from a CUDA pool of its own.
 static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
+  GstCaps* caps = nullptr;
+  gst_query_parse_allocation(query, &caps, nullptr);
+  if (gst_aero_caps_have_cuda_memory(caps)) return TRUE;
   const gboolean answered =
       GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->propose_allocation(trans, decide, query);
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
@@ -300,8 +328,7 @@ static gboolean gst_mosaic_stitch_sink_event(GstBaseTransform* trans, GstEvent* 
 static GstCaps* gst_mosaic_stitch_transform_caps(GstBaseTransform* trans, GstPadDirection direction, GstCaps* caps,
                                                  GstCaps* filter) {
   (void)trans;
-  GstCaps* templ = gst_caps_from_string(direction == GST_PAD_SINK ? GST_VIDEO_CAPS_MAKE(SRC_FORMATS)
-                                                                  : GST_VIDEO_CAPS_MAKE(SINK_FORMATS));
+  GstCaps* templ = direction == GST_PAD_SINK ? gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SRC_FORMATS)) : sink_caps();
   // Keep the frame rate, free everything else: the preview has its own size.
   GstCaps* out = gst_caps_new_empty();
   for (guint i = 0; i < gst_caps_get_size(caps); ++i) {
@@ -344,6 +371,18 @@ static gboolean gst_mosaic_stitch_set_caps(GstBaseTransform* trans, GstCaps* inc
     GST_ELEMENT_ERROR(self, CORE, NEGOTIATION, ("Unusable caps"), ("in %" GST_PTR_FORMAT ", out %" GST_PTR_FORMAT, incaps, outcaps));
     return FALSE;
   }
+  State& st = *self->state;
+  st.cuda_input = gst_aero_caps_have_cuda_memory(incaps);
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  if (st.cuda_input) {
+    gst_cuda_memory_init_once();
+    if (!st.mosaic || !st.mosaic->canvas().takes_device_memory())
+      GST_ELEMENT_WARNING(self, STREAM, FORMAT,
+                          ("mosaicstitch on the CPU takes CUDA memory by downloading every stitched frame: set "
+                           "backend=cuda to keep frames on the device"),
+                          (nullptr));
+  }
+#endif
   GST_INFO_OBJECT(self, "preview %dx%d %s", GST_VIDEO_INFO_WIDTH(&self->state->out_info),
                   GST_VIDEO_INFO_HEIGHT(&self->state->out_info),
                   gst_video_format_to_string(GST_VIDEO_INFO_FORMAT(&self->state->out_info)));
@@ -392,8 +431,19 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
 
   Eigen::Matrix3d H;
   for (int i = 0; i < 9; ++i) H(i / 3, i % 3) = tm->H_world[i];
+  // A frame in CUDA memory is read where it is by a device canvas; mapped
+  // for reading otherwise (GstCuda downloads it).
+  GstMapFlags map = GST_MAP_READ;
+  const void* device_context = nullptr;
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  GstMemory* mem = gst_buffer_n_memory(inbuf) ? gst_buffer_peek_memory(inbuf, 0) : nullptr;
+  if (st.cuda_input && st.mosaic->canvas().takes_device_memory() && mem && gst_is_cuda_memory(mem)) {
+    map = static_cast<GstMapFlags>(GST_MAP_READ | GST_MAP_CUDA);
+    device_context = gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context);
+  }
+#endif
   GstVideoFrame in;
-  if (!gst_video_frame_map(&in, &st.in_info, inbuf, GST_MAP_READ)) {
+  if (!gst_video_frame_map(&in, &st.in_info, inbuf, map)) {
     GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), (nullptr));
     return GST_FLOW_ERROR;
   }
@@ -402,7 +452,12 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
     // The device canvas takes grey and YUV frames as they are (and converts
     // each sample where it reads it); the CPU canvas takes BGR.
     aeromosaic::FrameView frame;
-    if (!aeromosaic::gst::frame_view(&in, frame) || !st.mosaic->canvas().takes(frame.layout)) {
+    if (device_context) {
+      // Only the layouts of CUDA_SINK_FORMATS negotiate in CUDA memory.
+      aeromosaic::gst::frame_view(&in, frame);
+      frame.on_device = true;
+      frame.device_context = device_context;
+    } else if (!aeromosaic::gst::frame_view(&in, frame) || !st.mosaic->canvas().takes(frame.layout)) {
       const cv::Mat bgr = st.converter.view(&in, GST_VIDEO_FORMAT_BGR);
       frame = aeromosaic::bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows);
     }
@@ -532,7 +587,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                            DEFAULT_PROP_POST_MESSAGES,
                            static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
 
-  GstCaps* sink = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SINK_FORMATS));
+  GstCaps* sink = sink_caps();
   GstCaps* src = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SRC_FORMATS));
   gst_element_class_add_pad_template(element_class, gst_pad_template_new("sink", GST_PAD_SINK, GST_PAD_ALWAYS, sink));
   gst_element_class_add_pad_template(element_class, gst_pad_template_new("src", GST_PAD_SRC, GST_PAD_ALWAYS, src));

@@ -203,21 +203,10 @@ static gboolean gst_orb_extract_stop(GstBaseTransform* trans) {
   return TRUE;
 }
 
-// Whether the first structure of `caps` carries memory:CUDAMemory.
-static bool has_cuda_memory(GstCaps* caps) {
-#ifdef AEROMOSAIC_HAVE_GSTCUDA
-  GstCapsFeatures* f = gst_caps_get_size(caps) ? gst_caps_get_features(caps, 0) : nullptr;
-  return f && gst_caps_features_contains(f, GST_CAPS_FEATURE_MEMORY_CUDA_MEMORY);
-#else
-  (void)caps;
-  return false;
-#endif
-}
-
 static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps, GstVideoInfo*, GstCaps*,
                                          GstVideoInfo*) {
   GstOrbExtract* self = GST_ORB_EXTRACT(filter);
-  self->state->cuda_input = has_cuda_memory(incaps);
+  self->state->cuda_input = gst_aero_caps_have_cuda_memory(incaps);
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (self->state->cuda_input) {
     gst_cuda_memory_init_once();
@@ -241,7 +230,7 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
 static gboolean gst_orb_extract_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
   GstCaps* caps = nullptr;
   gst_query_parse_allocation(query, &caps, nullptr);
-  if (caps && has_cuda_memory(caps)) return gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(trans), query);
+  if (caps && gst_aero_caps_have_cuda_memory(caps)) return gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(trans), query);
   const gboolean answered =
       GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->propose_allocation(trans, decide, query);
   return gst_aero_offer_pinned_memory(query, backend_of(GST_ORB_EXTRACT(trans))) || answered;

@@ -21,6 +21,10 @@
 #include "test_util.h"
 #include "tile_device.h"
 
+#ifdef AEROMOSAIC_HAVE_CUDA
+#include "aeromosaic_cuda.h"
+#endif
+
 namespace aeromosaic {
 namespace {
 
@@ -366,6 +370,55 @@ TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
   EXPECT_EQ(cv::norm(pa, pb, cv::NORM_INF), 0.0);
 }
 
+// A frame in device memory (of the runtime's context, named or not) draws
+// what the same frame from host memory draws, grey and NV12 alike.
+TEST(CudaCanvas, FramesInDeviceMemoryDrawAsFromHostMemory) {
+  SKIP_WITHOUT_GPU();
+#ifdef AEROMOSAIC_HAVE_CUDA
+  const CanvasOptions o = options(Backend::Cuda, 128, BlendMode::Feather);
+  const View v = view(2);
+  const cv::Mat bgr = v.bgr(cv::Rect(0, 0, 321, 203)).clone();
+  cv::Mat grey;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  const Yuv420 yuv = yuv420_of(bgr);
+  for (const void* context : {static_cast<const void*>(nullptr), static_cast<const void*>(cuda::runtime_context().context)}) {
+    cuda::DeviceFrame g, y, uv;
+    g.upload(grey.data, grey.cols, grey.rows, grey.step);
+    FrameView dg;
+    dg.layout = FrameLayout::Gray;
+    dg.plane[0] = g.data();
+    dg.pitch[0] = g.pitch();
+    dg.width = grey.cols;
+    dg.height = grey.rows;
+    dg.on_device = true;
+    dg.device_context = context;
+    FrameView hg = dg;
+    hg.plane[0] = grey.data;
+    hg.pitch[0] = grey.step;
+    hg.on_device = false;
+    hg.device_context = nullptr;
+    Canvas a(o), b(o);
+    a.warp(dg, v.H);
+    b.warp(hg, v.H);
+    expect_identical_mosaics(a, b);
+
+    y.upload(yuv.y.data, yuv.width, yuv.height, yuv.y.step);
+    uv.upload(yuv.uv.data, 2 * ((yuv.width + 1) / 2), (yuv.height + 1) / 2, yuv.uv.step);
+    FrameView dn = yuv.nv12();
+    dn.plane[0] = y.data();
+    dn.pitch[0] = y.pitch();
+    dn.plane[1] = uv.data();
+    dn.pitch[1] = uv.pitch();
+    dn.on_device = true;
+    dn.device_context = context;
+    Canvas c(o), d(o);
+    c.warp(dn, v.H);
+    d.warp(yuv.nv12(), v.H);
+    expect_identical_mosaics(c, d);
+  }
+#endif
+}
+
 // The device's conversion of one YUV sample: BT.601 studio range within a
 // level of OpenCV's (which rounds its fixed-point coefficients; it also
 // takes luma below 16 as 16, where the standard's equations go on below
@@ -434,6 +487,12 @@ TEST(CpuCanvas, TakesBgrFramesOnly) {
   EXPECT_EQ(c.tiles(), 0u);
   Canvas d(options(Backend::Cpu, 64, BlendMode::Feather), std::make_unique<testing::HostTiles>(64, 1 << 20));
   EXPECT_TRUE(d.takes(FrameLayout::Gray) && d.takes(FrameLayout::Nv12) && d.takes(FrameLayout::I420));
+  // Device memory is the CUDA canvas's alone.
+  EXPECT_FALSE(c.takes_device_memory());
+  EXPECT_FALSE(d.takes_device_memory());
+  g.on_device = true;
+  EXPECT_THROW(d.warp(g, Eigen::Matrix3d::Identity()), std::invalid_argument);
+  EXPECT_EQ(d.tiles(), 0u);
 }
 
 // Every build: without a device the CUDA canvas is a clear error.

@@ -40,6 +40,7 @@ class HostTiles final : public TileDevice {
     std::memcpy(t.colour, s.colour.data(), s.colour.size());
     std::memcpy(t.weight, s.weight.data(), s.weight.size() * sizeof(float));
   }
+  bool takes_device_memory() const override { return false; }
   void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) override {
     for (const WarpJob& j : jobs) {
       Slot& s = at(j.slot);

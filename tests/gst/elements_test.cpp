@@ -484,13 +484,16 @@ struct Stitched {
   cv::Mat image, preview;
 };
 
-// The flight as `format` frames (videoconvert from BGR before the elements).
-Stitched stitch_flight(const std::string& backend, const std::string& format = "BGR") {
+// The flight as `format` frames (videoconvert from BGR before the elements),
+// with `upstream` between the conversion and orbextract, and orbextract's
+// backend `extract`.
+Stitched stitch_flight(const std::string& backend, const std::string& format = "BGR",
+                       const std::string& upstream = "", const std::string& extract = "auto") {
   const std::string dir = temp_dir("stitch-" + backend + "-" + format);
   const std::string loc = dir + "/m.png";
-  const std::string launch = "videoconvert ! video/x-raw,format=" + format +
-                             " ! orbextract ! hashmatch ! mosaicstitch stitch-mode=all backend=" + backend +
-                             " location=" + loc;
+  const std::string launch = "videoconvert ! video/x-raw,format=" + format + " ! " + upstream +
+                             "orbextract backend=" + extract + " ! hashmatch ! mosaicstitch stitch-mode=all backend=" +
+                             backend + " location=" + loc;
   GstHarness* h = gst_harness_new_parse(launch.c_str());
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
   gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
@@ -551,6 +554,33 @@ TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
     EXPECT_LT(mean, yuv ? 4.0 : 0.05);
     EXPECT_LT(preview, yuv ? 6.0 : 3.0);
   }
+}
+
+// Frames in CUDA memory (cudaupload) draw the mosaic of the same frames in
+// system memory, bit for bit: read on the device by backend=cuda, whether
+// cudaupload shares the CUDA extractor's context or has its own (the CPU
+// extractor shares none, so the frame is copied between contexts), and
+// downloaded for backend=cpu.
+TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
+  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+  GstElementFactory* upload = gst_element_factory_find("cudaupload");
+  if (!upload) GTEST_SKIP() << "no cudaupload (GStreamer's nvcodec plugin)";
+  gst_object_unref(upload);
+  struct Case {
+    const char *extract, *stitch;
+  };
+  for (const std::string format : {"NV12", "I420"})
+    for (const Case c : {Case{"cuda", "cuda"}, Case{"cpu", "cuda"}, Case{"cuda", "cpu"}}) {
+      SCOPED_TRACE(format + " orbextract backend=" + c.extract + " mosaicstitch backend=" + c.stitch);
+      const Stitched system = stitch_flight(c.stitch, format, "", c.extract);
+      const Stitched device =
+          stitch_flight(c.stitch, format, "cudaupload ! video/x-raw(memory:CUDAMemory) ! ", c.extract);
+      ASSERT_FALSE(system.image.empty());
+      ASSERT_EQ(device.image.size(), system.image.size());
+      EXPECT_EQ(cv::norm(device.image, system.image, cv::NORM_INF), 0.0);
+      ASSERT_FALSE(device.preview.empty());
+      EXPECT_EQ(cv::norm(device.preview, system.preview, cv::NORM_INF), 0.0);
+    }
 }
 
 // A device canvas has upstream allocate page-locked frames (uploaded by
