@@ -454,7 +454,9 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
     aeromosaic::FrameView frame;
     if (device_context) {
       // Only the layouts of CUDA_SINK_FORMATS negotiate in CUDA memory.
-      aeromosaic::gst::frame_view(&in, frame);
+      if (!aeromosaic::gst::frame_view(&in, frame))
+        throw std::runtime_error(std::string("no device layout for ") +
+                                 gst_video_format_to_string(GST_VIDEO_FRAME_FORMAT(&in)) + " in CUDA memory");
       frame.on_device = true;
       frame.device_context = device_context;
     } else if (!aeromosaic::gst::frame_view(&in, frame) || !st.mosaic->canvas().takes(frame.layout)) {
