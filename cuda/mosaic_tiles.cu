@@ -93,15 +93,14 @@ class CudaTiles final : public TileDevice {
     // device memory is copied on the device (between contexts where it is
     // another's), so the buffer it came in can go back at once.
     FrameView on_device = frame;
-    std::size_t offset[3] = {}, total = 0;
+    std::size_t offset[3] = {}, row[3] = {}, total = 0;
+    int rows[3] = {};
     const int planes = frame_planes(frame.layout);
     for (int i = 0; i < planes; ++i) {
-      std::size_t row;
-      int rows;
-      frame_plane_size(frame.layout, width, height, i, row, rows);
-      on_device.pitch[i] = (row + 255) / 256 * 256;
+      frame_plane_size(frame.layout, width, height, i, row[i], rows[i]);
+      on_device.pitch[i] = (row[i] + 255) / 256 * 256;
       offset[i] = total;
-      total += on_device.pitch[i] * std::size_t(rows);
+      total += on_device.pitch[i] * std::size_t(rows[i]);
     }
     frame_.reserve(total);
     host_jobs_.resize(jobs.size());
@@ -114,17 +113,14 @@ class CudaTiles final : public TileDevice {
     jobs_.reserve(jobs.size());
     stream_.record(0);
     for (int i = 0; i < planes; ++i) {
-      std::size_t row;
-      int rows;
-      frame_plane_size(frame.layout, width, height, i, row, rows);
       on_device.plane[i] = frame_.ptr + offset[i];
       if (frame.on_device && frame.device_context && frame.device_context != cuda::runtime_context().context)
         cuda::copy_from_context(frame_.ptr + offset[i], on_device.pitch[i], frame.device_context, frame.plane[i],
-                                frame.pitch[i], row, std::size_t(rows));
+                                frame.pitch[i], row[i], std::size_t(rows[i]));
       else
-        check(cudaMemcpy2DAsync(frame_.ptr + offset[i], on_device.pitch[i], frame.plane[i], frame.pitch[i], row,
-                                std::size_t(rows), frame.on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice,
-                                stream_.stream),
+        check(cudaMemcpy2DAsync(frame_.ptr + offset[i], on_device.pitch[i], frame.plane[i], frame.pitch[i], row[i],
+                                std::size_t(rows[i]),
+                                frame.on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice, stream_.stream),
               "uploading a frame to stitch");
     }
     check(cudaMemcpyAsync(jobs_.ptr, host_jobs_.data(), jobs.size() * sizeof(DeviceJob), cudaMemcpyHostToDevice,
