@@ -85,7 +85,7 @@ class Canvas {
   // Warps a frame by H (frame px -> world px) into the tiles it touches.
   // Throws std::runtime_error when a tile cannot be spilled to disk (the
   // canvas stays as it was before that tile), std::invalid_argument for a
-  // layout the canvas does not take.
+  // layout or memory (takes(), takes_device_memory()) the canvas does not take.
   WarpStats warp(const FrameView& frame, const Eigen::Matrix3d& H);
   // The same for a BGR 8-bit image.
   WarpStats warp(const cv::Mat& bgr, const Eigen::Matrix3d& H);
