@@ -32,7 +32,10 @@ cp build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/test
 # is built elsewhere, so it goes there by hand (its libraries are in lib/).
 cp build-gpu/gst/libgstaeromosaic.so "$stage/gst/"
 mkdir -p .gpu
-# The carried folder must stay under 64 MiB: the strongest xz setting.
-tar cf - -C "$stage" . | xz -T0 -9 > .gpu/bundle.txz
+# The carried folder must stay under 64 MiB: the strongest xz setting, in
+# 50 MiB blocks so that every core compresses one (on 2 cores 1.5 minutes
+# against 3 for xz's one 192 MiB block at -9, for 2 % more bytes: 54.7 MB
+# against 53.4 MB at commit b51c0ce).
+tar cf - -C "$stage" . | xz -T0 -9 --block-size=50MiB > .gpu/bundle.txz
 rm -rf "$stage"
 ls -la .gpu/bundle.txz
