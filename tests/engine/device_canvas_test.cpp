@@ -224,6 +224,13 @@ TEST_P(DeviceCanvas, MosaicExportFromDeviceTiles) {
   EXPECT_LT(d.mean_abs, 0.05);
 }
 
+// A grey frame of `pitch` bytes a row.
+FrameView grey_view(const std::uint8_t* data, std::size_t pitch, int width, int height) {
+  FrameView f = bgr_frame(data, pitch, width, height);
+  f.layout = FrameLayout::Gray;
+  return f;
+}
+
 // Planes of a YUV 4:2:0 frame with padded rows: luma w x h, chroma
 // (w + 1) / 2 x (h + 1) / 2 each, as NV12 and as I420 of the same samples.
 struct Yuv420 {
@@ -303,12 +310,7 @@ TEST_P(DeviceCanvas, GreyAndYuvFramesDrawTheirBgrConversion) {
     const cv::Mat grey = padded(cv::Rect(0, 0, size.width, size.height));
     cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
     cv::cvtColor(grey, grey3, cv::COLOR_GRAY2BGR);
-    FrameView g;
-    g.layout = FrameLayout::Gray;
-    g.plane[0] = grey.data;
-    g.pitch[0] = grey.step;
-    g.width = size.width;
-    g.height = size.height;
+    const FrameView g = grey_view(grey.data, grey.step, size.width, size.height);
     const std::unique_ptr<Canvas> a = canvas(o), b = canvas(o);
     a->warp(g, v.H);
     b->warp(grey3, v.H);
@@ -384,19 +386,10 @@ TEST(CudaCanvas, FramesInDeviceMemoryDrawAsFromHostMemory) {
   for (const void* context : {static_cast<const void*>(nullptr), static_cast<const void*>(cuda::runtime_context().context)}) {
     cuda::DeviceFrame g, y, uv;
     g.upload(grey.data, grey.cols, grey.rows, grey.step);
-    FrameView dg;
-    dg.layout = FrameLayout::Gray;
-    dg.plane[0] = g.data();
-    dg.pitch[0] = g.pitch();
-    dg.width = grey.cols;
-    dg.height = grey.rows;
+    FrameView dg = grey_view(g.data(), g.pitch(), grey.cols, grey.rows);
     dg.on_device = true;
     dg.device_context = context;
-    FrameView hg = dg;
-    hg.plane[0] = grey.data;
-    hg.pitch[0] = grey.step;
-    hg.on_device = false;
-    hg.device_context = nullptr;
+    const FrameView hg = grey_view(grey.data, grey.step, grey.cols, grey.rows);
     Canvas a(o), b(o);
     a.warp(dg, v.H);
     b.warp(hg, v.H);
@@ -478,11 +471,7 @@ TEST(CpuCanvas, TakesBgrFramesOnly) {
   EXPECT_FALSE(c.takes(FrameLayout::Gray));
   EXPECT_FALSE(c.takes(FrameLayout::Nv12));
   const cv::Mat grey(32, 32, CV_8UC1, cv::Scalar(128));
-  FrameView g;
-  g.layout = FrameLayout::Gray;
-  g.plane[0] = grey.data;
-  g.pitch[0] = grey.step;
-  g.width = g.height = 32;
+  FrameView g = grey_view(grey.data, grey.step, 32, 32);
   EXPECT_THROW(c.warp(g, Eigen::Matrix3d::Identity()), std::invalid_argument);
   EXPECT_EQ(c.tiles(), 0u);
   Canvas d(options(Backend::Cpu, 64, BlendMode::Feather), std::make_unique<testing::HostTiles>(64, 1 << 20));
