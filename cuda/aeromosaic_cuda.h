@@ -103,13 +103,12 @@ class DeviceMatcher {
 
 // ---- ORB on the device ----
 
-// Milliseconds of the last DeviceOrb frame: device time from CUDA events,
-// the host's selection from its clock.
+// Milliseconds of the last DeviceOrb frame, from CUDA events.
 struct OrbTiming {
   float upload_ms = 0;   // frame to the device (0 for a frame already there)
   float pyramid_ms = 0;  // resampling and smoothing of every level
   float detect_ms = 0;   // FAST, non-maximum suppression, Harris, per-level caps and the sort
-  float select_ms = 0;   // candidates to the host, the grid selection there
+  float select_ms = 0;   // the grid selection
   float describe_ms = 0; // orientation and rotated BRIEF, results to the host
   float total_ms() const { return upload_ms + pyramid_ms + detect_ms + select_ms + describe_ms; }
 };
@@ -141,9 +140,9 @@ class DeviceFrame {
 // The stages of orb_core.h as kernels over every level at once: the
 // pyramid (integer resampling and smoothing), FAST scores, 3x3 non-maximum
 // suppression with the Harris measure, each level's cap of its strongest
-// corners (a device radix sort), then, for the keypoints the host chose, the
-// intensity-centroid angle and rotated BRIEF, one warp per keypoint. Pixels
-// and descriptors are those of the portable CPU extractor.
+// corners (a device radix sort), the grid selection, then the
+// intensity-centroid angle and rotated BRIEF, one warp per keypoint. Pixels,
+// keypoints and descriptors are those of the portable CPU extractor.
 class DeviceOrb {
  public:
   DeviceOrb();
@@ -151,22 +150,18 @@ class DeviceOrb {
   DeviceOrb(const DeviceOrb&) = delete;
   DeviceOrb& operator=(const DeviceOrb&) = delete;
 
-  // The capped candidates of every level of a frame, in `stronger` order
-  // (orb_select.h), corners at least pyramid.border from the edges. `frame`
-  // is host memory, or device memory when `on_device`. Throws
-  // std::runtime_error on a CUDA failure.
-  void detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
-              int fast_threshold, std::vector<orb::Candidate>& sorted);
-  // Orientation and descriptors of `chosen` (candidates of the last detect):
-  // angles[i] and 4 descriptor words per keypoint on the host, and the
-  // descriptors also left in device memory (device_descriptors()).
-  void describe(const std::vector<orb::Candidate>& chosen, std::vector<float>& angles, std::uint64_t* words);
-  // The last describe's descriptors on the device (4 words per keypoint), in
-  // a block of their own that stays valid while any holder keeps it; the
-  // next describe takes another. Complete when describe returns.
-  std::shared_ptr<const std::uint64_t> device_descriptors() const;
-  // Time spent in the host's selection, to be reported with the device times.
-  void add_select_ms(float ms) { timing_.select_ms += ms; }
+  // The features of a frame into `out` (whose size begin_features set):
+  // the capped candidates of every level (corners at least pyramid.border
+  // from the edges, FAST at `fast_threshold`), the grid selection of
+  // orb_select.h on them, then orientation and descriptors of the chosen
+  // ones, in `stronger` order. The descriptors also stay in device memory
+  // (out.device), in a block of this frame's own that stays valid while any
+  // holder keeps it. `frame` is host memory, or device memory when
+  // `on_device`. The host waits twice: for the per-level counts (which size
+  // the sorts) and for the results. Throws std::runtime_error on a CUDA
+  // failure.
+  void extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
+               int fast_threshold, const orb::GridPlan& grid, Features& out);
   const OrbTiming& timing() const { return timing_; }
 
   struct Impl;
@@ -175,6 +170,14 @@ class DeviceOrb {
   std::unique_ptr<Impl> impl_;
   OrbTiming timing_;
 };
+
+// The grid selection of DeviceOrb on the device, for candidates given as
+// rank keys (orb_select.h) in `stronger` order with their FAST scores, on
+// the levels of `pyramid`: the chosen keys, in order. What
+// orb::select_candidates chooses from the same candidates.
+void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
+                      const std::vector<std::uint64_t>& rank_keys, const std::vector<std::uint8_t>& fast,
+                      std::vector<std::uint64_t>& chosen);
 
 }  // namespace aeromosaic::cuda
 

@@ -126,24 +126,123 @@ __global__ void keep_kernel(Runs R, const unsigned long long* keys, const std::u
   }
 }
 
+// The grid selection of orb_select.cpp on the device, one block of
+// kSelectThreads over a frame's candidates (rank keys in `stronger` order,
+// their FAST scores). The candidates go in chunks of 32, one bit per
+// candidate in a chunk's masks: which are admitted, which the first pass
+// takes, which are chosen. Counting and admitting run over all the block;
+// the two passes that depend on what came before run in warp 0, 32
+// candidates a step (the cells of a step by __match_any_sync, ranks by
+// ballot counts); the chosen ones are then written out in parallel, in
+// order, with their count.
+constexpr int kSelectThreads = 1024;
+constexpr unsigned kAllLanes = 0xffffffffu;
+
+__device__ __forceinline__ unsigned lanes_below(int lane) { return (1u << lane) - 1u; }
+
+__global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long long* keys, const std::uint8_t* fast,
+                              int n, std::uint16_t* cell_of, unsigned* admitted, unsigned* chosen_mask,
+                              int* chosen_base, unsigned long long* chosen_keys, std::uint8_t* chosen_fast,
+                              int* chosen_count) {
+  extern __shared__ int counts[];  // per cell
+  const int cells = g.cols * g.rows, chunks = (n + 31) / 32;
+  const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5, warps = blockDim.x >> 5;
+  for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
+  __syncthreads();
+  // Strong corners per cell.
+  for (int i = threadIdx.x; i < n; i += blockDim.x) {
+    const orb::KeyFields k = orb::decode_rank_key(keys[i]);
+    const int cell = orb::grid_cell(g, orb::frame_coordinate(k.x, L.width[0], L.width[k.level]),
+                                    orb::frame_coordinate(k.y, L.height[0], L.height[k.level]));
+    cell_of[i] = static_cast<std::uint16_t>(cell);
+    if (fast[i] > g.fast_threshold) atomicAdd(&counts[cell], 1);
+  }
+  __syncthreads();
+  // Admitted: strong, or in a cell short of a quarter of its quota.
+  for (int c = warp; c < chunks; c += warps) {
+    const int i = c * 32 + lane;
+    const bool in = i < n;
+    const bool admit = in && (fast[i] > g.fast_threshold || counts[cell_of[i]] * 4 < g.quota);
+    const unsigned mask = __ballot_sync(kAllLanes, admit);
+    if (lane == 0) {
+      admitted[c] = mask;
+      chosen_mask[c] = 0;
+    }
+  }
+  __syncthreads();
+  for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
+  __syncthreads();
+  if (warp == 0) {
+    // First pass: up to the quota per cell, at most `limit` in all.
+    int taken = 0;
+    for (int c = 0; c < chunks && g.quota > 0 && taken < g.limit; ++c) {
+      const unsigned adm = admitted[c];
+      const bool mine = (adm >> lane) & 1u;
+      bool take = false;
+      int cell = 0, before = 0;
+      unsigned peers = 0;
+      if (mine) {
+        cell = cell_of[c * 32 + lane];
+        peers = __match_any_sync(adm, cell);
+        before = counts[cell];
+        take = before + __popc(peers & lanes_below(lane)) < g.quota;
+      }
+      const unsigned wanted = __ballot_sync(kAllLanes, take);
+      take = take && taken + __popc(wanted & lanes_below(lane)) < g.limit;
+      const unsigned took = __ballot_sync(kAllLanes, take);
+      __syncwarp();  // every lane has read its cell's count
+      if (mine && lane == __ffs(peers) - 1) counts[cell] = min(g.quota, before + __popc(peers));
+      if (lane == 0) chosen_mask[c] = took;
+      taken += __popc(took);
+      __syncwarp();
+    }
+    // Second pass: the admitted ones left, by strength, up to `limit`; and
+    // where each chunk's chosen ones go in the output.
+    int out = 0;
+    for (int c = 0; c < chunks; ++c) {
+      const unsigned first = chosen_mask[c];
+      const unsigned rest = admitted[c] & ~first;
+      const bool take = ((rest >> lane) & 1u) && taken + __popc(rest & lanes_below(lane)) < g.limit;
+      const unsigned second = __ballot_sync(kAllLanes, take);
+      taken += __popc(second);
+      if (lane == 0) {
+        chosen_mask[c] = first | second;
+        chosen_base[c] = out;
+      }
+      out += __popc(first | second);
+    }
+    if (lane == 0) *chosen_count = out;
+  }
+  __syncthreads();
+  for (int i = threadIdx.x; i < n; i += blockDim.x) {
+    const int c = i >> 5, bit = i & 31;
+    const unsigned mask = chosen_mask[c];
+    if (!((mask >> bit) & 1u)) continue;
+    const int slot = chosen_base[c] + __popc(mask & lanes_below(bit));
+    chosen_keys[slot] = keys[i];
+    chosen_fast[slot] = fast[i];
+  }
+}
+
 // One warp per keypoint: lanes 0..15 add the moment rows, the warp reduces
 // them, each lane then computes one descriptor byte.
-__global__ void describe_kernel(Levels L, const std::uint8_t* pix, const std::uint8_t* smooth, const int4* at, int n,
-                                orb::CircleRows rows, const std::int8_t* pattern, float* angles,
-                                std::uint8_t* descriptors) {
+// The keypoints are the chosen rank keys, *count of them.
+__global__ void describe_kernel(Levels L, const std::uint8_t* pix, const std::uint8_t* smooth,
+                                const unsigned long long* chosen, const int* count, orb::CircleRows rows,
+                                const std::int8_t* pattern, float* angles, std::uint8_t* descriptors) {
   const int k = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
   const int lane = threadIdx.x & 31;
-  if (k >= n) return;
-  const int4 c = at[k];
+  if (k >= *count) return;
+  const orb::KeyFields c = orb::decode_rank_key(chosen[k]);
   int m10 = 0, m01 = 0;
-  if (lane <= orb::CircleRows::kRadius) orb::ic_moments_row(plane_of(L, pix, c.z), c.x, c.y, rows, lane, m10, m01);
+  if (lane <= orb::CircleRows::kRadius) orb::ic_moments_row(plane_of(L, pix, c.level), c.x, c.y, rows, lane, m10, m01);
   for (int d = 16; d > 0; d >>= 1) {
     m10 += __shfl_xor_sync(0xffffffffu, m10, d);
     m01 += __shfl_xor_sync(0xffffffffu, m01, d);
   }
   const float angle = orb::ic_angle_from_moments(m10, m01);
   descriptors[static_cast<size_t>(k) * 32 + lane] =
-      orb::rbrief_byte(plane_of(L, smooth, c.z), c.x, c.y, orb::brief_rotation(angle), pattern, lane);
+      orb::rbrief_byte(plane_of(L, smooth, c.level), c.x, c.y, orb::brief_rotation(angle), pattern, lane);
   if (lane == 0) angles[k] = angle;
 }
 
@@ -240,13 +339,18 @@ struct DeviceOrb::Impl : TimedStream<6> {
   DeviceBuffer<unsigned long long> keys, keys_sorted, kept, kept_sorted;
   DeviceBuffer<std::int8_t> pattern;
   DeviceBuffer<int> counters;  // kMaxLevels counts, then the total
-  DeviceBuffer<int4> at;
+  // The selection's scratch (a cell per candidate, masks and bases per chunk
+  // of 32) and its output.
+  DeviceBuffer<std::uint16_t> cell_of;
+  DeviceBuffer<unsigned> admitted, chosen_mask;
+  DeviceBuffer<int> chosen_base, chosen_count;
+  DeviceBuffer<unsigned long long> chosen_keys;
+  DeviceBuffer<std::uint8_t> chosen_fast;
   DeviceBuffer<float> angles;
   DeviceBuffer<unsigned char> sort_temp;
-  PinnedBuffer<int> counters_host;
-  PinnedBuffer<unsigned long long> kept_host;
-  PinnedBuffer<std::uint8_t> kept_fast_host, descriptors_host;
-  PinnedBuffer<int4> at_host;
+  PinnedBuffer<int> counters_host, chosen_count_host;
+  PinnedBuffer<unsigned long long> chosen_keys_host;
+  PinnedBuffer<std::uint8_t> chosen_fast_host, descriptors_host;
   PinnedBuffer<float> angles_host;
   int capacity = 0;
 
@@ -255,6 +359,47 @@ struct DeviceOrb::Impl : TimedStream<6> {
     check(cudaMemcpy(pattern.ptr, orb::kBriefPattern, sizeof(orb::kBriefPattern), cudaMemcpyHostToDevice), "pattern");
     counters.reserve(kMaxLevels + 1);
     counters_host.reserve(kMaxLevels + 1);
+    chosen_count.reserve(1);
+    chosen_count_host.reserve(1);
+  }
+  // The grid selection of n candidates (rank keys in `stronger` order and
+  // their scores) into chosen_keys / chosen_fast (`most` slots, at least
+  // min(n, limit)) and chosen_count.
+  void select(const Levels& L, const orb::GridPlan& grid, const unsigned long long* keys, const std::uint8_t* scores,
+              int n, int most) {
+    const std::size_t chunks = static_cast<std::size_t>((n + 31) / 32);
+    cell_of.reserve(static_cast<std::size_t>(n));
+    admitted.reserve(chunks);
+    chosen_mask.reserve(chunks);
+    chosen_base.reserve(chunks);
+    chosen_keys.reserve(static_cast<std::size_t>(most));
+    chosen_fast.reserve(static_cast<std::size_t>(most));
+    const std::size_t shared = static_cast<std::size_t>(grid.cols * grid.rows) * sizeof(int);
+    select_kernel<<<1, kSelectThreads, shared, stream>>>(L, grid, keys, scores, n, cell_of.ptr, admitted.ptr,
+                                                         chosen_mask.ptr, chosen_base.ptr, chosen_keys.ptr,
+                                                         chosen_fast.ptr, chosen_count.ptr);
+    check(cudaGetLastError(), "select kernel");
+  }
+  void download_keys(int most) {
+    chosen_keys_host.reserve(static_cast<std::size_t>(most));
+    chosen_fast_host.reserve(static_cast<std::size_t>(most));
+    check(cudaMemcpyAsync(chosen_count_host.ptr, chosen_count.ptr, sizeof(int), cudaMemcpyDeviceToHost, stream),
+          "keypoint count");
+    check(cudaMemcpyAsync(chosen_keys_host.ptr, chosen_keys.ptr, static_cast<std::size_t>(most) * 8,
+                          cudaMemcpyDeviceToHost, stream),
+          "keypoints");
+    check(cudaMemcpyAsync(chosen_fast_host.ptr, chosen_fast.ptr, static_cast<std::size_t>(most),
+                          cudaMemcpyDeviceToHost, stream),
+          "keypoint scores");
+  }
+  void download(int most) {
+    download_keys(most);
+    check(cudaMemcpyAsync(angles_host.ptr, angles.ptr, static_cast<std::size_t>(most) * sizeof(float),
+                          cudaMemcpyDeviceToHost, stream),
+          "angles");
+    check(cudaMemcpyAsync(descriptors_host.ptr, descriptors.get(), static_cast<std::size_t>(most) * 32,
+                          cudaMemcpyDeviceToHost, stream),
+          "descriptors");
   }
   void layout(const orb::Pyramid& p) {
     Levels L;
@@ -297,13 +442,10 @@ struct DeviceOrb::Impl : TimedStream<6> {
 DeviceOrb::DeviceOrb() : impl_(std::make_unique<Impl>()) {}
 DeviceOrb::~DeviceOrb() = default;
 
-std::shared_ptr<const std::uint64_t> DeviceOrb::device_descriptors() const { return impl_->descriptors; }
-
-void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
-                       int fast_threshold, std::vector<orb::Candidate>& sorted) {
+void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
+                        int fast_threshold, const orb::GridPlan& grid, Features& out) {
   Impl& d = *impl_;
   const int border = pyramid.border;
-  sorted.clear();
   timing_ = OrbTiming{};
   if (pyramid.levels == 0) return;
   if (pyramid.width[0] >= orb::kMaxKeySide || pyramid.height[0] >= orb::kMaxKeySide)
@@ -346,72 +488,89 @@ void DeviceOrb::detect(const std::uint8_t* frame, std::size_t stride, bool on_de
   }
   for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
   const int n_kept = R.out[L.n];
-  if (found > 0) {
-    d.radix_sort([&](void* temp, std::size_t& bytes) {
-      return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
-                                             found, 0, 64, d.stream);
-    });
-    d.kept.reserve(static_cast<std::size_t>(n_kept));
-    d.kept_sorted.reserve(static_cast<std::size_t>(n_kept));
-    d.kept_fast.reserve(static_cast<std::size_t>(n_kept));
-    keep_kernel<<<blocks_for(n_kept, T), T, 0, d.stream>>>(R, d.keys_sorted.ptr, d.fast_sorted.ptr, d.kept.ptr,
-                                                           d.kept_fast.ptr);
-    check(cudaGetLastError(), "keep kernel");
-    // The kept candidates' FAST scores follow their keys into `fast`.
-    d.radix_sort([&](void* temp, std::size_t& bytes) {
-      return cub::DeviceRadixSort::SortPairs(temp, bytes, d.kept.ptr, d.kept_sorted.ptr, d.kept_fast.ptr, d.fast.ptr,
-                                             n_kept, 0, 64, d.stream);
-    });
-    d.kept_host.reserve(static_cast<std::size_t>(n_kept));
-    d.kept_fast_host.reserve(static_cast<std::size_t>(n_kept));
-    check(cudaMemcpyAsync(d.kept_host.ptr, d.kept_sorted.ptr, n_kept * sizeof(unsigned long long),
-                          cudaMemcpyDeviceToHost, d.stream),
-          "candidates");
-    check(cudaMemcpyAsync(d.kept_fast_host.ptr, d.fast.ptr, static_cast<std::size_t>(n_kept), cudaMemcpyDeviceToHost,
-                          d.stream),
-          "candidate scores");
+  if (n_kept == 0) {
+    d.record(3);
+    check(cudaEventSynchronize(d.ev[3]), "corners");
+    d.descriptors = d.pool->acquire(0);
+    out.device.words = d.descriptors.get();
+    out.device.owner = d.descriptors;
+    timing_.upload_ms = d.elapsed(0, 1);
+    timing_.pyramid_ms = d.elapsed(1, 2);
+    timing_.detect_ms = d.elapsed(2, 3);
+    return;
   }
+  d.radix_sort([&](void* temp, std::size_t& bytes) {
+    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
+                                           found, 0, 64, d.stream);
+  });
+  d.kept.reserve(static_cast<std::size_t>(n_kept));
+  d.kept_sorted.reserve(static_cast<std::size_t>(n_kept));
+  d.kept_fast.reserve(static_cast<std::size_t>(n_kept));
+  keep_kernel<<<blocks_for(n_kept, T), T, 0, d.stream>>>(R, d.keys_sorted.ptr, d.fast_sorted.ptr, d.kept.ptr,
+                                                         d.kept_fast.ptr);
+  check(cudaGetLastError(), "keep kernel");
+  // The kept candidates' FAST scores follow their keys into `fast`.
+  d.radix_sort([&](void* temp, std::size_t& bytes) {
+    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.kept.ptr, d.kept_sorted.ptr, d.kept_fast.ptr, d.fast.ptr,
+                                           n_kept, 0, 64, d.stream);
+  });
   d.record(3);
-  check(cudaEventSynchronize(d.ev[3]), "candidates");
-  sorted.reserve(static_cast<std::size_t>(n_kept));
-  for (int i = 0; i < n_kept; ++i) {
-    const orb::KeyFields k = orb::decode_rank_key(d.kept_host.ptr[i]);
+  // At most `limit` are chosen: that many slots for the keypoints.
+  const int most = std::min(n_kept, grid.limit);
+  d.select(L, grid, d.kept_sorted.ptr, d.fast.ptr, n_kept, most);
+  d.record(4);
+  d.descriptors = d.pool->acquire(static_cast<std::size_t>(most));
+  d.angles.reserve(static_cast<std::size_t>(most));
+  d.angles_host.reserve(static_cast<std::size_t>(most));
+  d.descriptors_host.reserve(static_cast<std::size_t>(most) * 32);
+  describe_kernel<<<static_cast<int>((most * 32LL + T - 1) / T), T, 0, d.stream>>>(
+      L, d.pix.ptr, d.smooth.ptr, d.chosen_keys.ptr, d.chosen_count.ptr, d.rows, d.pattern.ptr, d.angles.ptr,
+      reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
+  check(cudaGetLastError(), "describe kernel");
+  // Everything the host needs in one wait: the count, the chosen keys and
+  // scores, the angles and the descriptors, each for every slot (the
+  // count tells how many hold keypoints).
+  d.download(most);
+  d.record(5);
+  check(cudaEventSynchronize(d.ev[5]), "describe");
+  const int n = *d.chosen_count_host.ptr;
+  out.resize(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const orb::KeyFields k = orb::decode_rank_key(d.chosen_keys_host.ptr[i]);
     float response;
     std::memcpy(&response, &k.response_bits, 4);
-    sorted.push_back(orb::make_candidate(pyramid, k.level, k.x, k.y, d.kept_fast_host.ptr[i], response));
+    const orb::Candidate c = orb::make_candidate(pyramid, k.level, k.x, k.y, d.chosen_fast_host.ptr[i], response);
+    out.keypoints[static_cast<std::size_t>(i)] = orb::to_keypoint(pyramid, c, d.angles_host.ptr[i]);
   }
+  std::memcpy(out.descriptor_words.data(), d.descriptors_host.ptr, static_cast<std::size_t>(n) * 32);
+  out.device.words = d.descriptors.get();
+  out.device.owner = d.descriptors;
   timing_.upload_ms = d.elapsed(0, 1);
   timing_.pyramid_ms = d.elapsed(1, 2);
   timing_.detect_ms = d.elapsed(2, 3);
+  timing_.select_ms = d.elapsed(3, 4);
+  timing_.describe_ms = d.elapsed(4, 5);
 }
 
-void DeviceOrb::describe(const std::vector<orb::Candidate>& chosen, std::vector<float>& angles, std::uint64_t* words) {
-  Impl& d = *impl_;
-  const std::size_t n = chosen.size();
-  angles.resize(n);
-  d.descriptors = d.pool->acquire(n);
+void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
+                      const std::vector<std::uint64_t>& rank_keys, const std::vector<std::uint8_t>& fast,
+                      std::vector<std::uint64_t>& chosen) {
+  chosen.clear();
+  if (rank_keys.size() != fast.size()) throw std::invalid_argument("select_on_device: a FAST score per key");
+  const int n = static_cast<int>(rank_keys.size());
   if (n == 0) return;
-  d.at_host.reserve(n);
-  for (std::size_t i = 0; i < n; ++i) d.at_host.ptr[i] = make_int4(chosen[i].lx, chosen[i].ly, chosen[i].level, 0);
-  d.at.reserve(n);
-  d.angles.reserve(n);
-  d.angles_host.reserve(n);
-  d.descriptors_host.reserve(n * 32);
-  d.record(4);
-  check(cudaMemcpyAsync(d.at.ptr, d.at_host.ptr, n * sizeof(int4), cudaMemcpyHostToDevice, d.stream), "keypoints");
-  constexpr int T = 256;
-  describe_kernel<<<static_cast<int>((n * 32 + T - 1) / T), T, 0, d.stream>>>(
-      d.levels, d.pix.ptr, d.smooth.ptr, d.at.ptr, static_cast<int>(n), d.rows, d.pattern.ptr, d.angles.ptr,
-      reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
-  check(cudaGetLastError(), "describe kernel");
-  check(cudaMemcpyAsync(d.angles_host.ptr, d.angles.ptr, n * sizeof(float), cudaMemcpyDeviceToHost, d.stream), "angles");
-  check(cudaMemcpyAsync(d.descriptors_host.ptr, d.descriptors.get(), n * 32, cudaMemcpyDeviceToHost, d.stream),
-        "descriptors");
-  d.record(5);
-  check(cudaEventSynchronize(d.ev[5]), "describe");
-  std::memcpy(angles.data(), d.angles_host.ptr, n * sizeof(float));
-  std::memcpy(words, d.descriptors_host.ptr, n * 32);
-  timing_.describe_ms = d.elapsed(4, 5);
+  DeviceOrb::Impl d;
+  d.layout(pyramid);
+  d.kept_sorted.reserve(rank_keys.size());
+  d.fast.reserve(rank_keys.size());
+  check(cudaMemcpyAsync(d.kept_sorted.ptr, rank_keys.data(), rank_keys.size() * 8, cudaMemcpyHostToDevice, d.stream),
+        "keys");
+  check(cudaMemcpyAsync(d.fast.ptr, fast.data(), fast.size(), cudaMemcpyHostToDevice, d.stream), "scores");
+  const int most = std::min(n, grid.limit);
+  d.select(d.levels, grid, d.kept_sorted.ptr, d.fast.ptr, n, most);
+  d.download_keys(most);
+  check(cudaStreamSynchronize(d.stream), "select");
+  chosen.assign(d.chosen_keys_host.ptr, d.chosen_keys_host.ptr + *d.chosen_count_host.ptr);
 }
 
 }  // namespace aeromosaic::cuda

@@ -1,6 +1,5 @@
 #include "cuda_orb.h"
 
-#include <chrono>
 #include <stdexcept>
 
 namespace aeromosaic {
@@ -11,17 +10,8 @@ void CudaOrb::extract(const std::uint8_t* data, int width, int height, std::size
                       Features& out) {
   const GrayView view{data, width, height, stride};
   if (!begin_features(view, out)) return;
-  const orb::Pyramid pyramid = orb::plan_pyramid(options_, width, height);
-  device_.detect(data, stride, on_device, pyramid, orb::detection_threshold(options_), sorted_);
-  const auto t0 = std::chrono::steady_clock::now();
-  orb::select_candidates(options_, width, height, sorted_, chosen_);
-  device_.add_select_ms(std::chrono::duration<float, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  out.resize(chosen_.size());
-  device_.describe(chosen_, angles_, out.descriptor_words.data());
-  std::shared_ptr<const std::uint64_t> block = device_.device_descriptors();
-  out.device.words = block.get();
-  out.device.owner = std::move(block);
-  for (std::size_t i = 0; i < chosen_.size(); ++i) out.keypoints[i] = orb::to_keypoint(pyramid, chosen_[i], angles_[i]);
+  device_.extract(data, stride, on_device, orb::plan_pyramid(options_, width, height),
+                  orb::detection_threshold(options_), orb::plan_grid(options_, width, height), out);
 }
 
 namespace {

@@ -23,8 +23,6 @@ class CudaOrb {
  private:
   OrbOptions options_;
   cuda::DeviceOrb device_;
-  std::vector<orb::Candidate> sorted_, chosen_;
-  std::vector<float> angles_;
 };
 
 }  // namespace aeromosaic

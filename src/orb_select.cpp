@@ -31,9 +31,25 @@ int detection_threshold(const OrbOptions& o) {
 }
 
 Candidate make_candidate(const Pyramid& p, int level, int lx, int ly, int fast, float response) {
-  // The level pixel's centre in frame pixels (as the resampling maps them).
-  const float sx = float(p.width[0]) / p.width[level], sy = float(p.height[0]) / p.height[level];
-  return {(lx + 0.5f) * sx - 0.5f, (ly + 0.5f) * sy - 0.5f, lx, ly, level, fast, response};
+  return {frame_coordinate(lx, p.width[0], p.width[level]), frame_coordinate(ly, p.height[0], p.height[level]), lx, ly,
+          level, fast, response};
+}
+
+GridPlan plan_grid(const OrbOptions& o, int width, int height) {
+  GridPlan g;
+  g.limit = o.max_features;
+  g.fast_threshold = o.fast_threshold;
+  if (!o.grid) {
+    g.cell_width = static_cast<float>(width);
+    g.cell_height = static_cast<float>(height);
+    return g;
+  }
+  g.cols = o.grid_cols;
+  g.rows = o.grid_rows;
+  g.quota = std::max(1, o.max_features / (g.cols * g.rows));
+  g.cell_width = static_cast<float>(width) / g.cols;
+  g.cell_height = static_cast<float>(height) / g.rows;
+  return g;
 }
 
 bool stronger(const Candidate& a, const Candidate& b) {
@@ -45,37 +61,28 @@ bool stronger(const Candidate& a, const Candidate& b) {
 
 void select_candidates(const OrbOptions& o, int width, int height, const std::vector<Candidate>& sorted,
                        std::vector<Candidate>& chosen) {
-  const std::size_t limit = static_cast<std::size_t>(o.max_features);
-  chosen.clear();
-  if (!o.grid) {
-    for (const Candidate& c : sorted)
-      if (c.fast > o.fast_threshold && chosen.size() < limit) chosen.push_back(c);
-    return;
-  }
-  const int cols = o.grid_cols, rows = o.grid_rows, cells = cols * rows;
-  const int quota = std::max(1, o.max_features / cells);
-  const float cw = static_cast<float>(width) / cols, ch = static_cast<float>(height) / rows;
+  const GridPlan g = plan_grid(o, width, height);
+  const std::size_t limit = static_cast<std::size_t>(g.limit);
   const std::size_t n = sorted.size();
   std::vector<int> cell(n);
-  std::vector<int> counts(static_cast<std::size_t>(cells), 0);
+  std::vector<int> counts(static_cast<std::size_t>(g.cols * g.rows), 0);
   for (std::size_t i = 0; i < n; ++i) {
-    const Candidate& c = sorted[i];
-    const int cx = std::min(cols - 1, std::max(0, static_cast<int>(c.x / cw)));
-    const int cy = std::min(rows - 1, std::max(0, static_cast<int>(c.y / ch)));
-    cell[i] = cy * cols + cx;
-    if (c.fast > o.fast_threshold) ++counts[static_cast<std::size_t>(cell[i])];
+    cell[i] = grid_cell(g, sorted[i].x, sorted[i].y);
+    if (sorted[i].fast > g.fast_threshold) ++counts[static_cast<std::size_t>(cell[i])];
   }
   // 0: left out; 1: admitted; 2: taken. Admitted and taken in input order,
-  // so the taken ones come out in `stronger` order with no sort.
+  // so the taken ones come out in `stronger` order with no sort. With the
+  // grid off (quota 0) only strong corners are admitted and the first pass
+  // takes none.
   std::vector<unsigned char> state(n, 0);
   for (std::size_t i = 0; i < n; ++i)
-    if (sorted[i].fast > o.fast_threshold || counts[static_cast<std::size_t>(cell[i])] * 4 < quota) state[i] = 1;
+    if (sorted[i].fast > g.fast_threshold || counts[static_cast<std::size_t>(cell[i])] * 4 < g.quota) state[i] = 1;
   std::fill(counts.begin(), counts.end(), 0);
   std::size_t taken = 0;
   for (std::size_t i = 0; i < n && taken < limit; ++i) {
     if (state[i] != 1) continue;
     int& k = counts[static_cast<std::size_t>(cell[i])];
-    if (k < quota) {
+    if (k < g.quota) {
       ++k;
       state[i] = 2;
       ++taken;
@@ -86,6 +93,7 @@ void select_candidates(const OrbOptions& o, int width, int height, const std::ve
       state[i] = 2;
       ++taken;
     }
+  chosen.clear();
   chosen.reserve(taken);
   for (std::size_t i = 0; i < n; ++i)
     if (state[i] == 2) chosen.push_back(sorted[i]);

@@ -35,6 +35,33 @@ Pyramid plan_pyramid(const OrbOptions& options, int width, int height);
 // tells weak corners from strong ones.
 int detection_threshold(const OrbOptions& options);
 
+// Where level pixel `p` of a level `level_size` pixels across lies in a
+// frame `frame_size` pixels across, in frame pixels (the pixels' centres, as
+// the resampling maps them).
+AEROMOSAIC_HOST_DEVICE inline float frame_coordinate(int p, int frame_size, int level_size) {
+  const float s = static_cast<float>(frame_size) / static_cast<float>(level_size);
+  return (static_cast<float>(p) + 0.5f) * s - 0.5f;
+}
+
+// The grid selection's settings for a frame: `cols` x `rows` cells of
+// `cell_width` x `cell_height` frame pixels, `quota` keypoints each, at most
+// `limit` in all; a FAST score above `fast_threshold` makes a corner strong.
+// With the grid off there is one cell and no quota: the strong corners by
+// strength, at most `limit`.
+struct GridPlan {
+  int cols = 1, rows = 1, quota = 0, limit = 0, fast_threshold = 0;
+  float cell_width = 0, cell_height = 0;
+};
+GridPlan plan_grid(const OrbOptions& options, int width, int height);
+
+// The cell of a point in frame pixels (points outside go to the edge cells).
+AEROMOSAIC_HOST_DEVICE inline int grid_cell(const GridPlan& g, float x, float y) {
+  int cx = static_cast<int>(x / g.cell_width), cy = static_cast<int>(y / g.cell_height);
+  cx = cx < 0 ? 0 : (cx >= g.cols ? g.cols - 1 : cx);
+  cy = cy < 0 ? 0 : (cy >= g.rows ? g.rows - 1 : cy);
+  return cy * g.cols + cx;
+}
+
 // A corner found on a level.
 struct Candidate {
   float x, y;      // frame pixels
@@ -48,11 +75,12 @@ Candidate make_candidate(const Pyramid& pyramid, int level, int lx, int ly, int 
 // Stronger first: Harris response, then lower level, row, column.
 bool stronger(const Candidate& a, const Candidate& b);
 
-// The grid selection of the CPU path on candidates in `stronger` order: weak
-// corners (FAST score between the low and the normal threshold) only in cells
-// short of a quarter of their quota; then up to the quota per cell by
-// strength, the rest by strength, at most max_features; `chosen` comes out in
-// `stronger` order.
+// The grid selection on candidates in `stronger` order: weak corners (FAST
+// score between the low and the normal threshold) only in cells short of a
+// quarter of their quota; then up to the quota per cell by strength, the rest
+// by strength, at most max_features; `chosen` comes out in `stronger` order.
+// The portable extractor runs it here; the CUDA one runs the same rule on the
+// device (cuda::select_on_device), to the same candidates.
 void select_candidates(const OrbOptions& options, int width, int height, const std::vector<Candidate>& sorted,
                        std::vector<Candidate>& chosen);
 

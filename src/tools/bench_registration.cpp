@@ -359,8 +359,8 @@ int main(int argc, char** argv) {
   }
 #ifdef AEROMOSAIC_HAVE_CUDA
   if (!stage_rows.empty()) {
-    std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events; select: host clock)\n\n");
-    std::printf("| resolution | upload | pyramid | detect + caps | select (host) | describe + download |\n");
+    std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events)\n\n");
+    std::printf("| resolution | upload | pyramid | detect + caps | grid selection | describe + download |\n");
     std::printf("| --- | --- | --- | --- | --- | --- |\n");
     for (const StageRow& s : stage_rows)
       std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f |\n", s.resolution.c_str(), s.upload, s.pyramid, s.detect,

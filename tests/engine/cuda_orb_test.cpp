@@ -4,6 +4,11 @@
 // flight registered as well as with cv::ORB. Skips without a GPU.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstring>
+#include <random>
+#include <set>
+
 #include "backend.h"
 #include "flight_score.h"
 #include "orb.h"
@@ -96,7 +101,7 @@ TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
     ASSERT_EQ(from_host.keypoints[i].angle, from_device.keypoints[i].angle);
   }
   cuda::DeviceMatcher resident, uploaded;
-  resident.train(orb.device().device_descriptors().get(), from_device.size(), 8, true);
+  resident.train(from_device.device.words, from_device.size(), 8, true);
   uploaded.train(from_device.descriptor_words.data(), from_device.size(), 8);
   std::vector<std::uint32_t> o1, i1, o2, i2;
   resident.download_tables(o1, i1);
@@ -104,12 +109,61 @@ TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
   EXPECT_EQ(o1, o2);
   EXPECT_EQ(i1, i2);
   std::vector<cuda::Nearest> a, b;
-  resident.search_hash(orb.device().device_descriptors().get(), from_device.size(), a, true);
+  resident.search_hash(from_device.device.words, from_device.size(), a, true);
   uploaded.search_hash(from_device.descriptor_words.data(), from_device.size(), b);
   ASSERT_EQ(a.size(), b.size());
   for (std::size_t q = 0; q < a.size(); ++q) {
     ASSERT_EQ(a[q].index1, b[q].index1);
     ASSERT_EQ(a[q].distance1, 0) << "a descriptor is its own nearest";
+  }
+}
+
+// The device's grid selection against the host's on random candidates:
+// crowded cells and empty ones, weak corners, the limit reached in the
+// first pass or the second, the grid off, counts that are no multiple of 32
+// and tens of thousands of candidates.
+TEST(CudaOrb, GridSelectionOnTheDeviceChoosesAsTheHost) {
+  SKIP_WITHOUT_GPU();
+  std::mt19937 rng(11);
+  for (int round = 0; round < 24; ++round) {
+    OrbOptions o;
+    o.max_features = round % 6 == 5 ? 16 : 100 + round * 97;
+    o.grid = round % 7 != 3;
+    o.grid_cols = 1 + (round * 5) % 64;
+    o.grid_rows = 1 + (round * 3) % 40;
+    const int w = 1280 + round * 31, h = 720 + round * 17;
+    const orb::Pyramid p = orb::plan_pyramid(o, w, h);
+    const int n = round == 0 ? 1 : round == 1 ? 31 : 33 + int(rng() % (round % 4 == 0 ? 40000 : 6000));
+    std::set<std::uint64_t> seen;
+    std::vector<orb::Candidate> c;
+    while (int(c.size()) < n) {
+      const int level = int(rng() % unsigned(p.levels));
+      // Most corners crowd a corner of the frame.
+      const bool crowd = rng() % 4 != 0;
+      const int lx = int(rng() % unsigned(crowd ? p.width[level] / 4 : p.width[level]));
+      const int ly = int(rng() % unsigned(crowd ? p.height[level] / 4 : p.height[level]));
+      if (!seen.insert((std::uint64_t(level) << 32) | (std::uint64_t(ly) << 16) | std::uint64_t(lx)).second) continue;
+      const int fast = o.min_fast_threshold + 1 + int(rng() % 40);
+      c.push_back(orb::make_candidate(p, level, lx, ly, fast, std::uniform_real_distribution<float>(0, 1)(rng)));
+    }
+    std::sort(c.begin(), c.end(), orb::stronger);
+    auto key_of = [](const orb::Candidate& k) {
+      std::uint32_t bits;
+      std::memcpy(&bits, &k.response, 4);
+      return orb::rank_key(orb::level_key(k.level, bits, k.lx, k.ly));
+    };
+    std::vector<std::uint64_t> keys;
+    std::vector<std::uint8_t> fast;
+    for (const orb::Candidate& k : c) {
+      keys.push_back(key_of(k));
+      fast.push_back(std::uint8_t(k.fast));
+    }
+    std::vector<orb::Candidate> want;
+    orb::select_candidates(o, w, h, c, want);
+    std::vector<std::uint64_t> got;
+    cuda::select_on_device(p, orb::plan_grid(o, w, h), keys, fast, got);
+    ASSERT_EQ(got.size(), want.size()) << "round " << round << ", " << n << " candidates";
+    for (std::size_t i = 0; i < got.size(); ++i) ASSERT_EQ(got[i], key_of(want[i])) << "round " << round << " rank " << i;
   }
 }
 
