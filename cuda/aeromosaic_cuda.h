@@ -107,10 +107,12 @@ class DeviceMatcher {
 struct OrbTiming {
   float upload_ms = 0;   // frame to the device (0 for a frame already there)
   float pyramid_ms = 0;  // resampling and smoothing of every level
-  float detect_ms = 0;   // FAST, non-maximum suppression, Harris, per-level caps and the sort
+  float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
+  float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
+  float caps_ms = 0;     // per-level caps: two radix sorts and the keep pass
   float select_ms = 0;   // the grid selection
   float describe_ms = 0; // orientation and rotated BRIEF, results to the host
-  float total_ms() const { return upload_ms + pyramid_ms + detect_ms + select_ms + describe_ms; }
+  float total_ms() const { return upload_ms + pyramid_ms + corners_ms + counts_ms + caps_ms + select_ms + describe_ms; }
 };
 
 // An 8-bit frame in device memory (pitch bytes per row), for input that is

@@ -329,7 +329,7 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
 
 }  // namespace
 
-struct DeviceOrb::Impl : TimedStream<6> {
+struct DeviceOrb::Impl : TimedStream<8> {
   std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
@@ -471,6 +471,7 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   corners_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.score.ptr, border, d.keys.ptr, d.fast.ptr,
                                                             d.counters.ptr, d.counters.ptr + kMaxLevels, d.capacity);
   check(cudaGetLastError(), "corner kernels");
+  d.record(3);
   check(cudaMemcpyAsync(d.counters_host.ptr, d.counters.ptr, (kMaxLevels + 1) * sizeof(int), cudaMemcpyDeviceToHost,
                         d.stream),
         "counts");
@@ -489,16 +490,16 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
   const int n_kept = R.out[L.n];
   if (n_kept == 0) {
-    d.record(3);
     check(cudaEventSynchronize(d.ev[3]), "corners");
     d.descriptors = d.pool->acquire(0);
     out.device.words = d.descriptors.get();
     out.device.owner = d.descriptors;
     timing_.upload_ms = d.elapsed(0, 1);
     timing_.pyramid_ms = d.elapsed(1, 2);
-    timing_.detect_ms = d.elapsed(2, 3);
+    timing_.corners_ms = d.elapsed(2, 3);
     return;
   }
+  d.record(4);
   d.radix_sort([&](void* temp, std::size_t& bytes) {
     return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
                                            found, 0, 64, d.stream);
@@ -514,11 +515,11 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     return cub::DeviceRadixSort::SortPairs(temp, bytes, d.kept.ptr, d.kept_sorted.ptr, d.kept_fast.ptr, d.fast.ptr,
                                            n_kept, 0, 64, d.stream);
   });
-  d.record(3);
+  d.record(5);
   // At most `limit` are chosen: that many slots for the keypoints.
   const int most = std::min(n_kept, grid.limit);
   d.select(L, grid, d.kept_sorted.ptr, d.fast.ptr, n_kept, most);
-  d.record(4);
+  d.record(6);
   d.descriptors = d.pool->acquire(static_cast<std::size_t>(most));
   d.angles.reserve(static_cast<std::size_t>(most));
   d.angles_host.reserve(static_cast<std::size_t>(most));
@@ -531,8 +532,8 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   // scores, the angles and the descriptors, each for every slot (the
   // count tells how many hold keypoints).
   d.download(most);
-  d.record(5);
-  check(cudaEventSynchronize(d.ev[5]), "describe");
+  d.record(7);
+  check(cudaEventSynchronize(d.ev[7]), "describe");
   const int n = *d.chosen_count_host.ptr;
   out.resize(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
@@ -547,9 +548,11 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   out.device.owner = d.descriptors;
   timing_.upload_ms = d.elapsed(0, 1);
   timing_.pyramid_ms = d.elapsed(1, 2);
-  timing_.detect_ms = d.elapsed(2, 3);
-  timing_.select_ms = d.elapsed(3, 4);
-  timing_.describe_ms = d.elapsed(4, 5);
+  timing_.corners_ms = d.elapsed(2, 3);
+  timing_.counts_ms = d.elapsed(3, 4);
+  timing_.caps_ms = d.elapsed(4, 5);
+  timing_.select_ms = d.elapsed(5, 6);
+  timing_.describe_ms = d.elapsed(6, 7);
 }
 
 void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
