@@ -97,17 +97,20 @@ Frames render(const cv::Mat& map, const Resolution& r, int n) {
 // Per-frame stage times of one path, and its accuracy.
 struct Stages {
   std::vector<double> upload, extract, match, estimate, total, error;
+  std::vector<double> estimate_again;  // the same RANSAC once more, at once (outside the total)
   std::vector<double> features, inliers;
 };
 
 struct Row {
   std::string resolution, path;
   double upload = 0, extract = 0, match = 0, estimate = 0, total = 0, error = 0, features = 0, inliers = 0;
+  double estimate_again = 0;
 };
 
 Row summarize(const std::string& res, const std::string& path, const Stages& s) {
-  return {res, path, median(s.upload), median(s.extract), median(s.match), median(s.estimate), median(s.total),
-          median(s.error), median(s.features), median(s.inliers)};
+  return {res,           path,           median(s.upload),   median(s.extract),         median(s.match),
+          median(s.estimate), median(s.total), median(s.error), median(s.features), median(s.inliers),
+          median(s.estimate_again)};
 }
 
 // RANSAC on the matches of query (frame i) onto train (frame i - 1); the
@@ -126,6 +129,12 @@ void estimate(const Features& query, const Features& train, const std::vector<Ma
   RansacResult result;
   ransac.estimate(src, dst, result);
   s.estimate.push_back(ms_since(t));
+  // Once more on the same points, which are now in the caches: what the
+  // estimate costs when nothing else ran on the host in between.
+  const auto again = Clock::now();
+  RansacResult repeat;
+  ransac.estimate(src, dst, repeat);
+  s.estimate_again.push_back(ms_since(again));
   s.inliers.push_back(result.n_inliers);
   s.error.push_back(result.ok ? corner_error(result.H, truth, query.width, query.height) : 1e9);
 }
@@ -359,6 +368,12 @@ int main(int argc, char** argv) {
                 r.total > 0 ? 1000.0 / r.total : 0.0, r.total > 0 ? base / r.total : 0.0, r.features, r.inliers,
                 r.error);
   }
+  std::printf("\n### RANSAC in the loop and once more on the same matches (ms, medians)\n\n");
+  std::printf("The estimate column above, beside the same estimate repeated at once, with its points in the caches\n"
+              "and no other work in between.\n\n");
+  std::printf("| resolution | path | in the loop | repeated |\n| --- | --- | --- | --- |\n");
+  for (const Row& r : rows)
+    std::printf("| %s | %s | %.3f | %.3f |\n", r.resolution.c_str(), r.path.c_str(), r.estimate, r.estimate_again);
 #ifdef AEROMOSAIC_HAVE_CUDA
   if (!stage_rows.empty()) {
     std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events)\n\n");
