@@ -173,6 +173,30 @@ class DeviceOrb {
   OrbTiming timing_;
 };
 
+// ---- RANSAC hypotheses scored on the device ----
+
+// The MSAC scores of RANSAC hypotheses over one set of correspondences, a
+// batch at once: every hypothesis's squared error of every correspondence in
+// parallel, as estimate.cpp computes it (the same operations in the same
+// order, no fused multiply-adds), then per hypothesis their sum truncated at
+// t2 in input order, so the scores are the host's to the last bit.
+class DeviceScorer {
+ public:
+  DeviceScorer();
+  ~DeviceScorer();
+  DeviceScorer(const DeviceScorer&) = delete;
+  DeviceScorer& operator=(const DeviceScorer&) = delete;
+  // n correspondences as x, y pairs (src[2 i], src[2 i + 1]).
+  void set_points(const double* src, const double* dst, int n);
+  // k row-major 3x3 hypotheses; `affine`: their last rows are 0 0 1.
+  void score(const double* hypotheses, int k, bool affine, double t2, double* scores, int* inliers);
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
 // The grid selection of DeviceOrb on the device, for candidates given as
 // rank keys (orb_select.h) in `stronger` order with their FAST scores, on
 // the levels of `pyramid`: the chosen keys, in order. What

@@ -44,7 +44,7 @@ endforeach
 nvcc_args = get_option('cuda-arch').split() + ['-std=c++17', '--expt-relaxed-constexpr',
   '-Xcompiler=-fPIC', '-fmad=false']
 aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
-  files('device.cu', 'hash_matcher.cu', 'mosaic_tiles.cu', 'orb_extractor.cu'),
+  files('device.cu', 'hash_matcher.cu', 'mosaic_tiles.cu', 'orb_extractor.cu', 'ransac.cu'),
   cuda_args: nvcc_args,
   include_directories: include_directories('../src'),
   pic: true)

@@ -3,6 +3,7 @@
 #include <memory>
 #include <stdexcept>
 
+#include "estimate.h"
 #include "matcher.h"
 #include "orb.h"
 #include "tile_device.h"
@@ -83,6 +84,10 @@ std::unique_ptr<FeatureExtractor> make_cuda_orb_extractor(const OrbOptions&) {
 
 std::unique_ptr<TileDevice> make_cuda_tile_device(int, std::size_t) {
   throw std::runtime_error("CUDA mosaic unavailable: " + cuda_unavailable_reason());
+}
+
+std::unique_ptr<HypothesisScorer> make_cuda_hypothesis_scorer() {
+  throw std::runtime_error("CUDA RANSAC scoring unavailable: " + cuda_unavailable_reason());
 }
 
 #endif

@@ -10,6 +10,8 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 
+#include "msac.h"
+
 namespace aeromosaic {
 
 const char* to_string(Model model) {
@@ -54,6 +56,10 @@ void validate(const RansacOptions& o) {
 namespace {
 
 constexpr double kMinSeparation = 1.0;  // pixels between sample points
+// A scorer's batches: the first as large as a typical adaptive count of a
+// good frame pair (16 for a similarity at 60 % inliers), growing to this.
+constexpr long long kFirstBatch = 32;
+constexpr long long kMaxBatch = 1024;
 
 Eigen::Vector2d centroid(const Eigen::Vector2d* p, int n) {
   Eigen::Vector2d m = Eigen::Vector2d::Zero();
@@ -176,27 +182,20 @@ bool degenerate(Model model, const Eigen::Vector2d* s, const Eigen::Vector2d* d)
   return false;
 }
 
-double squared_error(const Eigen::Matrix3d& H, const Eigen::Vector2d& s, const Eigen::Vector2d& d) {
-  const Eigen::Vector3d q = H * s.homogeneous();
-  if (q.z() <= 1e-12) return std::numeric_limits<double>::infinity();
-  return (q.hnormalized() - d).squaredNorm();
-}
-
 // Squared errors of correspondences [begin, end) under H, into e. With
-// `affine` H's last row is 0 0 1 (every model but the homography): the
-// homogeneous coordinate is exactly 1, so the sums and their result are
-// squared_error's without the division.
+// `affine` H's last row is 0 0 1 (every model but the homography), and the
+// error needs no division.
 void squared_errors(bool affine, const Eigen::Matrix3d& H, const Eigen::Vector2d* src, const Eigen::Vector2d* dst,
                     int begin, int end, double* e) {
+  double h[9];
+  for (int i = 0; i < 9; ++i) h[i] = H(i / 3, i % 3);
+  // One loop per case, so that each is a loop without a branch.
   if (affine) {
-    const double a = H(0, 0), b = H(0, 1), c = H(0, 2), d = H(1, 0), f = H(1, 1), g = H(1, 2);
-    for (int i = begin; i < end; ++i) {
-      const double x = a * src[i].x() + b * src[i].y() + c - dst[i].x();
-      const double y = d * src[i].x() + f * src[i].y() + g - dst[i].y();
-      e[i - begin] = x * x + y * y;
-    }
+    for (int i = begin; i < end; ++i)
+      e[i - begin] = msac::squared_error(h, true, src[i].x(), src[i].y(), dst[i].x(), dst[i].y());
   } else {
-    for (int i = begin; i < end; ++i) e[i - begin] = squared_error(H, src[i], dst[i]);
+    for (int i = begin; i < end; ++i)
+      e[i - begin] = msac::squared_error(h, false, src[i].x(), src[i].y(), dst[i].x(), dst[i].y());
   }
 }
 
@@ -215,9 +214,8 @@ double truncated_score(bool affine, const Eigen::Matrix3d& H, const Eigen::Vecto
     double* e = errors ? errors + begin : block;
     squared_errors(affine, H, src, dst, begin, end, e);
     for (int j = 0; j < end - begin; ++j) {
-      const bool in = e[j] < t2;
-      score += in ? e[j] : t2;
-      inliers += in;
+      score += msac::truncated(e[j], t2);
+      inliers += e[j] < t2;
     }
     if (score >= stop) break;
   }
@@ -241,6 +239,15 @@ bool fit_model(Model model, const Eigen::Vector2d* src, const Eigen::Vector2d* d
 RansacEstimator::RansacEstimator(const RansacOptions& options) : options_(options) {
   validate(options_);
 }
+
+RansacEstimator::RansacEstimator(const RansacOptions& options, std::unique_ptr<HypothesisScorer> scorer)
+    : options_(options), scorer_(std::move(scorer)) {
+  validate(options_);
+}
+
+RansacEstimator::~RansacEstimator() = default;
+RansacEstimator::RansacEstimator(RansacEstimator&&) noexcept = default;
+RansacEstimator& RansacEstimator::operator=(RansacEstimator&&) noexcept = default;
 
 bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
                                const std::vector<Eigen::Vector2d>& dst, RansacResult& r) {
@@ -266,39 +273,72 @@ bool RansacEstimator::estimate(const std::vector<Eigen::Vector2d>& src,
   int best_inliers = 0;
   sample_.resize(k);
 
-  for (long long it = 0; it < needed; ++it) {
-    ++r.iterations;
-    // Draw k distinct indices.
-    for (int j = 0; j < k; ++j) {
-      int idx;
-      bool again;
-      do {
-        idx = static_cast<int>(rng_() % static_cast<std::uint64_t>(n));
-        again = std::find(sample_.begin(), sample_.begin() + j, idx) != sample_.begin() + j;
-      } while (again);
-      sample_[j] = idx;
-      s[j] = src[idx];
-      d[j] = dst[idx];
+  // Iterations in batches: drawn and fitted first (the draws do not depend
+  // on the scores, so the samples are those of one at a time), then scored
+  // (here, one by one; or by the scorer, the whole batch at once) and taken
+  // in order, as many as the adaptive count allows. Alone the estimator
+  // scores each as it is drawn, so a hypothesis can stop at the best
+  // score so far.
+  if (scorer_) scorer_->set_points(src.data(), dst.data(), n);
+  long long batch = kFirstBatch;
+  for (long long it = 0; it < needed;) {
+    const long long size = scorer_ ? std::min(needed - it, batch) : 1;
+    batch_.clear();
+    batch_valid_.assign(static_cast<std::size_t>(size), 0);
+    for (long long b = 0; b < size; ++b) {
+      // Draw k distinct indices.
+      for (int j = 0; j < k; ++j) {
+        int idx;
+        bool again;
+        do {
+          idx = static_cast<int>(rng_() % static_cast<std::uint64_t>(n));
+          again = std::find(sample_.begin(), sample_.begin() + j, idx) != sample_.begin() + j;
+        } while (again);
+        sample_[j] = idx;
+        s[j] = src[idx];
+        d[j] = dst[idx];
+      }
+      if (degenerate(options_.model, s, d) || !fit_model(options_.model, s, d, k, H)) continue;
+      batch_valid_[static_cast<std::size_t>(b)] = 1;
+      batch_.push_back(H);
     }
-    if (degenerate(options_.model, s, d)) continue;
-    if (!fit_model(options_.model, s, d, k, H)) continue;
-    // A hypothesis that reaches the best score so far cannot win.
-    int inl = 0;
-    const double score = truncated_score(affine, H, src.data(), dst.data(), n, t2, r.score, inl);
-    if (score < r.score) {
-      r.score = score;
-      r.H = H;
-      best_inliers = inl;
-      const double w = static_cast<double>(inl) / n;
-      const double p_good = std::pow(w, k);
-      if (p_good >= 1.0 - 1e-12) {
-        needed = std::min<long long>(needed, it + 1);
-      } else if (p_good > 0) {
-        const double est = log_fail / std::log(1.0 - p_good);
-        needed = std::min<long long>(options_.max_iterations,
-                                     static_cast<long long>(std::ceil(std::max(est, 1.0))));
+    if (scorer_ && !batch_.empty()) {
+      batch_scores_.resize(batch_.size());
+      batch_inliers_.resize(batch_.size());
+      scorer_->score(batch_.data(), static_cast<int>(batch_.size()), affine, t2, batch_scores_.data(),
+                     batch_inliers_.data());
+    }
+    std::size_t fitted = 0;
+    for (long long b = 0; b < size && it < needed; ++b, ++it) {
+      ++r.iterations;
+      if (!batch_valid_[static_cast<std::size_t>(b)]) continue;
+      const std::size_t h = fitted++;
+      int inl = 0;
+      double score;
+      if (scorer_) {
+        score = batch_scores_[h];
+        inl = batch_inliers_[h];
+      } else {
+        // A hypothesis that reaches the best score so far cannot win.
+        score = truncated_score(affine, batch_[h], src.data(), dst.data(), n, t2, r.score, inl);
+      }
+      if (score < r.score) {
+        r.score = score;
+        r.H = batch_[h];
+        best_inliers = inl;
+        const double w = static_cast<double>(inl) / n;
+        const double p_good = std::pow(w, k);
+        if (p_good >= 1.0 - 1e-12) {
+          needed = std::min<long long>(needed, it + 1);
+        } else if (p_good > 0) {
+          const double est = log_fail / std::log(1.0 - p_good);
+          needed = std::min<long long>(options_.max_iterations,
+                                       static_cast<long long>(std::ceil(std::max(est, 1.0))));
+        }
       }
     }
+    // Batches grow while the adaptive count still asks for more.
+    batch = std::min<long long>(batch * 4, kMaxBatch);
   }
   if (best_inliers < k) return false;
 

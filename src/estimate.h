@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -46,9 +47,36 @@ struct RansacResult {
   int iterations = 0;     // hypotheses drawn
 };
 
+// Scores RANSAC hypotheses elsewhere (the CUDA backend: every hypothesis of
+// a batch at once). For each hypothesis, what the estimator computes itself
+// when it has none: the squared error of each correspondence, truncated at
+// t2 and summed in input order (MSAC), and the number under t2; the same
+// arithmetic, so the same numbers, and RANSAC makes the same choices.
+class HypothesisScorer {
+ public:
+  virtual ~HypothesisScorer() = default;
+  // The correspondences the next score() calls are on.
+  virtual void set_points(const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n) = 0;
+  // Scores of hypotheses[0, k); `affine`: every last row is 0 0 1 (every
+  // model but the homography).
+  virtual void score(const Eigen::Matrix3d* hypotheses, int k, bool affine, double t2, double* scores,
+                     int* inliers) = 0;
+};
+
+// The CUDA device's scorer. Throws std::runtime_error where CUDA is not
+// available (see cuda_available() in backend.h).
+std::unique_ptr<HypothesisScorer> make_cuda_hypothesis_scorer();
+
 class RansacEstimator {
  public:
   explicit RansacEstimator(const RansacOptions& options = {});
+  // With a scorer, hypotheses are drawn in batches and scored by it; the
+  // result is the one this estimator finds alone (the same samples in the
+  // same order, the same scores), only the scoring runs elsewhere.
+  RansacEstimator(const RansacOptions& options, std::unique_ptr<HypothesisScorer> scorer);
+  ~RansacEstimator();
+  RansacEstimator(RansacEstimator&&) noexcept;
+  RansacEstimator& operator=(RansacEstimator&&) noexcept;
   const RansacOptions& options() const { return options_; }
 
   // Estimates the model mapping src[i] to dst[i]. Returns false (result.ok =
@@ -59,7 +87,12 @@ class RansacEstimator {
 
  private:
   RansacOptions options_;
+  std::unique_ptr<HypothesisScorer> scorer_;
   std::mt19937_64 rng_;
+  std::vector<Eigen::Matrix3d> batch_;  // a batch's hypotheses
+  std::vector<char> batch_valid_;       // per iteration of the batch: a hypothesis was fitted
+  std::vector<double> batch_scores_;
+  std::vector<int> batch_inliers_;
   std::vector<int> sample_;
   std::vector<Eigen::Vector2d> in_src_, in_dst_;
   std::vector<std::uint8_t> mask_;

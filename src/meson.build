@@ -27,7 +27,7 @@ engine_deps = [opencv_dep, eigen_dep, threads_dep]
 engine_link = []
 if cuda_enabled
   engine_args += '-DAEROMOSAIC_HAVE_CUDA'
-  engine_sources += files('cuda_matcher.cpp', 'cuda_orb.cpp')
+  engine_sources += files('cuda_matcher.cpp', 'cuda_orb.cpp', 'cuda_ransac.cpp')
   engine_link += aeromosaic_cuda_lib
   engine_deps += cuda_rt_dep
 endif

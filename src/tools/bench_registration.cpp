@@ -15,10 +15,15 @@
 //                orbextract backend=cuda has upstream elements allocate)
 //   CUDA, device frame  as CUDA, the frame already in GPU memory (as from a
 //                hardware decoder)
+//   CUDA, RANSAC scored on the device  as the device frame, RANSAC's
+//                hypotheses scored by the CUDA scorer (the same result)
 // The CUDA rows hand the descriptors from extractor to matcher on the device.
 // Stages are wall-clock medians (a CUDA row's upload: CUDA events, taken
 // out of its extract); "total" is the wall-clock median of the whole
-// registration. The CUDA stage table splits the extractor by CUDA events.
+// registration. A table sets RANSAC in the loop beside the same RANSAC
+// repeated at once (warm caches); another times RANSAC of each model with
+// host and device scoring on the same matches. The CUDA stage table splits
+// the extractor by CUDA events.
 // The stitching table places the same frames by their true transforms into
 // a mosaic on each backend: the warp and blend of one frame into its tiles,
 // then a 1280x720 preview of the whole mosaic, as mosaicstitch does per
@@ -145,9 +150,9 @@ void estimate(const Features& query, const Features& train, const std::vector<Ma
 // next (each is a keyframe).
 using Extract = std::function<double(std::size_t, Features&)>;
 
-Stages run(const Extract& extract, Matcher& matcher, const Frames& f) {
+Stages run(const Extract& extract, Matcher& matcher, const Frames& f, std::unique_ptr<HypothesisScorer> scorer = {}) {
   Stages s;
-  RansacEstimator ransac;
+  RansacEstimator ransac(RansacOptions{}, std::move(scorer));
   Features prev, cur;
   extract(0, prev);
   matcher.train(prev.descriptors());
@@ -246,7 +251,7 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name, bool pinned
 // host memory (as orbextract has upstream allocate), or the device.
 enum class Source { Pageable, Pinned, Device };
 
-Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source) {
+Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source, bool device_ransac = false) {
   CudaOrb orb(oo);
   auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
   std::vector<std::unique_ptr<cuda::DeviceFrame>> on_device;
@@ -263,7 +268,65 @@ Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source) {
         else orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
         return double(orb.device().timing().upload_ms);
       },
-      *matcher, f);
+      *matcher, f, device_ransac ? make_cuda_hypothesis_scorer() : nullptr);
+}
+
+// RANSAC of each model on the same matches (a CUDA frame pair's), its
+// hypotheses scored on the host and on the device: milliseconds of each, and
+// whether the two gave the same result (they should, to the last bit).
+struct ScoringRow {
+  std::string resolution;
+  double host[2], device[2];  // similarity, homography
+  double matches;
+  bool same = true;
+};
+
+ScoringRow ransac_scoring(const OrbOptions& oo, const Frames& f, const char* name) {
+  CudaOrb orb(oo);
+  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
+  ScoringRow row{name, {}, {}, 0};
+  std::vector<double> t[2][2], matches;
+  const Model models[2] = {Model::Similarity, Model::Homography};
+  RansacEstimator host[2], device[2];
+  for (int m = 0; m < 2; ++m) {
+    RansacOptions o;
+    o.model = models[m];
+    host[m] = RansacEstimator(o);
+    device[m] = RansacEstimator(o, make_cuda_hypothesis_scorer());
+  }
+  Features prev, cur;
+  std::vector<Match> found;
+  for (std::size_t i = 0; i < f.gray.size(); ++i) {
+    const cv::Mat& g = f.gray[i];
+    orb.extract(g.data, g.cols, g.rows, g.step[0], false, cur);
+    if (i > 0) {
+      matcher->match(cur.descriptors(), found);
+      std::vector<Eigen::Vector2d> src, dst;
+      for (const Match& k : found) {
+        src.emplace_back(cur.keypoints[std::size_t(k.query)].x, cur.keypoints[std::size_t(k.query)].y);
+        dst.emplace_back(prev.keypoints[std::size_t(k.train)].x, prev.keypoints[std::size_t(k.train)].y);
+      }
+      matches.push_back(double(src.size()));
+      for (int m = 0; m < 2; ++m) {
+        RansacResult a, b;
+        auto t0 = Clock::now();
+        host[m].estimate(src, dst, a);
+        t[m][0].push_back(ms_since(t0));
+        t0 = Clock::now();
+        device[m].estimate(src, dst, b);
+        t[m][1].push_back(ms_since(t0));
+        row.same = row.same && a.H == b.H && a.inliers == b.inliers && a.iterations == b.iterations;
+      }
+    }
+    matcher->train(cur.descriptors());
+    std::swap(prev, cur);
+  }
+  for (int m = 0; m < 2; ++m) {
+    row.host[m] = median(t[m][0]);
+    row.device[m] = median(t[m][1]);
+  }
+  row.matches = median(matches);
+  return row;
 }
 
 // The CUDA ORB stages of one resolution, medians over its frames.
@@ -324,6 +387,7 @@ int main(int argc, char** argv) {
   std::vector<StitchRow> stitch_rows;
 #ifdef AEROMOSAIC_HAVE_CUDA
   std::vector<StageRow> stage_rows;
+  std::vector<ScoringRow> scoring_rows;
 #endif
   for (const Resolution& r : resolutions) {
     std::fprintf(stderr, "%s: rendering %d frames\n", r.name, frames);
@@ -345,6 +409,9 @@ int main(int argc, char** argv) {
       rows.push_back(summarize(r.name, "CUDA ORB + CUDA hash + RANSAC", run_cuda(oo, f, Source::Pageable)));
       rows.push_back(summarize(r.name, "CUDA, frame in pinned host memory", run_cuda(oo, f, Source::Pinned)));
       rows.push_back(summarize(r.name, "CUDA, frame already on the device", run_cuda(oo, f, Source::Device)));
+      rows.push_back(summarize(r.name, "CUDA, frame on the device, RANSAC scored on the device",
+                               run_cuda(oo, f, Source::Device, true)));
+      scoring_rows.push_back(ransac_scoring(oo, f, r.name));
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif
@@ -375,6 +442,16 @@ int main(int argc, char** argv) {
   for (const Row& r : rows)
     std::printf("| %s | %s | %.3f | %.3f |\n", r.resolution.c_str(), r.path.c_str(), r.estimate, r.estimate_again);
 #ifdef AEROMOSAIC_HAVE_CUDA
+  if (!scoring_rows.empty()) {
+    std::printf("\n### RANSAC with its hypotheses scored on the host or on the device (ms, medians)\n\n");
+    std::printf("The same matches (a CUDA path's, frame to frame) through each; the hashmatch tracker runs both models\n"
+                "on every frame. Same result: the two found the same transform, inliers and iteration count.\n\n");
+    std::printf("| resolution | matches | similarity, host | similarity, device | homography, host | homography, device "
+                "| same result |\n| --- | --- | --- | --- | --- | --- | --- |\n");
+    for (const ScoringRow& r : scoring_rows)
+      std::printf("| %s | %.0f | %.3f | %.3f | %.3f | %.3f | %s |\n", r.resolution.c_str(), r.matches, r.host[0],
+                  r.device[0], r.host[1], r.device[1], r.same ? "yes" : "no");
+  }
   if (!stage_rows.empty()) {
     std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events)\n\n");
     std::printf("| resolution | upload | pyramid | FAST + corners | counts to the host | caps (sorts) | grid selection | "

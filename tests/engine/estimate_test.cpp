@@ -1,11 +1,16 @@
 #include "estimate.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "backend.h"
 #include "flight.h"
+#include "msac.h"
+#include "test_util.h"
 
 namespace aeromosaic {
 namespace {
@@ -115,6 +120,100 @@ TEST(Ransac, RigidModelHasNoScale) {
   ASSERT_TRUE(RansacEstimator(o).estimate(d.src, d.dst, r));
   const double det = r.H.topLeftCorner<2, 2>().determinant();
   EXPECT_NEAR(det, 1.0, 1e-9);
+}
+
+// A scorer that does the host's arithmetic (msac.h) the plain way, one
+// hypothesis after another: what any scorer must return.
+class ReferenceScorer final : public HypothesisScorer {
+ public:
+  void set_points(const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n) override {
+    src_.assign(src, src + n);
+    dst_.assign(dst, dst + n);
+  }
+  void score(const Eigen::Matrix3d* hypotheses, int k, bool affine, double t2, double* scores,
+             int* inliers) override {
+    for (int h = 0; h < k; ++h) {
+      double m[9];
+      for (int i = 0; i < 9; ++i) m[i] = hypotheses[h](i / 3, i % 3);
+      scores[h] = 0;
+      inliers[h] = 0;
+      for (std::size_t i = 0; i < src_.size(); ++i) {
+        const double e = msac::squared_error(m, affine, src_[i].x(), src_[i].y(), dst_[i].x(), dst_[i].y());
+        scores[h] += msac::truncated(e, t2);
+        inliers[h] += e < t2;
+      }
+    }
+    ++batches;
+  }
+  int batches = 0;
+
+ private:
+  std::vector<Eigen::Vector2d> src_, dst_;
+};
+
+void expect_same_result(const RansacResult& a, const RansacResult& b, const char* what) {
+  EXPECT_EQ(a.ok, b.ok) << what;
+  EXPECT_EQ(a.H, b.H) << what;
+  EXPECT_EQ(a.inliers, b.inliers) << what;
+  EXPECT_EQ(a.iterations, b.iterations) << what;
+  EXPECT_EQ(a.score, b.score) << what;
+}
+
+// Every model, a few outlier rates: few iterations (one batch) and many
+// (batches growing), and data without a model.
+std::vector<std::pair<Model, double>> scorer_cases() {
+  std::vector<std::pair<Model, double>> c;
+  for (Model m : {Model::Rigid, Model::Similarity, Model::Affine, Model::Homography})
+    for (double outliers : {0.1, 0.5, 0.8}) c.emplace_back(m, outliers);
+  return c;
+}
+
+// Hypotheses drawn in batches for a scorer give the result of one at a time.
+TEST(Ransac, BatchesForAScorerGiveTheResultOfOneAtATime) {
+  int most_batches = 0;
+  for (const auto& [model, outliers] : scorer_cases()) {
+    const Data d = make_data(truth_for(model), 500, outliers, 0.5, 7);
+    RansacOptions o;
+    o.model = model;
+    RansacResult alone, batched;
+    RansacEstimator(o).estimate(d.src, d.dst, alone);
+    auto scorer = std::make_unique<ReferenceScorer>();
+    const ReferenceScorer& counted = *scorer;
+    RansacEstimator with_scorer(o, std::move(scorer));
+    with_scorer.estimate(d.src, d.dst, batched);
+    expect_same_result(alone, batched, to_string(model));
+    most_batches = std::max(most_batches, counted.batches);
+  }
+  EXPECT_GE(most_batches, 3) << "some case ran past the first batches";
+}
+
+// The CUDA scorer gives the host's scores to the last bit, so RANSAC on it
+// finds the host's result exactly, and a homography that sends points
+// behind the camera scores them at the threshold.
+TEST(CudaRansac, DeviceScoringGivesTheHostsResult) {
+  SKIP_WITHOUT_GPU();
+  for (const auto& [model, outliers] : scorer_cases()) {
+    const Data d = make_data(truth_for(model), 1500, outliers, 0.5, 11);
+    RansacOptions o;
+    o.model = model;
+    RansacResult host, device;
+    RansacEstimator(o).estimate(d.src, d.dst, host);
+    RansacEstimator(o, make_cuda_hypothesis_scorer()).estimate(d.src, d.dst, device);
+    expect_same_result(host, device, to_string(model));
+  }
+  const Data d = make_data(truth_for(Model::Homography), 333, 0.3, 0.5, 13);
+  std::vector<Eigen::Matrix3d> h(40, truth_for(Model::Homography));
+  for (std::size_t i = 0; i < h.size(); ++i) h[i](2, 0) = -0.004 + 0.0002 * double(i);  // the horizon crosses the frame
+  std::vector<double> want(h.size()), got(h.size());
+  std::vector<int> want_in(h.size()), got_in(h.size());
+  ReferenceScorer reference;
+  reference.set_points(d.src.data(), d.dst.data(), int(d.src.size()));
+  reference.score(h.data(), int(h.size()), false, 9.0, want.data(), want_in.data());
+  auto cuda = make_cuda_hypothesis_scorer();
+  cuda->set_points(d.src.data(), d.dst.data(), int(d.src.size()));
+  cuda->score(h.data(), int(h.size()), false, 9.0, got.data(), got_in.data());
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(got_in, want_in);
 }
 
 TEST(Ransac, OptionsAreValidated) {
