@@ -242,6 +242,66 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name, bool pinned
   return r;
 }
 
+// RANSAC of each model on the same matches (cv::ORB's with the CPU hash
+// matcher, frame to frame), its hypotheses scored on the host and, with a
+// GPU, on the device: milliseconds of each, and whether the two gave the
+// same result (they should, to the last bit).
+struct ScoringRow {
+  std::string resolution;
+  double host[2], device[2];  // similarity, homography; device -1 without a GPU
+  double matches;
+  bool same = true;
+};
+
+ScoringRow ransac_scoring(const OrbOptions& oo, const Frames& f, const char* name, bool gpu) {
+  auto extractor = make_feature_extractor(oo, Backend::Cpu);
+  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cpu);
+  ScoringRow row{name, {}, {-1, -1}, 0};
+  std::vector<double> t[2][2], matches;
+  const Model models[2] = {Model::Similarity, Model::Homography};
+  RansacEstimator host[2], device[2];
+  for (int m = 0; m < 2; ++m) {
+    RansacOptions o;
+    o.model = models[m];
+    host[m] = RansacEstimator(o);
+    if (gpu) device[m] = RansacEstimator(o, make_cuda_hypothesis_scorer());
+  }
+  Features prev, cur;
+  std::vector<Match> found;
+  for (std::size_t i = 0; i < f.gray.size(); ++i) {
+    const cv::Mat& g = f.gray[i];
+    extractor->extract({g.data, g.cols, g.rows, g.step[0]}, cur);
+    if (i > 0) {
+      matcher->match(cur.descriptors(), found);
+      std::vector<Eigen::Vector2d> src, dst;
+      for (const Match& k : found) {
+        src.emplace_back(cur.keypoints[std::size_t(k.query)].x, cur.keypoints[std::size_t(k.query)].y);
+        dst.emplace_back(prev.keypoints[std::size_t(k.train)].x, prev.keypoints[std::size_t(k.train)].y);
+      }
+      matches.push_back(double(src.size()));
+      for (int m = 0; m < 2; ++m) {
+        RansacResult a, b;
+        auto t0 = Clock::now();
+        host[m].estimate(src, dst, a);
+        t[m][0].push_back(ms_since(t0));
+        if (!gpu) continue;
+        t0 = Clock::now();
+        device[m].estimate(src, dst, b);
+        t[m][1].push_back(ms_since(t0));
+        row.same = row.same && a.H == b.H && a.inliers == b.inliers && a.iterations == b.iterations;
+      }
+    }
+    matcher->train(cur.descriptors());
+    std::swap(prev, cur);
+  }
+  for (int m = 0; m < 2; ++m) {
+    row.host[m] = median(t[m][0]);
+    if (gpu) row.device[m] = median(t[m][1]);
+  }
+  row.matches = median(matches);
+  return row;
+}
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 
 // CUDA ORB and the CUDA hash matcher; with `resident` the frames are uploaded
@@ -269,64 +329,6 @@ Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source, bool devic
         return double(orb.device().timing().upload_ms);
       },
       *matcher, f, device_ransac ? make_cuda_hypothesis_scorer() : nullptr);
-}
-
-// RANSAC of each model on the same matches (a CUDA frame pair's), its
-// hypotheses scored on the host and on the device: milliseconds of each, and
-// whether the two gave the same result (they should, to the last bit).
-struct ScoringRow {
-  std::string resolution;
-  double host[2], device[2];  // similarity, homography
-  double matches;
-  bool same = true;
-};
-
-ScoringRow ransac_scoring(const OrbOptions& oo, const Frames& f, const char* name) {
-  CudaOrb orb(oo);
-  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cuda);
-  ScoringRow row{name, {}, {}, 0};
-  std::vector<double> t[2][2], matches;
-  const Model models[2] = {Model::Similarity, Model::Homography};
-  RansacEstimator host[2], device[2];
-  for (int m = 0; m < 2; ++m) {
-    RansacOptions o;
-    o.model = models[m];
-    host[m] = RansacEstimator(o);
-    device[m] = RansacEstimator(o, make_cuda_hypothesis_scorer());
-  }
-  Features prev, cur;
-  std::vector<Match> found;
-  for (std::size_t i = 0; i < f.gray.size(); ++i) {
-    const cv::Mat& g = f.gray[i];
-    orb.extract(g.data, g.cols, g.rows, g.step[0], false, cur);
-    if (i > 0) {
-      matcher->match(cur.descriptors(), found);
-      std::vector<Eigen::Vector2d> src, dst;
-      for (const Match& k : found) {
-        src.emplace_back(cur.keypoints[std::size_t(k.query)].x, cur.keypoints[std::size_t(k.query)].y);
-        dst.emplace_back(prev.keypoints[std::size_t(k.train)].x, prev.keypoints[std::size_t(k.train)].y);
-      }
-      matches.push_back(double(src.size()));
-      for (int m = 0; m < 2; ++m) {
-        RansacResult a, b;
-        auto t0 = Clock::now();
-        host[m].estimate(src, dst, a);
-        t[m][0].push_back(ms_since(t0));
-        t0 = Clock::now();
-        device[m].estimate(src, dst, b);
-        t[m][1].push_back(ms_since(t0));
-        row.same = row.same && a.H == b.H && a.inliers == b.inliers && a.iterations == b.iterations;
-      }
-    }
-    matcher->train(cur.descriptors());
-    std::swap(prev, cur);
-  }
-  for (int m = 0; m < 2; ++m) {
-    row.host[m] = median(t[m][0]);
-    row.device[m] = median(t[m][1]);
-  }
-  row.matches = median(matches);
-  return row;
 }
 
 // The CUDA ORB stages of one resolution, medians over its frames.
@@ -387,8 +389,8 @@ int main(int argc, char** argv) {
   std::vector<StitchRow> stitch_rows;
 #ifdef AEROMOSAIC_HAVE_CUDA
   std::vector<StageRow> stage_rows;
-  std::vector<ScoringRow> scoring_rows;
 #endif
+  std::vector<ScoringRow> scoring_rows;
   for (const Resolution& r : resolutions) {
     std::fprintf(stderr, "%s: rendering %d frames\n", r.name, frames);
     const Frames f = render(map, r, frames);
@@ -411,10 +413,11 @@ int main(int argc, char** argv) {
       rows.push_back(summarize(r.name, "CUDA, frame already on the device", run_cuda(oo, f, Source::Device)));
       rows.push_back(summarize(r.name, "CUDA, frame on the device, RANSAC scored on the device",
                                run_cuda(oo, f, Source::Device, true)));
-      scoring_rows.push_back(ransac_scoring(oo, f, r.name));
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif
+    std::fprintf(stderr, "%s: RANSAC scoring\n", r.name);
+    scoring_rows.push_back(ransac_scoring(oo, f, r.name, gpu));
     std::fprintf(stderr, "%s: stitching\n", r.name);
     stitch_rows.push_back(stitch(f, Backend::Cpu, r.name));
     if (gpu) {
@@ -441,17 +444,20 @@ int main(int argc, char** argv) {
   std::printf("| resolution | path | in the loop | repeated |\n| --- | --- | --- | --- |\n");
   for (const Row& r : rows)
     std::printf("| %s | %s | %.3f | %.3f |\n", r.resolution.c_str(), r.path.c_str(), r.estimate, r.estimate_again);
-#ifdef AEROMOSAIC_HAVE_CUDA
-  if (!scoring_rows.empty()) {
-    std::printf("\n### RANSAC with its hypotheses scored on the host or on the device (ms, medians)\n\n");
-    std::printf("The same matches (a CUDA path's, frame to frame) through each; the hashmatch tracker runs both models\n"
-                "on every frame. Same result: the two found the same transform, inliers and iteration count.\n\n");
-    std::printf("| resolution | matches | similarity, host | similarity, device | homography, host | homography, device "
-                "| same result |\n| --- | --- | --- | --- | --- | --- | --- |\n");
-    for (const ScoringRow& r : scoring_rows)
-      std::printf("| %s | %.0f | %.3f | %.3f | %.3f | %.3f | %s |\n", r.resolution.c_str(), r.matches, r.host[0],
-                  r.device[0], r.host[1], r.device[1], r.same ? "yes" : "no");
+  std::printf("\n### RANSAC with its hypotheses scored on the host or on the device (ms, medians)\n\n");
+  std::printf("The same matches (cv::ORB with the CPU hash matcher, frame to frame) through each; the hashmatch\n"
+              "tracker runs both models on every frame. Same result: host and device found the same transform,\n"
+              "inliers and iteration count.\n\n");
+  std::printf("| resolution | matches | similarity, host | similarity, device | homography, host | homography, device "
+              "| same result |\n| --- | --- | --- | --- | --- | --- | --- |\n");
+  for (const ScoringRow& r : scoring_rows) {
+    char dev[2][16] = {"-", "-"};
+    for (int m = 0; m < 2; ++m)
+      if (r.device[m] >= 0) std::snprintf(dev[m], sizeof dev[m], "%.3f", r.device[m]);
+    std::printf("| %s | %.0f | %.3f | %s | %.3f | %s | %s |\n", r.resolution.c_str(), r.matches, r.host[0], dev[0],
+                r.host[1], dev[1], r.device[0] < 0 ? "-" : r.same ? "yes" : "no");
   }
+#ifdef AEROMOSAIC_HAVE_CUDA
   if (!stage_rows.empty()) {
     std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events)\n\n");
     std::printf("| resolution | upload | pyramid | FAST + corners | counts to the host | caps (sorts) | grid selection | "
