@@ -4,6 +4,7 @@
 #include <cmath>
 #include <memory>
 #include <random>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -126,6 +127,8 @@ TEST(Ransac, RigidModelHasNoScale) {
 // hypothesis after another: what any scorer must return.
 class ReferenceScorer final : public HypothesisScorer {
  public:
+  // `batches`, when given, counts the score() calls.
+  explicit ReferenceScorer(int* batches = nullptr) : batches_(batches) {}
   void set_points(const Eigen::Vector2d* src, const Eigen::Vector2d* dst, int n) override {
     src_.assign(src, src + n);
     dst_.assign(dst, dst + n);
@@ -143,15 +146,25 @@ class ReferenceScorer final : public HypothesisScorer {
         inliers[h] += e < t2;
       }
     }
-    ++batches;
+    if (batches_) ++*batches_;
   }
-  int batches = 0;
 
  private:
+  int* batches_;
   std::vector<Eigen::Vector2d> src_, dst_;
 };
 
-void expect_same_result(const RansacResult& a, const RansacResult& b, const char* what) {
+// RANSAC of `model` on n correspondences, a fraction `outliers` of them
+// random, alone and with `scorer`: the same result.
+void expect_scorer_agrees(Model model, double outliers, int n, std::uint64_t seed,
+                          std::unique_ptr<HypothesisScorer> scorer) {
+  const Data d = make_data(truth_for(model), n, outliers, 0.5, seed);
+  RansacOptions o;
+  o.model = model;
+  RansacResult a, b;
+  RansacEstimator(o).estimate(d.src, d.dst, a);
+  RansacEstimator(o, std::move(scorer)).estimate(d.src, d.dst, b);
+  const std::string what = std::string(to_string(model)) + ", " + std::to_string(outliers) + " outliers";
   EXPECT_EQ(a.ok, b.ok) << what;
   EXPECT_EQ(a.H, b.H) << what;
   EXPECT_EQ(a.inliers, b.inliers) << what;
@@ -172,17 +185,9 @@ std::vector<std::pair<Model, double>> scorer_cases() {
 TEST(Ransac, BatchesForAScorerGiveTheResultOfOneAtATime) {
   int most_batches = 0;
   for (const auto& [model, outliers] : scorer_cases()) {
-    const Data d = make_data(truth_for(model), 500, outliers, 0.5, 7);
-    RansacOptions o;
-    o.model = model;
-    RansacResult alone, batched;
-    RansacEstimator(o).estimate(d.src, d.dst, alone);
-    auto scorer = std::make_unique<ReferenceScorer>();
-    const ReferenceScorer& counted = *scorer;
-    RansacEstimator with_scorer(o, std::move(scorer));
-    with_scorer.estimate(d.src, d.dst, batched);
-    expect_same_result(alone, batched, to_string(model));
-    most_batches = std::max(most_batches, counted.batches);
+    int batches = 0;
+    expect_scorer_agrees(model, outliers, 500, 7, std::make_unique<ReferenceScorer>(&batches));
+    most_batches = std::max(most_batches, batches);
   }
   EXPECT_GE(most_batches, 3) << "some case ran past the first batches";
 }
@@ -192,15 +197,8 @@ TEST(Ransac, BatchesForAScorerGiveTheResultOfOneAtATime) {
 // behind the camera scores them at the threshold.
 TEST(CudaRansac, DeviceScoringGivesTheHostsResult) {
   SKIP_WITHOUT_GPU();
-  for (const auto& [model, outliers] : scorer_cases()) {
-    const Data d = make_data(truth_for(model), 1500, outliers, 0.5, 11);
-    RansacOptions o;
-    o.model = model;
-    RansacResult host, device;
-    RansacEstimator(o).estimate(d.src, d.dst, host);
-    RansacEstimator(o, make_cuda_hypothesis_scorer()).estimate(d.src, d.dst, device);
-    expect_same_result(host, device, to_string(model));
-  }
+  for (const auto& [model, outliers] : scorer_cases())
+    expect_scorer_agrees(model, outliers, 1500, 11, make_cuda_hypothesis_scorer());
   const Data d = make_data(truth_for(Model::Homography), 333, 0.3, 0.5, 13);
   std::vector<Eigen::Matrix3d> h(40, truth_for(Model::Homography));
   for (std::size_t i = 0; i < h.size(); ++i) h[i](2, 0) = -0.004 + 0.0002 * double(i);  // the horizon crosses the frame
