@@ -118,12 +118,64 @@ Row summarize(const std::string& res, const std::string& path, const Stages& s) 
           median(s.estimate_again)};
 }
 
+// RANSAC of each model on a path's matches, its hypotheses scored on the
+// host and, with a GPU, on the device: milliseconds of each, and whether the
+// two gave the same result (they should, to the last bit).
+struct ScoringRow {
+  std::string resolution;
+  double host[2], device[2];  // similarity, homography; device -1 without a GPU
+  double matches;
+  bool same = true;
+};
+
+struct ScoringStudy {
+  bool gpu;
+  RansacEstimator host[2], device[2];
+  std::vector<double> t[2][2], matches;
+  bool same = true;
+
+  explicit ScoringStudy(bool with_gpu) : gpu(with_gpu) {
+    const Model models[2] = {Model::Similarity, Model::Homography};
+    for (int m = 0; m < 2; ++m) {
+      RansacOptions o;
+      o.model = models[m];
+      host[m] = RansacEstimator(o);
+      if (gpu) device[m] = RansacEstimator(o, make_cuda_hypothesis_scorer());
+    }
+  }
+  void add(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+    matches.push_back(double(src.size()));
+    for (int m = 0; m < 2; ++m) {
+      RansacResult a, b;
+      auto t0 = Clock::now();
+      host[m].estimate(src, dst, a);
+      t[m][0].push_back(ms_since(t0));
+      if (!gpu) continue;
+      t0 = Clock::now();
+      device[m].estimate(src, dst, b);
+      t[m][1].push_back(ms_since(t0));
+      same = same && a.H == b.H && a.inliers == b.inliers && a.iterations == b.iterations;
+    }
+  }
+  ScoringRow row(const char* name) const {
+    ScoringRow r{name, {}, {-1, -1}, median(matches), same};
+    for (int m = 0; m < 2; ++m) {
+      r.host[m] = median(t[m][0]);
+      if (gpu) r.device[m] = median(t[m][1]);
+    }
+    return r;
+  }
+};
+
 // RANSAC on the matches of query (frame i) onto train (frame i - 1); the
 // corner error of the result against the true frame-to-frame transform.
+// `src` and `dst` keep the correspondences.
 void estimate(const Features& query, const Features& train, const std::vector<Match>& matches,
-              const Eigen::Matrix3d& truth, RansacEstimator& ransac, Stages& s) {
+              const Eigen::Matrix3d& truth, RansacEstimator& ransac, Stages& s, std::vector<Eigen::Vector2d>& src,
+              std::vector<Eigen::Vector2d>& dst) {
   const auto t = Clock::now();
-  std::vector<Eigen::Vector2d> src, dst;
+  src.clear();
+  dst.clear();
   src.reserve(matches.size());
   dst.reserve(matches.size());
   for (const Match& m : matches) {
@@ -150,13 +202,17 @@ void estimate(const Features& query, const Features& train, const std::vector<Ma
 // next (each is a keyframe).
 using Extract = std::function<double(std::size_t, Features&)>;
 
-Stages run(const Extract& extract, Matcher& matcher, const Frames& f, std::unique_ptr<HypothesisScorer> scorer = {}) {
+// `study`, when given, also gets every frame pair's correspondences, after
+// the timed registration.
+Stages run(const Extract& extract, Matcher& matcher, const Frames& f, std::unique_ptr<HypothesisScorer> scorer = {},
+           ScoringStudy* study = nullptr) {
   Stages s;
   RansacEstimator ransac(RansacOptions{}, std::move(scorer));
   Features prev, cur;
   extract(0, prev);
   matcher.train(prev.descriptors());
   std::vector<Match> matches;
+  std::vector<Eigen::Vector2d> src, dst;
   for (std::size_t i = 1; i < f.gray.size(); ++i) {
     const auto t0 = Clock::now();
     const double upload = extract(i, cur);
@@ -165,20 +221,22 @@ Stages run(const Extract& extract, Matcher& matcher, const Frames& f, std::uniqu
     const auto t1 = Clock::now();
     matcher.match(cur.descriptors(), matches);
     s.match.push_back(ms_since(t1));
-    estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s);
-    s.total.push_back(ms_since(t0));
+    estimate(cur, prev, matches, f.truth[i - 1].inverse() * f.truth[i], ransac, s, src, dst);
+    // The repeated estimate is not part of the registration.
+    s.total.push_back(ms_since(t0) - s.estimate_again.back());
     s.features.push_back(double(cur.size()));
     const auto t2 = Clock::now();
     matcher.train(cur.descriptors());
     s.match.back() += ms_since(t2);
     s.total.back() += ms_since(t2);
+    if (study) study->add(src, dst);
     std::swap(prev, cur);
   }
   return s;
 }
 
 // A CPU extractor with the CPU hash matcher.
-Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
+Stages run_cpu(FeatureExtractor& ex, const Frames& f, ScoringStudy* study = nullptr) {
   auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cpu);
   return run(
       [&](std::size_t i, Features& out) {
@@ -186,7 +244,7 @@ Stages run_cpu(FeatureExtractor& ex, const Frames& f) {
         ex.extract({g.data, g.cols, g.rows, g.step[0]}, out);
         return 0.0;
       },
-      *matcher, f);
+      *matcher, f, nullptr, study);
 }
 
 // Copies of frames in page-locked host memory, alive as long as this is.
@@ -240,66 +298,6 @@ StitchRow stitch(const Frames& f, Backend backend, const char* name, bool pinned
     r.kernel = median(kernel);
   }
   return r;
-}
-
-// RANSAC of each model on the same matches (cv::ORB's with the CPU hash
-// matcher, frame to frame), its hypotheses scored on the host and, with a
-// GPU, on the device: milliseconds of each, and whether the two gave the
-// same result (they should, to the last bit).
-struct ScoringRow {
-  std::string resolution;
-  double host[2], device[2];  // similarity, homography; device -1 without a GPU
-  double matches;
-  bool same = true;
-};
-
-ScoringRow ransac_scoring(const OrbOptions& oo, const Frames& f, const char* name, bool gpu) {
-  auto extractor = make_feature_extractor(oo, Backend::Cpu);
-  auto matcher = make_matcher(MatcherKind::HashTables, MatcherOptions{}, Backend::Cpu);
-  ScoringRow row{name, {}, {-1, -1}, 0};
-  std::vector<double> t[2][2], matches;
-  const Model models[2] = {Model::Similarity, Model::Homography};
-  RansacEstimator host[2], device[2];
-  for (int m = 0; m < 2; ++m) {
-    RansacOptions o;
-    o.model = models[m];
-    host[m] = RansacEstimator(o);
-    if (gpu) device[m] = RansacEstimator(o, make_cuda_hypothesis_scorer());
-  }
-  Features prev, cur;
-  std::vector<Match> found;
-  for (std::size_t i = 0; i < f.gray.size(); ++i) {
-    const cv::Mat& g = f.gray[i];
-    extractor->extract({g.data, g.cols, g.rows, g.step[0]}, cur);
-    if (i > 0) {
-      matcher->match(cur.descriptors(), found);
-      std::vector<Eigen::Vector2d> src, dst;
-      for (const Match& k : found) {
-        src.emplace_back(cur.keypoints[std::size_t(k.query)].x, cur.keypoints[std::size_t(k.query)].y);
-        dst.emplace_back(prev.keypoints[std::size_t(k.train)].x, prev.keypoints[std::size_t(k.train)].y);
-      }
-      matches.push_back(double(src.size()));
-      for (int m = 0; m < 2; ++m) {
-        RansacResult a, b;
-        auto t0 = Clock::now();
-        host[m].estimate(src, dst, a);
-        t[m][0].push_back(ms_since(t0));
-        if (!gpu) continue;
-        t0 = Clock::now();
-        device[m].estimate(src, dst, b);
-        t[m][1].push_back(ms_since(t0));
-        row.same = row.same && a.H == b.H && a.inliers == b.inliers && a.iterations == b.iterations;
-      }
-    }
-    matcher->train(cur.descriptors());
-    std::swap(prev, cur);
-  }
-  for (int m = 0; m < 2; ++m) {
-    row.host[m] = median(t[m][0]);
-    if (gpu) row.device[m] = median(t[m][1]);
-  }
-  row.matches = median(matches);
-  return row;
 }
 
 #ifdef AEROMOSAIC_HAVE_CUDA
@@ -396,7 +394,9 @@ int main(int argc, char** argv) {
     const Frames f = render(map, r, frames);
     auto cv_orb = make_feature_extractor(oo, Backend::Cpu);
     std::fprintf(stderr, "%s: cv::ORB\n", r.name);
-    rows.push_back(summarize(r.name, "cv::ORB + CPU hash + RANSAC", run_cpu(*cv_orb, f)));
+    ScoringStudy study(gpu);
+    rows.push_back(summarize(r.name, "cv::ORB + CPU hash + RANSAC", run_cpu(*cv_orb, f, &study)));
+    scoring_rows.push_back(study.row(r.name));
     // The portable extractor is the CUDA one's reference, not a contender
     // (one thread, no SIMD): a few registrations are enough.
     auto portable = make_portable_orb_extractor(oo);
@@ -416,8 +416,6 @@ int main(int argc, char** argv) {
       stage_rows.push_back(cuda_stages(oo, f, r.name));
     }
 #endif
-    std::fprintf(stderr, "%s: RANSAC scoring\n", r.name);
-    scoring_rows.push_back(ransac_scoring(oo, f, r.name, gpu));
     std::fprintf(stderr, "%s: stitching\n", r.name);
     stitch_rows.push_back(stitch(f, Backend::Cpu, r.name));
     if (gpu) {
