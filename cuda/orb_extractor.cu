@@ -401,11 +401,14 @@ struct DeviceOrb::Impl : TimedStream<8> {
                           cudaMemcpyDeviceToHost, stream),
           "descriptors");
   }
-  void layout(const orb::Pyramid& p) {
+  // The level table of a pyramid (sizes, pitches, where each level starts
+  // in the pixel pools and in the flat pixel index), the pools' size and
+  // the most local maxima it can hold.
+  static Levels level_table(const orb::Pyramid& p, std::size_t& pool, int& most_maxima) {
     Levels L;
     L.n = p.levels;
     int offset = 0, first = 0;
-    capacity = 0;
+    most_maxima = 0;
     for (int l = 0; l < p.levels; ++l) {
       L.width[l] = p.width[l];
       L.height[l] = p.height[l];
@@ -415,11 +418,16 @@ struct DeviceOrb::Impl : TimedStream<8> {
       offset += L.pitch[l] * p.height[l];
       first += p.width[l] * p.height[l];
       // Local maxima of a 3x3 suppression are at least 2 px apart.
-      capacity += ((p.width[l] + 1) / 2) * ((p.height[l] + 1) / 2);
+      most_maxima += ((p.width[l] + 1) / 2) * ((p.height[l] + 1) / 2);
     }
     for (int l = p.levels; l <= kMaxLevels; ++l) L.first[l] = first;
-    levels = L;
-    const std::size_t pool = static_cast<std::size_t>(offset);
+    pool = static_cast<std::size_t>(offset);
+    return L;
+  }
+  // The level table, and the pixel pools and candidate buffers it needs.
+  void layout(const orb::Pyramid& p) {
+    std::size_t pool = 0;
+    levels = level_table(p, pool, capacity);
     pix.reserve(pool);
     smooth.reserve(pool);
     score.reserve(pool);
@@ -489,14 +497,18 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   }
   for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
   const int n_kept = R.out[L.n];
-  if (n_kept == 0) {
-    check(cudaEventSynchronize(d.ev[3]), "corners");
-    d.descriptors = d.pool->acquire(0);
+  // The features take the descriptors' block with them; the stages up to
+  // the corners ran on every path.
+  const auto hand_over = [&] {
     out.device.words = d.descriptors.get();
     out.device.owner = d.descriptors;
     timing_.upload_ms = d.elapsed(0, 1);
     timing_.pyramid_ms = d.elapsed(1, 2);
     timing_.corners_ms = d.elapsed(2, 3);
+  };
+  if (n_kept == 0) {
+    d.descriptors = d.pool->acquire(0);
+    hand_over();
     return;
   }
   d.record(4);
@@ -544,11 +556,7 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     out.keypoints[static_cast<std::size_t>(i)] = orb::to_keypoint(pyramid, c, d.angles_host.ptr[i]);
   }
   std::memcpy(out.descriptor_words.data(), d.descriptors_host.ptr, static_cast<std::size_t>(n) * 32);
-  out.device.words = d.descriptors.get();
-  out.device.owner = d.descriptors;
-  timing_.upload_ms = d.elapsed(0, 1);
-  timing_.pyramid_ms = d.elapsed(1, 2);
-  timing_.corners_ms = d.elapsed(2, 3);
+  hand_over();
   timing_.counts_ms = d.elapsed(3, 4);
   timing_.caps_ms = d.elapsed(4, 5);
   timing_.select_ms = d.elapsed(5, 6);
@@ -563,14 +571,16 @@ void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
   const int n = static_cast<int>(rank_keys.size());
   if (n == 0) return;
   DeviceOrb::Impl d;
-  d.layout(pyramid);
+  std::size_t pool = 0;
+  int most_maxima = 0;
+  const Levels L = DeviceOrb::Impl::level_table(pyramid, pool, most_maxima);
   d.kept_sorted.reserve(rank_keys.size());
   d.fast.reserve(rank_keys.size());
   check(cudaMemcpyAsync(d.kept_sorted.ptr, rank_keys.data(), rank_keys.size() * 8, cudaMemcpyHostToDevice, d.stream),
         "keys");
   check(cudaMemcpyAsync(d.fast.ptr, fast.data(), fast.size(), cudaMemcpyHostToDevice, d.stream), "scores");
   const int most = std::min(n, grid.limit);
-  d.select(d.levels, grid, d.kept_sorted.ptr, d.fast.ptr, n, most);
+  d.select(L, grid, d.kept_sorted.ptr, d.fast.ptr, n, most);
   d.download_keys(most);
   check(cudaStreamSynchronize(d.stream), "select");
   chosen.assign(d.chosen_keys_host.ptr, d.chosen_keys_host.ptr + *d.chosen_count_host.ptr);
