@@ -141,10 +141,10 @@ class CudaTiles final : public TileDevice {
     timing_.warp_ms = stream_.elapsed(1, 2);
   }
 
-  void render(const RenderJob& job, const std::vector<Placed>& placed, std::uint8_t* bgra,
-              std::size_t stride) override {
+  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed, std::size_t& stride) override {
     timing_.render_ms = 0;
-    if (job.out_w <= 0 || job.out_h <= 0) return;
+    stride = std::size_t(std::max(job.out_w, 0)) * 4;
+    if (job.out_w <= 0 || job.out_h <= 0) return nullptr;
     host_placed_.resize(placed.size());
     for (std::size_t i = 0; i < placed.size(); ++i)
       host_placed_[i] = {placed[i].key, placed[i].slot >= 0 ? base(placed[i].slot) : nullptr};
@@ -160,11 +160,13 @@ class CudaTiles final : public TileDevice {
     const dim3 grid((job.out_w + 31) / 32, (job.out_h + 7) / 8);
     render_kernel<<<grid, block, 0, stream_.stream>>>(job, placed_.ptr, int(placed.size()), tile_, out_.ptr, row);
     check(cudaGetLastError(), "render kernel");
-    check(cudaMemcpy2DAsync(bgra, stride, out_.ptr, row, row, job.out_h, cudaMemcpyDeviceToHost, stream_.stream),
+    out_host_.reserve(row * job.out_h);
+    check(cudaMemcpyAsync(out_host_.ptr, out_.ptr, row * job.out_h, cudaMemcpyDeviceToHost, stream_.stream),
           "downloading the preview");
     stream_.record(1);
     check(cudaStreamSynchronize(stream_.stream), "rendering the preview");
     timing_.render_ms = stream_.elapsed(0, 1);
+    return out_host_.ptr;
   }
 
   const Timing& timing() const override { return timing_; }
@@ -188,6 +190,7 @@ class CudaTiles final : public TileDevice {
   std::vector<void*> slots_;
   cuda::TimedStream<3> stream_;
   cuda::DeviceBuffer<std::uint8_t> frame_, out_;
+  cuda::PinnedBuffer<std::uint8_t> out_host_;
   cuda::DeviceBuffer<DeviceJob> jobs_;
   cuda::DeviceBuffer<PlacedTile> placed_;
   std::vector<DeviceJob> host_jobs_;

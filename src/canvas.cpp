@@ -411,17 +411,18 @@ void Canvas::render_on_device(const WorldRect& region, double scale, cv::Point2d
             [](const TileDevice::Placed& a, const TileDevice::Placed& b) { return a.key < b.key; });
   const RenderJob job{region.x0, region.y0, region.x1, region.y1, scale, at.x, at.y,
                                   ix0, iy0, ix1 - ix0, iy1 - iy0};
-  device_render_.create(iy1 - iy0, ix1 - ix0, CV_8UC4);
-  device_->render(job, placed, device_render_.data, device_render_.step);
+  std::size_t stride = 0;
+  const std::uint8_t* pixels = device_->render(job, placed, stride);
+  const cv::Mat device_render(iy1 - iy0, ix1 - ix0, CV_8UC4, const_cast<std::uint8_t*>(pixels), stride);
   // The covered pixels (alpha 255) over `out`, a vectorised masked copy (at
   // 1280x720 BGRx 0.74 ms against 1.18 ms for a loop over the pixels on the
   // 2-core development machine).
-  cv::extractChannel(device_render_, device_mask_, 3);
-  cv::Mat dst = out(cv::Rect(ix0, iy0, device_render_.cols, device_render_.rows));
+  cv::extractChannel(device_render, device_mask_, 3);
+  cv::Mat dst = out(cv::Rect(ix0, iy0, device_render.cols, device_render.rows));
   if (out.type() == CV_8UC4) {
-    device_render_.copyTo(dst, device_mask_);
+    device_render.copyTo(dst, device_mask_);
   } else {
-    cv::cvtColor(device_render_, device_bgr_, cv::COLOR_BGRA2BGR);
+    cv::cvtColor(device_render, device_bgr_, cv::COLOR_BGRA2BGR);
     device_bgr_.copyTo(dst, device_mask_);
   }
 }

@@ -168,8 +168,7 @@ class Canvas {
   std::vector<int> free_device_slots_;
   int device_slots_used_ = 0;            // slots ever handed out
   std::size_t on_device_ = 0;
-  mutable cv::Mat device_render_;        // the device's part of a render (BGRA)
-  mutable cv::Mat device_mask_, device_bgr_;  // its alpha, and its BGR for 3-channel output
+  mutable cv::Mat device_mask_, device_bgr_;  // a device render's alpha, and its BGR for 3-channel output
 };
 
 // Writes `image` to `path` atomically: a temporary file in the same folder,

@@ -51,13 +51,16 @@ class HostTiles final : public TileDevice {
         }
     }
   }
-  void render(const RenderJob& job, const std::vector<Placed>& placed, std::uint8_t* bgra,
-              std::size_t stride) override {
+  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed, std::size_t& stride) override {
     std::vector<PlacedTile> tiles;
     for (const Placed& p : placed) tiles.push_back({p.key, p.slot >= 0 ? at(p.slot).colour.data() : nullptr});
+    stride = 4 * std::size_t(std::max(job.out_w, 0));
+    rendered_.resize(stride * std::size_t(std::max(job.out_h, 0)));
     for (int y = 0; y < job.out_h; ++y)
       for (int x = 0; x < job.out_w; ++x)
-        render_pixel(job, tiles.data(), int(tiles.size()), tile_, x, y, bgra + std::size_t(y) * stride + 4 * std::size_t(x));
+        render_pixel(job, tiles.data(), int(tiles.size()), tile_, x, y,
+                     rendered_.data() + std::size_t(y) * stride + 4 * std::size_t(x));
+    return rendered_.data();
   }
   const Timing& timing() const override { return timing_; }
 
@@ -80,6 +83,7 @@ class HostTiles final : public TileDevice {
 
   int tile_, capacity_;
   std::vector<Slot> slots_;
+  std::vector<std::uint8_t> rendered_;
   Timing timing_;
 };
 
