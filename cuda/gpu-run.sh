@@ -6,10 +6,13 @@
 # (one file: the device tool returns only a few), which
 # cuda/record-gpu-results.sh reads.
 #   cuda/gpu-run.sh BUNDLE.txz [registration frames] [pipeline frames] [soak frames]
-# The soak (last, 0 = none) runs the elements on the GPU for that many frames
-# with resident and device memory sampled (soak.md, soak.csv). STAGES picks
-# what runs (default "tests pipelines bench soak", in that order), so a short device lease
-# can go where it is needed; SOAK_SECONDS cuts the soak short.
+# The soak (0 = none) runs the elements on the GPU for that many frames
+# with resident and device memory sampled (soak.md, soak.csv). The profile
+# stage runs the registration benchmark at 2.7K under Nsight Compute (ncu),
+# each kernel's device time summed by kernel (profile.md). STAGES picks
+# what runs (default "tests pipelines bench soak", in that order; "profile"
+# when named), so a short device lease can go where it is needed;
+# SOAK_SECONDS cuts the soak short, PROFILE_SECONDS the profile.
 set -uo pipefail
 stages=" ${STAGES:-tests pipelines bench soak} "
 want() { [[ $stages == *" $1 "* ]]; }
@@ -112,6 +115,23 @@ if want soak && [ "$sframes" -gt 0 ]; then
   timeout "${SOAK_SECONDS:-3600}" aeromosaic-soak --backend cuda --frames "$sframes" --out /tmp/soak --csv "$out/soak.csv" --plot "$out/soak.png" > /tmp/soak.log 2>&1 || status=1
   { echo "### aeromosaic-soak --backend cuda --frames $sframes"; echo; echo '```'; tail -4 /tmp/soak.log; echo '```'; } \
     | tee "$out/soak.md"
+  pack
+fi
+if want profile; then
+  ncu=$(command -v ncu || ls /usr/local/cuda/bin/ncu /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+  if [ -z "$ncu" ]; then
+    echo "profile: no ncu on this host" | tee "$out/profile.md"
+  else
+    # The clocks stay as they are (--clock-control none); one metric, so no
+    # kernel is replayed.
+    timeout "${PROFILE_SECONDS:-150}" "$ncu" --clock-control none --metrics gpu__time_duration.sum --csv \
+      --print-kernel-base function --log-file /tmp/ncu.csv \
+      aeromosaic-bench-registration --frames 4 --only 2.7K > /tmp/ncu-bench.md 2> /tmp/ncu-bench.err || status=1
+    python3 "$(dirname "$0")/kernel-profile.py" /tmp/ncu.csv \
+      "Kernels of aeromosaic-bench-registration --frames 4 --only 2.7K under ncu (device time)" > "$out/profile.md" ||
+      { tail -5 /tmp/ncu.csv /tmp/ncu-bench.err > "$out/profile.md"; status=1; }
+    cat "$out/profile.md"
+  fi
   pack
 fi
 exit $status

@@ -57,6 +57,8 @@ failed=$(cat "$dir/engine-tests.log" "$dir/element-tests.log" 2>/dev/null |
   section "The matchers alone" bench-matcher.md "\`aeromosaic-bench-matcher\`:" '/^### /,$p'
   section "Through GStreamer" pipelines.md "" p
   [ -f "$dir/soak.md" ] && section "Memory over a long run" soak.md "" p
+  [ -f "$dir/profile.md" ] && section "Kernel by kernel" profile.md \
+    "Every kernel of the 2.7K registration benchmark (all its paths, the stitching too) timed by Nsight Compute, one kernel at a time, so the sum is not a frame time." p
 } > "$doc.tmp"
 # Replaced only once complete, so a failed run leaves the last figures.
 mv "$doc.tmp" "$doc"

@@ -2,8 +2,10 @@
 // the previous one (ORB extraction, hash-table matching, RANSAC) at WVGA,
 // HD, 2.7K and UHD, every path in the same run, printed as Markdown.
 //
-//   aeromosaic-bench-registration [--quick] [--frames N]
+//   aeromosaic-bench-registration [--quick] [--frames N] [--only NAME]
 //
+// --only runs the resolutions whose name begins with NAME (WVGA, HD, 2.7K,
+// UHD), as a profiler run wants.
 // Frames are rendered from the procedural terrain along a lawnmower flight,
 // so every registration has a true answer; each path's median corner error
 // against it is printed beside its times. Paths:
@@ -360,15 +362,29 @@ StageRow cuda_stages(const OrbOptions& oo, const Frames& f, const char* name) {
 int main(int argc, char** argv) {
   bool quick = false;
   int frames = 0;
+  std::string only;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--quick")) quick = true;
     else if (!std::strcmp(argv[i], "--frames") && i + 1 < argc) frames = std::max(3, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
     else {
-      std::fprintf(stderr, "usage: %s [--quick] [--frames N]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--frames N] [--only WVGA|HD|2.7K|UHD]\n", argv[0]);
       return 2;
     }
   }
   if (frames == 0) frames = quick ? 6 : 24;
+  std::vector<Resolution> resolutions = {{"WVGA 800x480", 800, 480}, {"HD 1280x720", 1280, 720},
+                                         {"2.7K 2704x1521", 2704, 1521}, {"UHD 3840x2160", 3840, 2160}};
+  if (quick) resolutions.resize(2);
+  if (!only.empty()) {
+    resolutions.erase(std::remove_if(resolutions.begin(), resolutions.end(),
+                                     [&](const Resolution& r) { return std::string(r.name).rfind(only, 0) != 0; }),
+                      resolutions.end());
+    if (resolutions.empty()) {
+      std::fprintf(stderr, "--only %s: no such resolution (WVGA, HD, 2.7K, UHD)\n", only.c_str());
+      return 2;
+    }
+  }
   const bool gpu = cuda_available();
 #ifdef AEROMOSAIC_HAVE_CUDA
   std::printf("GPU: %s\n", gpu ? cuda::device_name().c_str() : cuda_unavailable_reason().c_str());
@@ -377,9 +393,6 @@ int main(int argc, char** argv) {
 #endif
   std::printf("%d frames per resolution, each registered against the one before (%d registrations)\n\n", frames,
               frames - 1);
-  std::vector<Resolution> resolutions = {{"WVGA 800x480", 800, 480}, {"HD 1280x720", 1280, 720},
-                                         {"2.7K 2704x1521", 2704, 1521}, {"UHD 3840x2160", 3840, 2160}};
-  if (quick) resolutions.resize(2);
   std::fprintf(stderr, "rendering the terrain...\n");
   const cv::Mat map = make_terrain(TerrainOptions{7168, 7168, 7});
   OrbOptions oo;  // defaults: 2000 features, 8 levels, 8x6 grid
