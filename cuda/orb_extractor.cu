@@ -49,13 +49,15 @@ __device__ __forceinline__ orb::Plane plane_of(const Levels& L, const std::uint8
 #define GRID_STRIDE(i, begin, end) \
   for (int i = (begin) + blockIdx.x * blockDim.x + threadIdx.x; i < (end); i += gridDim.x * blockDim.x)
 
-// Levels 1.. resampled from level 0.
-__global__ void resize_kernel(Levels L, std::uint8_t* pix) {
-  const orb::Plane base = plane_of(L, pix, 0);
-  GRID_STRIDE(i, L.first[1], L.first[L.n]) {
-    int l, x, y;
-    locate(L, i, l, x, y);
-    pix[L.offset[l] + y * L.pitch[l] + x] = orb::resize_pixel(base, L.width[l], L.height[l], x, y);
+// Level l resampled from level l - 1 (one launch per level: each reads the
+// one before it).
+__global__ void resize_kernel(Levels L, std::uint8_t* pix, int l) {
+  const orb::Plane above = plane_of(L, pix, l - 1);
+  const int w = L.width[l];
+  std::uint8_t* out = pix + L.offset[l];
+  GRID_STRIDE(i, 0, w * L.height[l]) {
+    const int y = i / w, x = i - y * w;
+    out[y * L.pitch[l] + x] = orb::resize_pixel(above, w, L.height[l], x, y);
   }
 }
 
@@ -469,7 +471,8 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
                           on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice, d.stream),
         "frame upload");
   d.record(1);
-  if (L.n > 1) resize_kernel<<<blocks_for(pixels - L.first[1], T), T, 0, d.stream>>>(L, d.pix.ptr);
+  for (int l = 1; l < L.n; ++l)
+    resize_kernel<<<blocks_for(L.width[l] * L.height[l], T), T, 0, d.stream>>>(L, d.pix.ptr, l);
   blur_rows_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.blur_rows.ptr);
   blur_columns_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.blur_rows.ptr, d.smooth.ptr);
   check(cudaGetLastError(), "pyramid kernels");

@@ -187,9 +187,13 @@ AEROMOSAIC_HOST_DEVICE inline void rbrief(const Plane& smooth, int x, int y, flo
 
 // ---- The pyramid, in integers so every device computes the same pixels ----
 
-// Pixel (x, y) of a level of size dw x dh resampled bilinearly from `src`:
-// the level pixel's centre mapped onto src ((x + 0.5) sw / dw - 0.5, clamped
-// at the edges), weights in 1/2048ths as exact integer quotients.
+// Pixel (x, y) of a level of size dw x dh resampled bilinearly from `src`,
+// the level above it (as cv::ORB builds its pyramid, each level from the
+// one before, so every step smooths a little and the coarse levels do not
+// alias): the level pixel's centre mapped onto src ((x + 0.5) sw / dw - 0.5,
+// clamped at the edges), weights in 1/2048ths as exact integer quotients.
+// Centre-to-centre maps compose, so a level pixel lies in the frame where
+// frame_coordinate() says.
 AEROMOSAIC_HOST_DEVICE inline std::uint8_t resize_pixel(const Plane& src, int dw, int dh, int x, int y) {
   // Source coordinate times 2048: ((2x + 1) sw - dw) * 1024 / dw.
   long long qx = ((2LL * x + 1) * src.width - dw) * 1024 / dw;

@@ -38,9 +38,9 @@ class PortableOrbExtractor final : public FeatureExtractor {
   }
 
  private:
-  // Level l resampled from the frame, and each level smoothed for the descriptor.
+  // Level l resampled from level l - 1, and each level smoothed for the
+  // descriptor.
   void build_pyramid(const GrayView& image) {
-    const orb::Plane base{image.data, image.width, image.height, static_cast<int>(image.stride)};
     levels_.resize(static_cast<std::size_t>(pyramid_.levels));
     smooth_.resize(levels_.size());
     for (int l = 0; l < pyramid_.levels; ++l) {
@@ -52,7 +52,8 @@ class PortableOrbExtractor final : public FeatureExtractor {
         std::uint8_t* row = &lv.pixels[std::size_t(y) * lv.width];
         if (l == 0) std::memcpy(row, image.data + std::size_t(y) * image.stride, std::size_t(lv.width));
         else
-          for (int x = 0; x < lv.width; ++x) row[x] = orb::resize_pixel(base, lv.width, lv.height, x, y);
+          for (int x = 0; x < lv.width; ++x)
+            row[x] = orb::resize_pixel(levels_[static_cast<std::size_t>(l - 1)].plane(), lv.width, lv.height, x, y);
       }
       const orb::Plane p = lv.plane();
       blur_rows_.resize(lv.pixels.size());

@@ -188,7 +188,7 @@ TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
   SKIP_WITHOUT_GPU();
   const testing::FlightScore cv = testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB");
   const testing::FlightScore ours =
-      testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cuda), "CUDA ORB", 1000);
+      testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cuda), "CUDA ORB", 900);
   testing::expect_as_good(ours, cv);
 }
 

@@ -67,15 +67,16 @@ inline void score_pair(const Features& a, const Features& b, const Eigen::Matrix
   matching = shared ? double(right) / double(shared) : 0.0;
 }
 
-// A 60-frame lawnmower flight over the test terrain, every frame checked for
-// plausible keypoints (and at least `min_features` of them), registered by
-// the default tracker.
-inline FlightScore score_flight(std::unique_ptr<FeatureExtractor> ex, const char* name, std::size_t min_features = 0) {
+// A 60-frame lawnmower flight over the test terrain, frames of `width` x
+// `height`, every frame checked for plausible keypoints (and at least
+// `min_features` of them), registered by the default tracker.
+inline FlightScore score_flight(std::unique_ptr<FeatureExtractor> ex, const char* name, std::size_t min_features = 0,
+                                int width = kFlightWidth, int height = kFlightHeight) {
   FlightOptions fo;
   fo.path = FlightPath::Lawnmower;
   fo.frames = 60;
-  fo.width = kFlightWidth;
-  fo.height = kFlightHeight;
+  fo.width = width;
+  fo.height = height;
   fo.step = 0.08;
   fo.yaw_jitter_deg = 1.0;
   const auto truth = plan_flight(fo, terrain().cols, terrain().rows);
@@ -85,17 +86,17 @@ inline FlightScore score_flight(std::unique_ptr<FeatureExtractor> ex, const char
   cv::Mat frame;
   double inliers = 0, repeat = 0, matching = 0;
   for (std::size_t i = 0; i < truth.size(); ++i) {
-    render_frame(terrain(), truth[i], kFlightWidth, kFlightHeight, frame);
+    render_frame(terrain(), truth[i], width, height, frame);
     const cv::Mat g = to_gray(frame);
     ex->extract(gray_view(g), f);
     EXPECT_GE(f.size(), min_features) << name << " frame " << i;
     for (const Keypoint& k : f.keypoints) {
-      EXPECT_TRUE(k.x >= 0.f && k.x < float(kFlightWidth) && k.y >= 0.f && k.y < float(kFlightHeight)) << name;
+      EXPECT_TRUE(k.x >= 0.f && k.x < float(width) && k.y >= 0.f && k.y < float(height)) << name;
       EXPECT_TRUE(k.angle >= 0.f && k.angle < 360.f) << name;
     }
     if (i > 0) {
       double rp = 0, ms = 0;
-      score_pair(previous, f, truth[i].inverse() * truth[i - 1], kFlightWidth, kFlightHeight, rp, ms);
+      score_pair(previous, f, truth[i].inverse() * truth[i - 1], width, height, rp, ms);
       repeat += rp;
       matching += ms;
     }
@@ -105,7 +106,7 @@ inline FlightScore score_flight(std::unique_ptr<FeatureExtractor> ex, const char
     previous = f;
   }
   FlightScore s;
-  s.accuracy = evaluate(records, truth, kFlightWidth, kFlightHeight);
+  s.accuracy = evaluate(records, truth, width, height);
   s.inliers_per_frame = inliers / double(truth.size());
   s.repeatability = repeat / double(truth.size() - 1);
   s.matching_score = matching / double(truth.size() - 1);

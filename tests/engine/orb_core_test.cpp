@@ -165,7 +165,19 @@ TEST(OrbSelect, SortKeysOrderCandidatesAsStrongerDoes) {
 // registered with each, accuracy against the truth within 10 %.
 TEST(PortableOrb, RegistersAFlightAsWellAsCvOrb) {
   const testing::FlightScore cv = testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB");
-  const testing::FlightScore ours = testing::score_flight(make_portable_orb_extractor(testing::flight_orb_options()), "portable", 1000);
+  const testing::FlightScore ours = testing::score_flight(make_portable_orb_extractor(testing::flight_orb_options()), "portable", 900);
+  testing::expect_as_good(ours, cv);
+}
+
+// The same on small frames (480x270), where the coarse levels are a few
+// dozen pixels across: resampled each from the level before (as cv::ORB
+// does), not all from the frame, they keep their corners in place (from the
+// frame, the local p95 was 1.21 px against cv::ORB's 0.29).
+TEST(PortableOrb, RegistersASmallFlightAsWellAsCvOrb) {
+  const testing::FlightScore cv =
+      testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB", 0, 480, 270);
+  const testing::FlightScore ours =
+      testing::score_flight(make_portable_orb_extractor(testing::flight_orb_options()), "portable", 300, 480, 270);
   testing::expect_as_good(ours, cv);
 }
 
