@@ -124,7 +124,7 @@ if want profile; then
   else
     # The clocks stay as they are (--clock-control none); one metric, so no
     # kernel is replayed.
-    timeout "${PROFILE_SECONDS:-150}" "$ncu" --clock-control none --metrics gpu__time_duration.sum --csv \
+    timeout "${PROFILE_SECONDS:-150}" "$ncu" --clock-control none --metrics gpu__time_duration.sum --csv --print-units base \
       --print-kernel-base function --log-file /tmp/ncu.csv \
       aeromosaic-bench-registration --frames 4 --only 2.7K > /tmp/ncu-bench.md 2> /tmp/ncu-bench.err || status=1
     python3 "$(dirname "$0")/kernel-profile.py" /tmp/ncu.csv \
