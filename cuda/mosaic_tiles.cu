@@ -141,9 +141,8 @@ class CudaTiles final : public TileDevice {
     timing_.warp_ms = stream_.elapsed(1, 2);
   }
 
-  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed, std::size_t& stride) override {
+  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed) override {
     timing_.render_ms = 0;
-    stride = std::size_t(std::max(job.out_w, 0)) * 4;
     if (job.out_w <= 0 || job.out_h <= 0) return nullptr;
     host_placed_.resize(placed.size());
     for (std::size_t i = 0; i < placed.size(); ++i)

@@ -299,10 +299,10 @@ class TileDevice {
   // takes_device_memory()) into every job's tile with warp_pixel.
   virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) = 0;
   // Renders with render_pixel (`placed` sorted by key) into BGRA pixels of
-  // its own, out_w x out_h with `stride` bytes a row, valid until the next
-  // render (the CUDA tiles' are page-locked, so the copy back from the
-  // device runs at full speed).
-  virtual const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed, std::size_t& stride) = 0;
+  // its own, out_w x out_h, rows unpadded, valid until the next render (the
+  // CUDA tiles' are page-locked, so the copy back from the device runs at
+  // full speed).
+  virtual const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed) = 0;
   virtual const Timing& timing() const = 0;
 };
 

@@ -55,7 +55,7 @@ namespace {
 // GstVideoConverter takes these to BGR by moving bytes alone (the same bytes:
 // tests/gst/frameconvert_test.cpp); OpenCV's SIMD loops make the same moves
 // several times faster (GRAY8 at 2704x1521: 1.5 ms against 8.8 ms on one core
-// of the 2-core development machine). -1: none.
+// of a 2-core AMD EPYC). -1: none.
 int bgr_shuffle(GstVideoFormat f) {
   switch (f) {
     case GST_VIDEO_FORMAT_GRAY8: return cv::COLOR_GRAY2BGR;

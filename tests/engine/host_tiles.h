@@ -51,10 +51,10 @@ class HostTiles final : public TileDevice {
         }
     }
   }
-  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed, std::size_t& stride) override {
+  const std::uint8_t* render(const RenderJob& job, const std::vector<Placed>& placed) override {
     std::vector<PlacedTile> tiles;
     for (const Placed& p : placed) tiles.push_back({p.key, p.slot >= 0 ? at(p.slot).colour.data() : nullptr});
-    stride = 4 * std::size_t(std::max(job.out_w, 0));
+    const std::size_t stride = 4 * std::size_t(std::max(job.out_w, 0));
     rendered_.resize(stride * std::size_t(std::max(job.out_h, 0)));
     for (int y = 0; y < job.out_h; ++y)
       for (int x = 0; x < job.out_w; ++x)
