@@ -190,6 +190,44 @@ TEST_P(DeviceCanvas, DeviceLimitMovesTilesToHostAndDiskLosingNothing) {
   EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0);
 }
 
+TEST_P(DeviceCanvas, RenderLeavesPixelsWithoutTilesAlone) {
+  // Two patches with a gap of empty tiles between them, the first moved to
+  // host memory by the second (room on the device for two tiles): a region
+  // drawn over both into an image filled with a marker colour keeps the
+  // marker wherever no tile lies, as the CPU canvas does.
+  CanvasOptions o = options(Backend::Cpu, 128, BlendMode::Feather);
+  o.device_memory_limit = 2 * 128 * 128 * 7 + 512;
+  const std::unique_ptr<Canvas> dev_canvas = canvas(o);
+  Canvas& dev = *dev_canvas;
+  Canvas cpu(options(Backend::Cpu, 128, BlendMode::Feather));
+  for (int i = 0; i < 2; ++i) {
+    const cv::Mat f = testing::terrain()(cv::Rect(100 + 700 * i, 100, 150, 100)).clone();
+    Eigen::Matrix3d H = Eigen::Matrix3d::Identity();
+    H(0, 2) = 700.0 * i + 10.25;
+    H(1, 2) = 20.5;
+    cpu.warp(f, H);
+    dev.warp(f, H);
+  }
+  ASSERT_GT(dev.device_tiles(), 0u);
+  ASSERT_LT(dev.device_tiles(), dev.tiles()) << "the first patch is drawn by the host";
+  const WorldRect region{-128, -128, 1024, 384};
+  for (int type : {CV_8UC3, CV_8UC4})
+    for (double scale : {1.0, 0.5}) {
+      const cv::Size size(int(scale * double(region.width())), int(scale * double(region.height())));
+      const cv::Scalar marker(77, 88, 99, 111);
+      cv::Mat a(size, type, marker), b(size, type, marker);
+      cpu.render_region(region, scale, {0.0, 0.0}, a);
+      dev.render_region(region, scale, {0.0, 0.0}, b);
+      cv::Mat left_a, left_b;
+      cv::inRange(a, marker, marker, left_a);
+      cv::inRange(b, marker, marker, left_b);
+      const int kept = cv::countNonZero(left_a);
+      EXPECT_GT(kept, int(size.area() / 2)) << "most of the region has no tile";
+      EXPECT_EQ(cv::countNonZero(left_a != left_b), 0) << "type " << type << " scale " << scale;
+      EXPECT_LT(cv::norm(a, b, cv::NORM_L1) / double(a.total() * a.channels()), 0.5);
+    }
+}
+
 TEST_P(DeviceCanvas, AFrameBeyondTheDeviceLimitIsAClearError) {
   CanvasOptions o = options(Backend::Cpu, 64, BlendMode::Feather);
   o.device_memory_limit = 2 * 64 * 64 * 7 + 1024;
