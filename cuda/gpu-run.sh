@@ -96,6 +96,18 @@ run() {  # name, source, pipeline tail
   echo "Accuracy of the trajectories against the renderer's truth:"
   echo
   for b in cpu cuda cudamem; do echo "- $b: \`$(aeromosaic-metrics /tmp/t-$b.jsonl /tmp/flight/truth.csv ${w}x${h} 2>&1)\`"; done
+  # Where the time of a frame goes in the slowest CUDA pipelines, element
+  # by element (one thread carries a frame through them all).
+  echo
+  echo "### Time per element (\`pipelines/element-times.sh\`, GStreamer's latency tracer)"
+  for p in "cuda-extract-match-stitch-all|$gray ! orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/t-m-cuda.png ! fakesink" \
+    "cudaupload-nv12-cuda-extract-match-stitch-all|$nv12 ! cudaupload ! video/x-raw(memory:CUDAMemory) ! orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch stitch-mode=all backend=cuda location=/tmp/t-m-cudamem.png ! fakesink"; do
+    echo
+    echo "#### ${p%%|*}"
+    echo
+    bash "$(dirname "$0")/../pipelines/element-times.sh" "${p#*|}" 2> "$out/element-times-${p%%|*}.err" ||
+      echo "failed (see element-times-${p%%|*}.err)"
+  done
 } | tee "$out/pipelines.md"
 grep -q '| failed' "$out/pipelines.md" && status=1
 ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null

@@ -31,6 +31,9 @@ cp build-gpu/tests/engine-tests build-gpu/tests/gst/element-tests build-gpu/test
 # The bundler places only plugins from a gstreamer-1.0 folder in gst/; ours
 # is built elsewhere, so it goes there by hand (its libraries are in lib/).
 cp build-gpu/gst/libgstaeromosaic.so "$stage/gst/"
+# GStreamer's core tracers, for pipelines/element-times.sh there (the
+# libraries they link travel with libgstreamer already).
+cp "$(pkg-config --variable=pluginsdir gstreamer-1.0)/libgstcoretracers.so" "$stage/gst/"
 mkdir -p .gpu
 # The carried folder must stay under 64 MiB: the strongest xz setting, in
 # 50 MiB blocks so that every core compresses one (on 2 cores 1.5 minutes

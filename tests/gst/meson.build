@@ -51,6 +51,18 @@ if valgrind.found() and get_option('b_sanitize') == 'none'
     env: gst_env, suite: 'valgrind', timeout: 1200, depends: gst_plugin)
 endif
 
+# pipelines/element-times.sh through gst-launch-1.0 (the system's binary
+# and plugins, the latency tracer among them, so not in sanitizer builds).
+if get_option('b_sanitize') == 'none'
+  times_env = environment()
+  times_env.set('GST_PLUGIN_PATH_1_0', plugin_dir)
+  times_env.set('GST_REGISTRY_1_0', meson.current_build_dir() / 'registry-element-times.bin')
+  test('element-times', find_program('bash'),
+    args: [meson.current_source_dir() / 'element_times_test.sh',
+           meson.project_source_root() / 'pipelines' / 'element-times.sh'],
+    env: times_env, timeout: 300, depends: gst_plugin)
+endif
+
 # The soak: 10,000 rendered frames with memory sampled through the run
 # (docs/reliability.md has its figures, pipelines/soak.sh makes them).
 soak = executable('aeromosaic-soak', 'soak.cpp',
