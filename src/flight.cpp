@@ -60,6 +60,7 @@ cv::Mat make_terrain(const TerrainOptions& o) {
   const double area = double(w) * h;
   // Fields: rotated rectangles, some with crop rows.
   const int fields = static_cast<int>(area / (420.0 * 420.0));
+  std::vector<cv::Point> ends;  // crop-row line endpoints
   for (int i = 0; i < fields; ++i) {
     const cv::RotatedRect r(cv::Point2f(float(rnd(0, w)), float(rnd(0, h))),
                             cv::Size2f(float(rnd(150, 600)), float(rnd(150, 600))), float(rnd(0, 180)));
@@ -73,14 +74,28 @@ cv::Mat make_terrain(const TerrainOptions& o) {
       const double ang = r.angle * kPi / 180.0;
       const cv::Point2d d(std::cos(ang), std::sin(ang)), nrm(-d.y, d.x);
       const double half = std::max(r.size.width, r.size.height);
-      cv::Mat mask = cv::Mat::zeros(img.size(), CV_8UC1);
-      cv::fillConvexPoly(mask, poly, 255);
-      cv::Mat rows = img.clone();
+      // The rows are drawn in the box their lines span (clipped to the
+      // image), not on a copy of the whole image, which made the terrain's
+      // cost grow with the square of its area. The lines' whole-pixel
+      // endpoints shift exactly, and the box's edges lie either past the
+      // lines' reach or on the image's edges, where the whole-image drawing
+      // clipped them too: the same pixels.
+      ends.clear();
       for (double k = -half; k <= half; k += spacing) {
         const cv::Point2d c0 = cv::Point2d(r.center) + nrm * k;
-        cv::line(rows, c0 - d * half, c0 + d * half, c * 0.7, 2, cv::LINE_AA);
+        ends.emplace_back(c0 - d * half);
+        ends.emplace_back(c0 + d * half);
       }
-      rows.copyTo(img, mask);
+      const cv::Rect box = (cv::boundingRect(ends) + cv::Size(16, 16) - cv::Point(8, 8)) & cv::Rect(0, 0, w, h);
+      std::vector<cv::Point> local(poly);
+      for (cv::Point& q : local) q -= box.tl();
+      cv::Mat mask = cv::Mat::zeros(box.size(), CV_8UC1);
+      cv::fillConvexPoly(mask, local, 255);
+      cv::Mat rows = img(box).clone();
+      for (std::size_t e = 0; e + 1 < ends.size(); e += 2)
+        cv::line(rows, ends[e] - box.tl(), ends[e + 1] - box.tl(), c * 0.7, 2, cv::LINE_AA);
+      cv::Mat dst = img(box);
+      rows.copyTo(dst, mask);
     }
   }
   // Roads and tracks: long polylines.
