@@ -230,24 +230,50 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
     const bool overwrite = options_.blend == BlendMode::Overwrite;
+    // A world pixel gets weight only where its source point lies within a
+    // pixel of the frame (bilinear sampling, a constant 0 border): inside
+    // the frame grown by one pixel, whose mapped corners bound it (all in
+    // front of the camera, as checked above). Each tile is warped and
+    // blended over its part of that box only.
+    double gx0 = 1e300, gy0 = 1e300, gx1 = -1e300, gy1 = -1e300;
+    const double ex[4] = {-1.0, double(frame.width), double(frame.width), -1.0};
+    const double ey[4] = {-1.0, -1.0, double(frame.height), double(frame.height)};
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d q = H * Eigen::Vector3d(ex[i], ey[i], 1.0);
+      if (!(q.z() > 1e-9) || !q.allFinite()) {  // the grown frame reaches the horizon: the whole box
+        gx0 = double(tx0 * T), gy0 = double(ty0 * T), gx1 = double((tx1 + 1) * T), gy1 = double((ty1 + 1) * T);
+        break;
+      }
+      gx0 = std::min(gx0, q.x() / q.z());
+      gx1 = std::max(gx1, q.x() / q.z());
+      gy0 = std::min(gy0, q.y() / q.z());
+      gy1 = std::max(gy1, q.y() / q.z());
+    }
     for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
       for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
-        // Frame -> tile pixels: translate world by the tile origin.
-        cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T), 0, 1, -double(ty * T), 0, 0, 1);
+        // The tile's pixels [x0, x1) x [y0, y1) that can get weight.
+        const int x0 = int(std::clamp(std::floor(gx0) - double(tx * T), 0.0, double(T)));
+        const int x1 = int(std::clamp(std::ceil(gx1) + 1.0 - double(tx * T), 0.0, double(T)));
+        const int y0 = int(std::clamp(std::floor(gy0) - double(ty * T), 0.0, double(T)));
+        const int y1 = int(std::clamp(std::ceil(gy1) + 1.0 - double(ty * T), 0.0, double(T)));
+        if (x1 <= x0 || y1 <= y0) continue;
+        // Frame -> those pixels: translate world by their origin.
+        cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T + x0), 0, 1, -double(ty * T + y0), 0, 0, 1);
         const cv::Mat M = shift * Hcv;
-        cv::warpPerspective(w, warped_w_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+        const cv::Size part(x1 - x0, y1 - y0);
+        cv::warpPerspective(w, warped_w_, M, part, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
         double maxw = 0;
         cv::minMaxLoc(warped_w_, nullptr, &maxw);
         if (maxw <= 0.0) continue;  // the frame's box touches the tile, the frame does not
         Tile* t = tile(tx, ty, stats);
         ++stats.tiles_touched;
-        cv::warpPerspective(bgr, warped_, M, cv::Size(int(T), int(T)), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-        for (int y = 0; y < int(T); ++y) {
+        cv::warpPerspective(bgr, warped_, M, part, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+        for (int y = 0; y < part.height; ++y) {
           const float* nw = warped_w_.ptr<float>(y);
           const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
-          float* ow = t->weight.ptr<float>(y);
-          cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y);
-          for (int x = 0; x < int(T); ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
+          float* ow = t->weight.ptr<float>(y0 + y) + x0;
+          cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
+          for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
         }
       }
     }

@@ -1,5 +1,7 @@
 #include "canvas.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -8,6 +10,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "json.h"
 #include "mosaic.h"
@@ -67,6 +70,60 @@ cv::Mat texture(int w, int h, int seed) {
   cv::RNG rng(static_cast<std::uint64_t>(seed));
   rng.fill(m, cv::RNG::UNIFORM, 0, 256);
   return m;
+}
+
+// One frame on an empty canvas, against cv::warpPerspective of the frame
+// and of its feather weights over the whole box at once: every pixel whose
+// weight reaches the blend's 0.5 is covered with the warped colour, every
+// other one not. The canvas warps each tile only where the frame can reach
+// it, so the frames are turned, tilted and magnified (a world pixel smaller
+// than a frame pixel) to press on that reach.
+TEST(Canvas, EachTileGetsWhatAWarpOfTheWholeBoxGives) {
+  const cv::Mat terrain = testing::terrain();
+  for (const double magnify : {1.0, 3.3})
+    for (const double tilt : {0.0, 4e-4}) {
+      const cv::Mat frame = terrain(cv::Rect(500, 400, 160, 120)).clone();
+      const double a = 0.6;
+      Eigen::Matrix3d H;
+      H << magnify * std::cos(a), -magnify * std::sin(a), 300.3, magnify * std::sin(a), magnify * std::cos(a), 17.7,
+          tilt, 0.5 * tilt, 1.0;
+      Canvas c(opts(64, std::size_t(1) << 30, BlendMode::Feather));
+      ASSERT_GT(c.warp(frame, H).tiles_touched, 0);
+      const WorldRect b = c.bounds();
+      const cv::Mat got = c.compose();
+      // The same box by one warp.
+      Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+      shift(0, 2) = -double(b.x0);
+      shift(1, 2) = -double(b.y0);
+      const Eigen::Matrix3d M = shift * H;
+      cv::Mat Mcv(3, 3, CV_64F);
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k) Mcv.at<double>(r, k) = M(r, k);
+      cv::Mat weights(frame.size(), CV_32FC1);
+      for (int y = 0; y < frame.rows; ++y)
+        for (int x = 0; x < frame.cols; ++x)
+          weights.at<float>(y, x) = 1.f + float(std::min({x, y, frame.cols - 1 - x, frame.rows - 1 - y}));
+      cv::Mat colour, weight;
+      cv::warpPerspective(frame, colour, Mcv, got.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      cv::warpPerspective(weights, weight, Mcv, got.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      int covered = 0, coverage_differs = 0, colour_differs = 0;
+      for (int y = 0; y < got.rows; ++y)
+        for (int x = 0; x < got.cols; ++x) {
+          const bool expect = weight.at<float>(y, x) >= 0.5f;
+          const cv::Vec4b g = got.at<cv::Vec4b>(y, x);
+          covered += expect;
+          if (expect != (g[3] != 0)) ++coverage_differs;
+          const cv::Vec3b e = colour.at<cv::Vec3b>(y, x);
+          if (expect && g[3] && cv::Vec3b(g[0], g[1], g[2]) != e) ++colour_differs;
+        }
+      std::printf("[ whole box ] magnify %.1f tilt %g: %d covered, coverage differs at %d, colour at %d\n", magnify, tilt, covered, coverage_differs, colour_differs);
+      EXPECT_GT(covered, int(0.7 * magnify * magnify * double(frame.total())));
+      // Measured: not a pixel differs. A coordinate that rounds the other
+      // way to 1/32 px (the tile's own origin shifts the arithmetic) could
+      // flip a pixel on the rim or its colour by a level: no more than that.
+      EXPECT_LE(coverage_differs, covered / 20000 + 1) << "magnify " << magnify << " tilt " << tilt;
+      EXPECT_LE(colour_differs, covered / 20000 + 1) << "magnify " << magnify << " tilt " << tilt;
+    }
 }
 
 TEST(Canvas, MemoryLimitSpillsToDiskAndLosesNothing) {
