@@ -28,7 +28,9 @@ case $skip in '' | *[!0-9]*) echo "--skip takes a whole number, not '$skip'" >&2
 . "$(dirname "$0")/env.sh"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
-# The description is split into words as gst-launch-1.0 expects them.
+# The description is split into words as gst-launch-1.0 expects them,
+# with no file-name expansion of the words.
+set -f
 # shellcheck disable=SC2086
 if ! GST_TRACERS="latency(flags=element)" GST_DEBUG="GST_TRACER:7" GST_DEBUG_NO_COLOR=1 \
   gst-launch-1.0 -q $* > /dev/null 2> "$log"; then
