@@ -36,6 +36,33 @@ namespace {
 
 constexpr int kThumbDiv = 8;  // a spilled tile's thumbnail is 1/8 of its side
 
+// Where a frame can give weight, in world px: bilinear sampling with a
+// constant 0 border weighs the source points in (-1, width) x (-1, height),
+// the frame grown by one pixel, here shrunk by a hair so that a pixel
+// centre on its edge does not count. Its corners mapped by H (q) and their
+// bounding box; false where a corner lies behind the camera.
+struct Reach {
+  double qx[4], qy[4];
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+};
+
+bool frame_reach(const Eigen::Matrix3d& H, int width, int height, Reach& r) {
+  constexpr double e = 1e-6;
+  const double cx[4] = {-1 + e, width - e, width - e, -1 + e};
+  const double cy[4] = {-1 + e, -1 + e, height - e, height - e};
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
+    if (q.z() <= 1e-9 || !q.allFinite()) return false;
+    r.qx[i] = q.x() / q.z();
+    r.qy[i] = q.y() / q.z();
+    r.x0 = std::min(r.x0, r.qx[i]);
+    r.x1 = std::max(r.x1, r.qx[i]);
+    r.y0 = std::min(r.y0, r.qy[i]);
+    r.y1 = std::max(r.y1, r.qy[i]);
+  }
+  return true;
+}
+
 }  // namespace
 
 Canvas::Canvas(const CanvasOptions& options) : options_(options) {
@@ -230,25 +257,13 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
     const bool overwrite = options_.blend == BlendMode::Overwrite;
-    // A world pixel gets weight only where its source point lies within a
-    // pixel of the frame (bilinear sampling, a constant 0 border): inside
-    // the frame grown by one pixel, whose mapped corners bound it (all in
-    // front of the camera, as checked above). Each tile is warped and
-    // blended over its part of that box only.
-    double gx0 = 1e300, gy0 = 1e300, gx1 = -1e300, gy1 = -1e300;
-    const double ex[4] = {-1.0, double(frame.width), double(frame.width), -1.0};
-    const double ey[4] = {-1.0, -1.0, double(frame.height), double(frame.height)};
-    for (int i = 0; i < 4; ++i) {
-      const Eigen::Vector3d q = H * Eigen::Vector3d(ex[i], ey[i], 1.0);
-      if (!(q.z() > 1e-9) || !q.allFinite()) {  // the grown frame reaches the horizon: the whole box
-        gx0 = double(tx0 * T), gy0 = double(ty0 * T), gx1 = double((tx1 + 1) * T), gy1 = double((ty1 + 1) * T);
-        break;
-      }
-      gx0 = std::min(gx0, q.x() / q.z());
-      gx1 = std::max(gx1, q.x() / q.z());
-      gy0 = std::min(gy0, q.y() / q.z());
-      gy1 = std::max(gy1, q.y() / q.z());
-    }
+    // Each tile is warped and blended over its part of the box of the
+    // frame's reach only (the whole box of tiles where the reach crosses
+    // the horizon).
+    Reach reach;
+    if (!frame_reach(H, frame.width, frame.height, reach))
+      reach = Reach{{}, {}, double(tx0 * T), double(ty0 * T), double((tx1 + 1) * T), double((ty1 + 1) * T)};
+    const double gx0 = reach.x0, gy0 = reach.y0, gx1 = reach.x1, gy1 = reach.y1;
     for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
       for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
         // The tile's pixels [x0, x1) x [y0, y1) that can get weight.
@@ -316,22 +331,10 @@ bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y
 // centres), brought to the device, and drawn in one launch.
 void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
   const std::int64_t T = options_.tile_size;
-  double qx[4], qy[4], bx0 = 1e300, bx1 = -1e300, by0 = 1e300, by1 = -1e300;
-  // Source points in (-1, width) x (-1, height) get weight: the open quad,
-  // shrunk by a hair so that a pixel centre on its edge does not count.
-  constexpr double e = 1e-6;
-  const double cx[4] = {-1 + e, frame.width - e, frame.width - e, -1 + e};
-  const double cy[4] = {-1 + e, -1 + e, frame.height - e, frame.height - e};
-  for (int i = 0; i < 4; ++i) {
-    const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
-    if (q.z() <= 1e-9 || !q.allFinite()) return;
-    qx[i] = q.x() / q.z();
-    qy[i] = q.y() / q.z();
-    bx0 = std::min(bx0, qx[i]);
-    bx1 = std::max(bx1, qx[i]);
-    by0 = std::min(by0, qy[i]);
-    by1 = std::max(by1, qy[i]);
-  }
+  Reach reach;
+  if (!frame_reach(H, frame.width, frame.height, reach)) return;
+  const double *qx = reach.qx, *qy = reach.qy;
+  const double bx0 = reach.x0, bx1 = reach.x1, by0 = reach.y0, by1 = reach.y1;
   const Eigen::Matrix3d Hinv = H.inverse();
   std::vector<TileDevice::WarpJob> jobs;
   const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(bx0)), T);
