@@ -260,17 +260,16 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
     // Each tile is warped and blended over its part of the box of the
     // frame's reach only (the whole box of tiles where the reach crosses
     // the horizon).
-    Reach reach;
-    if (!frame_reach(H, frame.width, frame.height, reach))
-      reach = Reach{{}, {}, double(tx0 * T), double(ty0 * T), double((tx1 + 1) * T), double((ty1 + 1) * T)};
-    const double gx0 = reach.x0, gy0 = reach.y0, gx1 = reach.x1, gy1 = reach.y1;
+    Reach grown;
+    if (!frame_reach(H, frame.width, frame.height, grown))
+      grown = Reach{{}, {}, double(tx0 * T), double(ty0 * T), double((tx1 + 1) * T), double((ty1 + 1) * T)};
     for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
       for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
         // The tile's pixels [x0, x1) x [y0, y1) that can get weight.
-        const int x0 = int(std::clamp(std::floor(gx0) - double(tx * T), 0.0, double(T)));
-        const int x1 = int(std::clamp(std::ceil(gx1) + 1.0 - double(tx * T), 0.0, double(T)));
-        const int y0 = int(std::clamp(std::floor(gy0) - double(ty * T), 0.0, double(T)));
-        const int y1 = int(std::clamp(std::ceil(gy1) + 1.0 - double(ty * T), 0.0, double(T)));
+        const int x0 = int(std::clamp(std::floor(grown.x0) - double(tx * T), 0.0, double(T)));
+        const int x1 = int(std::clamp(std::ceil(grown.x1) + 1.0 - double(tx * T), 0.0, double(T)));
+        const int y0 = int(std::clamp(std::floor(grown.y0) - double(ty * T), 0.0, double(T)));
+        const int y1 = int(std::clamp(std::ceil(grown.y1) + 1.0 - double(ty * T), 0.0, double(T)));
         if (x1 <= x0 || y1 <= y0) continue;
         // Frame -> those pixels: translate world by their origin.
         cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T + x0), 0, 1, -double(ty * T + y0), 0, 0, 1);
