@@ -389,11 +389,19 @@ static gboolean gst_mosaic_stitch_set_caps(GstBaseTransform* trans, GstCaps* inc
   return TRUE;
 }
 
-static gboolean gst_mosaic_stitch_get_unit_size(GstBaseTransform* trans, GstCaps* caps, gsize* size) {
+// A preview buffer is the size its caps say, whatever the frame's buffer
+// holds: frames come padded (a decoder's or a camera's pitch, in a video
+// meta) and CUDA memory is pitched, so an input size need not be a multiple
+// of the tight frame's, as base transform's unit sizes would demand.
+static gboolean gst_mosaic_stitch_transform_size(GstBaseTransform* trans, GstPadDirection direction, GstCaps* caps,
+                                                 gsize size, GstCaps* othercaps, gsize* othersize) {
   (void)trans;
+  (void)direction;
+  (void)caps;
+  (void)size;
   GstVideoInfo info;
-  if (!gst_video_info_from_caps(&info, caps)) return FALSE;
-  *size = GST_VIDEO_INFO_SIZE(&info);
+  if (!gst_video_info_from_caps(&info, othercaps)) return FALSE;
+  *othersize = GST_VIDEO_INFO_SIZE(&info);
   return TRUE;
 }
 
@@ -604,7 +612,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   trans_class->transform_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform_caps);
   trans_class->fixate_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_fixate_caps);
   trans_class->set_caps = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_set_caps);
-  trans_class->get_unit_size = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_get_unit_size);
+  trans_class->transform_size = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform_size);
   trans_class->transform = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_transform);
   trans_class->propose_allocation = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_propose_allocation);
   trans_class->passthrough_on_same_caps = FALSE;

@@ -583,6 +583,51 @@ TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
     }
 }
 
+// Frames whose rows are padded past the width (a decoder's or a camera's
+// pitch, said by a video meta; CUDA memory is pitched the same way) are
+// stitched as tight ones: the same mosaic and preview, bit for bit. The
+// preview's size is its caps', whatever the input buffer's size.
+TEST(MosaicStitch, PaddedFramesDrawTheMosaicOfTightOnes) {
+  auto stitch = [](int pad) {
+    const std::string dir = temp_dir("padded-" + std::to_string(pad));
+    const std::string loc = dir + "/m.png";
+    GstHarness* h = gst_harness_new_parse(("orbextract ! hashmatch ! mosaicstitch stitch-mode=all location=" + loc).c_str());
+    gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+    gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+    GstVideoInfo info;
+    gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+    info.stride[0] += pad;
+    info.size = std::size_t(info.stride[0]) * 480;
+    Stitched out;
+    for (int i = 0; i < 6; ++i) {
+      GstBuffer* b = buffer_from(texture(640, 480, 100 + 45 * i, 100 + 17 * i), &info);
+      gst_buffer_add_video_meta_full(b, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_BGR, 640, 480, 1, info.offset,
+                                     info.stride);
+      EXPECT_EQ(gst_harness_push(h, b), GST_FLOW_OK) << "pad " << pad << ", frame " << i;
+      while (GstBuffer* p = gst_harness_try_pull(h)) {
+        EXPECT_EQ(gst_buffer_get_size(p), 320u * 200u * 4u);
+        GstMapInfo map;
+        EXPECT_TRUE(gst_buffer_map(p, &map, GST_MAP_READ));
+        out.preview = cv::Mat(200, 320, CV_8UC4, map.data).clone();
+        gst_buffer_unmap(p, &map);
+        gst_buffer_unref(p);
+      }
+    }
+    EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+    out.image = cv::imread(loc, cv::IMREAD_UNCHANGED);
+    gst_harness_teardown(h);
+    std::filesystem::remove_all(dir);
+    return out;
+  };
+  const Stitched tight = stitch(0), padded = stitch(64);
+  ASSERT_FALSE(tight.image.empty());
+  ASSERT_FALSE(padded.image.empty());
+  ASSERT_EQ(padded.image.size(), tight.image.size());
+  EXPECT_EQ(cv::norm(padded.image, tight.image, cv::NORM_INF), 0.0);
+  ASSERT_FALSE(padded.preview.empty());
+  EXPECT_EQ(cv::norm(padded.preview, tight.preview, cv::NORM_INF), 0.0);
+}
+
 // A device canvas has upstream allocate page-locked frames (uploaded by
 // direct DMA); a host canvas plain memory.
 TEST(MosaicStitch, CudaBackendOffersPinnedMemoryUpstream) {
