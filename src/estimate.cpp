@@ -41,6 +41,16 @@ int minimal_sample_size(Model model) {
   return 4;
 }
 
+int degrees_of_freedom(Model model) {
+  switch (model) {
+    case Model::Rigid: return 3;
+    case Model::Similarity: return 4;
+    case Model::Affine: return 6;
+    case Model::Homography: return 8;
+  }
+  return 8;
+}
+
 void validate(const RansacOptions& o) {
   if (!(o.threshold > 0.0 && o.threshold <= 100.0))
     throw std::invalid_argument("ransac-threshold = " + std::to_string(o.threshold) +

@@ -25,6 +25,8 @@ const char* to_string(Model model);
 Model model_from_string(const char* name);
 // Correspondences a minimal sample needs: 2, 2, 3, 4.
 int minimal_sample_size(Model model);
+// Free parameters of the transform: 3, 4, 6, 8.
+int degrees_of_freedom(Model model);
 
 struct RansacOptions {
   Model model = Model::Similarity;

@@ -97,6 +97,36 @@ RansacOptions homography_options(RansacOptions o) {
   return o;
 }
 
+// Whether the homography `h` explains the correspondences both fits count as
+// inliers significantly better than the `low`-model fit `l`: an F test of
+// its extra parameters, F = (drop in squared error per extra parameter) /
+// (the homography's squared error per remaining degree of freedom). Where
+// the extra parameters fit only noise (a nadir frame), F is near 1; it must
+// pass the point that chance exceeds once in a thousand, the chi-square
+// 0.999 quantile over the extra parameters' count (a large sample's
+// limit: 6.91 for 2, 4.62 for 4, 4.10 for 5; F(4, 100) itself is 5.0).
+// Without it a homography replaces the similarity whenever noise bends it
+// a pixel at the corners, and on small frames those bent steps chain into
+// drift of several percent.
+bool perspective_is_significant(const RansacResult& l, Model low, const RansacResult& h,
+                                const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+  const int extra = degrees_of_freedom(Model::Homography) - degrees_of_freedom(low);
+  if (extra <= 0) return false;
+  double low_sq = 0.0, high_sq = 0.0;
+  int n = 0;
+  for (std::size_t i = 0; i < src.size() && i < l.inliers.size() && i < h.inliers.size(); ++i) {
+    if (!l.inliers[i] || !h.inliers[i]) continue;
+    low_sq += (apply(l.H, src[i]) - dst[i]).squaredNorm();
+    high_sq += (apply(h.H, src[i]) - dst[i]).squaredNorm();
+    ++n;
+  }
+  const int remaining = 2 * n - degrees_of_freedom(Model::Homography);
+  if (remaining <= 0 || low_sq <= high_sq) return false;
+  const double critical = extra == 2 ? 6.91 : extra == 4 ? 4.62 : 4.10;
+  // high_sq may be 0 (noise-free points): any drop is then significant.
+  return (low_sq - high_sq) / extra > critical * high_sq / remaining;
+}
+
 }  // namespace
 
 Tracker::Tracker(const TrackerOptions& options)
@@ -232,9 +262,10 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
   if (options_.auto_homography && options_.ransac.model != Model::Homography) {
     const auto t0 = std::chrono::steady_clock::now();
     if (ransac_h_.estimate(src_, dst_, fit_h_)) {
-      // Tilt demands the homography when the two fits disagree by more than a
-      // pixel at the frame corners and the homography keeps (nearly) all the
-      // inliers; on nadir frames they agree and the low-dof model stays.
+      // Tilt demands the homography when it explains the shared inliers
+      // significantly better than the low-dof fit (perspective_is_significant)
+      // and keeps (nearly) all the inliers; on nadir frames the extra
+      // parameters fit only noise and the low-dof model stays.
       // A disagreement of more than 5 % of the frame diagonal is not camera
       // tilt but the homography bending to parallax (tree canopy, buildings).
       const double disagreement = fitted ? corner_error(fit_.H, fit_h_.H, f.width, f.height) : 0.0;
@@ -243,7 +274,7 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
       // twice the inliers a frame needs before it replaces a good fit.
       const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98 && fit_h_.n_inliers >= 2 * options_.min_inliers;
       const bool plausible = disagreement < 0.05 * std::hypot(f.width, f.height) && plausible_step(fit_h_.H, f);
-      if (plausible && (!fitted || (keeps && disagreement > 1.0))) {
+      if (plausible && (!fitted || (keeps && perspective_is_significant(fit_, options_.ransac.model, fit_h_, src_, dst_)))) {
         std::swap(fit_, fit_h_);
         result_.model = Model::Homography;
         fitted = true;

@@ -38,9 +38,10 @@ struct TrackerOptions {
   MatcherOptions matcher = registration_matcher_options();
   Backend backend = Backend::Auto;
   RansacOptions ransac;
-  // Also fit a homography and take it for a frame when it explains clearly
-  // more matches than ransac.model: nadir flight keeps the low-dof model,
-  // camera tilt gets the perspective it needs.
+  // Also fit a homography and take it for a frame when it keeps the inliers
+  // and fits them significantly better than ransac.model (an F test of its
+  // extra parameters): nadir flight keeps the low-dof model, camera tilt
+  // gets the perspective it needs.
   bool auto_homography = true;
   int min_inliers = 20;          // fewer inliers: the frame is not registered, [3, 10000]
   // ... and so is a fit whose inliers are a smaller share of the matches than

@@ -93,6 +93,41 @@ TEST(Tracker, LongLawnmowerFlightDriftsUnderOnePercent) {
   EXPECT_GT(anchored, 5);
 }
 
+// The automatic model: on nadir frames a homography's four extra parameters
+// fit only sensor noise, so the similarity stays (a rule of "more than a
+// pixel apart at the corners" took noisy homographies on most of these
+// small frames, and their chain drifted several percent); under camera tilt
+// the homography is taken on most frames.
+TEST(Tracker, NadirFramesKeepTheSimilarityTiltedOnesGetTheHomography) {
+  struct Case {
+    int w, h;
+    double tilt;
+  };
+  for (const Case c : {Case{320, 256, 0.0}, Case{640, 360, 3.0}}) {
+    SCOPED_TRACE(std::to_string(c.w) + "x" + std::to_string(c.h) + ", tilt " + std::to_string(c.tilt));
+    const Flight f = fly(FlightPath::Lawnmower, 80, c.w, c.h, 0.06, c.tilt, 2.0);
+    Tracker tracker;
+    std::vector<TrajectoryRecord> records;
+    int homographies = 0;
+    for (std::size_t i = 0; i < f.features.size(); ++i) {
+      const FrameResult& r = tracker.process(static_cast<std::int64_t>(i), f.features[i]);
+      homographies += r.model == Model::Homography;
+      records.push_back(make_record(r, std::nullopt));
+    }
+    const AccuracyReport a = evaluate(records, f.truth, c.w, c.h);
+    std::printf("[ model %dx%d tilt %.0f ] %d of %zu frames homography, %s\n", c.w, c.h, c.tilt, homographies,
+                f.features.size(), to_json(a).c_str());
+    EXPECT_DOUBLE_EQ(a.registered_fraction, 1.0);
+    if (c.tilt == 0.0) {
+      EXPECT_LE(homographies, 4);
+      EXPECT_LT(a.drift_final_percent, 1.0);
+      EXPECT_LT(a.local_p95, 1.0);
+    } else {
+      EXPECT_GE(homographies, 40);
+    }
+  }
+}
+
 TEST(Tracker, FeaturelessFramesAreLostThenTrackingResumes) {
   const Flight f = fly(FlightPath::Line, 12, 640, 360, 0.05);
   TrackerOptions o;
