@@ -1,6 +1,7 @@
 // GstHarness and pipeline tests of orbextract, hashmatch and mosaicstitch.
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <string>
 
@@ -484,25 +485,24 @@ struct Stitched {
   cv::Mat image, preview;
 };
 
-// The flight as `format` frames (videoconvert from BGR before the elements),
-// with `upstream` between the conversion and orbextract, and orbextract's
-// backend `extract`.
-Stitched stitch_flight(const std::string& backend, const std::string& format = "BGR",
-                       const std::string& upstream = "", const std::string& extract = "auto") {
-  const std::string dir = temp_dir("stitch-" + backend + "-" + format);
+// Six frames of BGR 640x480 flight pushed through `launch` (ending in
+// mosaicstitch writing `dir`/m.png, its preview BGRx 320x200), each frame
+// made by `frame` from its picture and the tight frame's layout; the mosaic
+// and the last preview.
+Stitched stitch_frames(const std::string& launch_head, const std::string& dir,
+                       const std::function<GstBuffer*(const cv::Mat&, const GstVideoInfo&)>& frame) {
   const std::string loc = dir + "/m.png";
-  const std::string launch = "videoconvert ! video/x-raw,format=" + format + " ! " + upstream +
-                             "orbextract backend=" + extract + " ! hashmatch ! mosaicstitch stitch-mode=all backend=" +
-                             backend + " location=" + loc;
-  GstHarness* h = gst_harness_new_parse(launch.c_str());
+  GstHarness* h = gst_harness_new_parse((launch_head + " location=" + loc).c_str());
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
   gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
   GstVideoInfo info;
   gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
   Stitched out;
   for (int i = 0; i < 6; ++i) {
-    EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480, 100 + 45 * i, 100 + 17 * i), &info)), GST_FLOW_OK);
+    EXPECT_EQ(gst_harness_push(h, frame(texture(640, 480, 100 + 45 * i, 100 + 17 * i), info)), GST_FLOW_OK)
+        << "frame " << i;
     while (GstBuffer* b = gst_harness_try_pull(h)) {
+      EXPECT_EQ(gst_buffer_get_size(b), 320u * 200u * 4u);
       GstMapInfo map;
       EXPECT_TRUE(gst_buffer_map(b, &map, GST_MAP_READ));
       out.preview = cv::Mat(200, 320, CV_8UC4, map.data).clone();
@@ -515,6 +515,17 @@ Stitched stitch_flight(const std::string& backend, const std::string& format = "
   gst_harness_teardown(h);
   std::filesystem::remove_all(dir);
   return out;
+}
+
+// The flight as `format` frames (videoconvert from BGR before the elements),
+// with `upstream` between the conversion and orbextract, and orbextract's
+// backend `extract`.
+Stitched stitch_flight(const std::string& backend, const std::string& format = "BGR",
+                       const std::string& upstream = "", const std::string& extract = "auto") {
+  return stitch_frames("videoconvert ! video/x-raw,format=" + format + " ! " + upstream + "orbextract backend=" +
+                           extract + " ! hashmatch ! mosaicstitch stitch-mode=all backend=" + backend,
+                       temp_dir("stitch-" + backend + "-" + format),
+                       [](const cv::Mat& bgr, const GstVideoInfo& info) { return buffer_from(bgr, &info); });
 }
 
 // backend=cuda draws the mosaic of backend=cpu, file and preview, from BGR
@@ -589,35 +600,15 @@ TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
 // preview's size is its caps', whatever the input buffer's size.
 TEST(MosaicStitch, PaddedFramesDrawTheMosaicOfTightOnes) {
   auto stitch = [](int pad) {
-    const std::string dir = temp_dir("padded-" + std::to_string(pad));
-    const std::string loc = dir + "/m.png";
-    GstHarness* h = gst_harness_new_parse(("orbextract ! hashmatch ! mosaicstitch stitch-mode=all location=" + loc).c_str());
-    gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
-    gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
-    GstVideoInfo info;
-    gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
-    info.stride[0] += pad;
-    info.size = std::size_t(info.stride[0]) * 480;
-    Stitched out;
-    for (int i = 0; i < 6; ++i) {
-      GstBuffer* b = buffer_from(texture(640, 480, 100 + 45 * i, 100 + 17 * i), &info);
-      gst_buffer_add_video_meta_full(b, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_BGR, 640, 480, 1, info.offset,
-                                     info.stride);
-      EXPECT_EQ(gst_harness_push(h, b), GST_FLOW_OK) << "pad " << pad << ", frame " << i;
-      while (GstBuffer* p = gst_harness_try_pull(h)) {
-        EXPECT_EQ(gst_buffer_get_size(p), 320u * 200u * 4u);
-        GstMapInfo map;
-        EXPECT_TRUE(gst_buffer_map(p, &map, GST_MAP_READ));
-        out.preview = cv::Mat(200, 320, CV_8UC4, map.data).clone();
-        gst_buffer_unmap(p, &map);
-        gst_buffer_unref(p);
-      }
-    }
-    EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
-    out.image = cv::imread(loc, cv::IMREAD_UNCHANGED);
-    gst_harness_teardown(h);
-    std::filesystem::remove_all(dir);
-    return out;
+    return stitch_frames("orbextract ! hashmatch ! mosaicstitch stitch-mode=all", temp_dir("padded-" + std::to_string(pad)),
+                         [pad](const cv::Mat& bgr, GstVideoInfo info) {
+                           info.stride[0] += pad;
+                           info.size = std::size_t(info.stride[0]) * std::size_t(info.height);
+                           GstBuffer* b = buffer_from(bgr, &info);
+                           gst_buffer_add_video_meta_full(b, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_BGR,
+                                                          info.width, info.height, 1, info.offset, info.stride);
+                           return b;
+                         });
   };
   const Stitched tight = stitch(0), padded = stitch(64);
   ASSERT_FALSE(tight.image.empty());
