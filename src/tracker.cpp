@@ -104,7 +104,7 @@ RansacOptions homography_options(RansacOptions o) {
 // the extra parameters fit only noise (a nadir frame), F is near 1; it must
 // pass the point that chance exceeds once in a thousand, the chi-square
 // 0.999 quantile over the extra parameters' count (a large sample's
-// limit: 6.91 for 2, 4.62 for 4, 4.10 for 5; F(4, 100) itself is 5.0).
+// limit: 6.91 for 2, 4.62 for 4, 4.10 for 5; F(4, 100)'s own is 5.0).
 // Without it a homography replaces the similarity whenever noise bends it
 // a pixel at the corners, and on small frames those bent steps chain into
 // drift of several percent.
@@ -274,7 +274,9 @@ bool Tracker::register_to(const Keyframe& kf, const Features& f) {
       // twice the inliers a frame needs before it replaces a good fit.
       const bool keeps = fit_h_.n_inliers * 100 >= fit_.n_inliers * 98 && fit_h_.n_inliers >= 2 * options_.min_inliers;
       const bool plausible = disagreement < 0.05 * std::hypot(f.width, f.height) && plausible_step(fit_h_.H, f);
-      if (plausible && (!fitted || (keeps && perspective_is_significant(fit_, options_.ransac.model, fit_h_, src_, dst_)))) {
+      const bool perspective =
+          fitted && keeps && perspective_is_significant(fit_, options_.ransac.model, fit_h_, src_, dst_);
+      if (plausible && (!fitted || perspective)) {
         std::swap(fit_, fit_h_);
         result_.model = Model::Homography;
         fitted = true;

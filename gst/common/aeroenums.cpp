@@ -27,8 +27,8 @@ GType gst_aero_model_get_type(void) {
       {GST_AERO_MODEL_CHOICE_SIMILARITY, "Rotation, uniform scale, translation (4 dof): nadir flight", "similarity"},
       {GST_AERO_MODEL_CHOICE_AFFINE, "Affine (6 dof)", "affine"},
       {GST_AERO_MODEL_CHOICE_HOMOGRAPHY, "Homography (8 dof): tilted camera over flat ground", "homography"},
-      {GST_AERO_MODEL_CHOICE_AUTO, "Similarity, or per frame a homography where it fits the matches significantly better (camera tilt)",
-       "auto"},
+      {GST_AERO_MODEL_CHOICE_AUTO,
+       "Similarity, or per frame a homography where it fits the matches significantly better (camera tilt)", "auto"},
       {0, nullptr, nullptr}};
   if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroModel", values));
   return type;
