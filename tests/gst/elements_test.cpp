@@ -485,10 +485,10 @@ struct Stitched {
   cv::Mat image, preview;
 };
 
-// Six frames of BGR 640x480 flight pushed through `launch` (ending in
-// mosaicstitch writing `dir`/m.png, its preview BGRx 320x200), each frame
-// made by `frame` from its picture and the tight frame's layout; the mosaic
-// and the last preview.
+// Six frames of BGR 640x480 flight pushed through `launch_head` (which ends
+// in mosaicstitch; its location is set to `dir`/m.png, its preview caps to
+// BGRx 320x200), each frame made by `frame` from its picture and the tight
+// frame's layout; the mosaic and the last preview.
 Stitched stitch_frames(const std::string& launch_head, const std::string& dir,
                        const std::function<GstBuffer*(const cv::Mat&, const GstVideoInfo&)>& frame) {
   const std::string loc = dir + "/m.png";
@@ -600,6 +600,7 @@ TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
 // preview's size is its caps', whatever the input buffer's size.
 TEST(MosaicStitch, PaddedFramesDrawTheMosaicOfTightOnes) {
   auto stitch = [](int pad) {
+    SCOPED_TRACE("pad " + std::to_string(pad));
     return stitch_frames("orbextract ! hashmatch ! mosaicstitch stitch-mode=all", temp_dir("padded-" + std::to_string(pad)),
                          [pad](const cv::Mat& bgr, GstVideoInfo info) {
                            info.stride[0] += pad;
