@@ -528,6 +528,15 @@ Stitched stitch_flight(const std::string& backend, const std::string& format = "
                        [](const cv::Mat& bgr, const GstVideoInfo& info) { return buffer_from(bgr, &info); });
 }
 
+// `got` is `want`'s mosaic and preview, bit for bit (`want` drew a mosaic).
+void expect_same_stitch(const Stitched& got, const Stitched& want) {
+  ASSERT_FALSE(want.image.empty());
+  ASSERT_EQ(got.image.size(), want.image.size());
+  EXPECT_EQ(cv::norm(got.image, want.image, cv::NORM_INF), 0.0);
+  ASSERT_FALSE(got.preview.empty());
+  EXPECT_EQ(cv::norm(got.preview, want.preview, cv::NORM_INF), 0.0);
+}
+
 // backend=cuda draws the mosaic of backend=cpu, file and preview, from BGR
 // (a grey level apart where an interpolation rounds differently) and from
 // GRAY8, NV12 and I420, which the device converts sample by sample where
@@ -586,11 +595,7 @@ TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
       const Stitched system = stitch_flight(c.stitch, format, "", c.extract);
       const Stitched device =
           stitch_flight(c.stitch, format, "cudaupload ! video/x-raw(memory:CUDAMemory) ! ", c.extract);
-      ASSERT_FALSE(system.image.empty());
-      ASSERT_EQ(device.image.size(), system.image.size());
-      EXPECT_EQ(cv::norm(device.image, system.image, cv::NORM_INF), 0.0);
-      ASSERT_FALSE(device.preview.empty());
-      EXPECT_EQ(cv::norm(device.preview, system.preview, cv::NORM_INF), 0.0);
+      ASSERT_NO_FATAL_FAILURE(expect_same_stitch(device, system));
     }
 }
 
@@ -612,12 +617,8 @@ TEST(MosaicStitch, PaddedFramesDrawTheMosaicOfTightOnes) {
                          });
   };
   const Stitched tight = stitch(0), padded = stitch(64);
-  ASSERT_FALSE(tight.image.empty());
   ASSERT_FALSE(padded.image.empty());
-  ASSERT_EQ(padded.image.size(), tight.image.size());
-  EXPECT_EQ(cv::norm(padded.image, tight.image, cv::NORM_INF), 0.0);
-  ASSERT_FALSE(padded.preview.empty());
-  EXPECT_EQ(cv::norm(padded.preview, tight.preview, cv::NORM_INF), 0.0);
+  ASSERT_NO_FATAL_FAILURE(expect_same_stitch(padded, tight));
 }
 
 // A device canvas has upstream allocate page-locked frames (uploaded by
