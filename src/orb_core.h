@@ -25,6 +25,17 @@ struct Plane {
   AEROMOSAIC_HOST_DEVICE int at(int x, int y) const { return data[y * stride + x]; }
 };
 
+// Whether a 16-bit circle mask has 9 contiguous set bits, wrapping around:
+// bit s of `run` ends up set when bits s .. s + 8 of the doubled mask are.
+AEROMOSAIC_HOST_DEVICE inline bool has_arc_of_9(unsigned mask16) {
+  const unsigned m = mask16 | (mask16 << 16);
+  unsigned run = m & (m >> 1);  // 2 in a row
+  run &= run >> 2;              // 4
+  run &= run >> 4;              // 8
+  run &= m >> 8;                // 9
+  return (run & 0xffffu) != 0;
+}
+
 // FAST-9 on the 16-pixel Bresenham circle of radius 3: the point is a corner
 // at threshold t when 9 contiguous circle pixels are all brighter than the
 // centre by more than t, or all darker by more than t. Returns the score, the
@@ -48,8 +59,16 @@ AEROMOSAIC_HOST_DEVICE inline int fast_score(const Plane& p, int x, int y, int t
     dark += v < c - threshold;
   }
   if (bright < 2 && dark < 2) return 0;
+  // Which circle pixels are brighter or darker past the threshold; without 9
+  // contiguous ones of either kind the score below cannot pass it.
   int ring[16];
-  for (int i = 0; i < 16; ++i) ring[i] = p.at(x + rx[i], y + ry[i]);
+  unsigned brighter_mask = 0, darker_mask = 0;
+  for (int i = 0; i < 16; ++i) {
+    ring[i] = p.at(x + rx[i], y + ry[i]);
+    brighter_mask |= static_cast<unsigned>(ring[i] > c + threshold) << i;
+    darker_mask |= static_cast<unsigned>(ring[i] < c - threshold) << i;
+  }
+  if (!has_arc_of_9(brighter_mask) && !has_arc_of_9(darker_mask)) return 0;
   // Over all arcs: the brightest darkest pixel, and the darkest brightest one.
   int lo_best = 0, hi_best = 255;
   for (int s = 0; s < 16; ++s) {
