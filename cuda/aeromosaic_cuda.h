@@ -106,13 +106,15 @@ class DeviceMatcher {
 // Milliseconds of the last DeviceOrb frame, from CUDA events.
 struct OrbTiming {
   float upload_ms = 0;   // frame to the device (0 for a frame already there)
-  float pyramid_ms = 0;  // resampling and smoothing of every level
+  float pyramid_ms = 0;  // resampling of every level
   float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
   float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
-  float caps_ms = 0;     // per-level caps: two radix sorts and the keep pass
+  float caps_ms = 0;     // per-level caps: a radix sort by level, then the kept ones merged
   float select_ms = 0;   // the grid selection
   float describe_ms = 0; // orientation and rotated BRIEF, results to the host
-  float total_ms() const { return upload_ms + pyramid_ms + corners_ms + counts_ms + caps_ms + select_ms + describe_ms; }
+  // The descriptors' smoothing, on a second stream beside the corners, the
+  // caps and the selection: not in the frame's time unless it outlasts them.
+  float smoothing_ms = 0;
 };
 
 // An 8-bit frame in device memory (pitch bytes per row), for input that is
@@ -140,10 +142,12 @@ class DeviceFrame {
 };
 
 // The stages of orb_core.h as kernels over every level at once: the
-// pyramid (integer resampling and smoothing), FAST scores, 3x3 non-maximum
-// suppression with the Harris measure, each level's cap of its strongest
-// corners (a device radix sort), the grid selection, then the
-// intensity-centroid angle and rotated BRIEF, one warp per keypoint. Pixels,
+// pyramid (integer resampling; the smoothing on a second stream), FAST
+// scores, 3x3 non-maximum suppression and the Harris measure in one pass
+// over tiles, each level's cap of its strongest corners (a device radix
+// sort by level, the kept ones merged in `stronger` order), the grid
+// selection, then the intensity-centroid angle and rotated BRIEF, one warp
+// per keypoint. Pixels,
 // keypoints and descriptors are those of the portable CPU extractor.
 class DeviceOrb {
  public:

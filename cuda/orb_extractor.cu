@@ -78,53 +78,129 @@ __global__ void blur_columns_kernel(Levels L, const std::uint16_t* rows, std::ui
   }
 }
 
-// FAST scores, 0 in the border.
-__global__ void fast_kernel(Levels L, const std::uint8_t* pix, std::uint8_t* score, int threshold, int border) {
-  GRID_STRIDE(i, 0, L.first[L.n]) {
-    int l, x, y;
-    locate(L, i, l, x, y);
-    const bool inside = x >= border && y >= border && x < L.width[l] - border && y < L.height[l] - border;
-    score[L.offset[l] + y * L.pitch[l] + x] =
-        inside ? static_cast<std::uint8_t>(orb::fast_score(plane_of(L, pix, l), x, y, threshold)) : 0;
+// Corners, one block per tile of a level: the tile's pixels with a margin of
+// kHalo (Harris reaches 4 px: its 7x7 window and the Sobel taps; a FAST score
+// next to the tile reaches 3 + 1) into shared memory as words, FAST scores of
+// the tile and a 1-pixel ring around it (0 in the border), then the 3x3
+// local maxima with their Harris measure, appended in any order as keys
+// (level, strength, row, column) that sort by level first, then as
+// `stronger` orders candidates. A block counts its corners in shared memory
+// and takes their slots with one global atomic for the total and one for its
+// level.
+constexpr int kTileW = 32, kTileH = 16, kHalo = 4;
+constexpr int kDetectThreads = 256;
+constexpr int kPixW = kTileW + 2 * kHalo, kPixH = kTileH + 2 * kHalo;  // 40 x 24: 10 words a row
+constexpr int kScoreW = kTileW + 2, kScoreH = kTileH + 2;
+constexpr int kPerThread = kTileW * kTileH / kDetectThreads;
+static_assert(kPixW % 4 == 0 && kTileW % 4 == 0 && kHalo % 4 == 0, "tile rows load as whole words");
+static_assert(kPixW / 4 * kPixH <= kDetectThreads, "one word per thread");
+static_assert(kTileW * kTileH % kDetectThreads == 0, "whole pixels per thread");
+
+// The tiles of each level, level l's tiles numbered first[l] ..
+// first[l + 1], `cols[l]` a row.
+struct Tiles {
+  int cols[kMaxLevels] = {};
+  int first[kMaxLevels + 1] = {};
+};
+
+__global__ void __launch_bounds__(kDetectThreads)
+    detect_kernel(Levels L, Tiles T, const std::uint8_t* pix, int threshold, int border, unsigned long long* keys,
+                  std::uint8_t* fast, int* counts, int* total, int capacity) {
+  __shared__ std::uint32_t words[kPixH][kPixW / 4];
+  __shared__ std::uint8_t score[kScoreH][kScoreW];
+  __shared__ int found, base;
+  int l = 0;
+  while (static_cast<int>(blockIdx.x) >= T.first[l + 1]) ++l;
+  const int t = static_cast<int>(blockIdx.x) - T.first[l];
+  const int ty = t / T.cols[l];
+  const int x0 = (t - ty * T.cols[l]) * kTileW, y0 = ty * kTileH;
+  const int w = L.width[l], h = L.height[l], pitch = L.pitch[l];
+  // A tile with no pixel inside the border finds nothing.
+  if (x0 + kTileW <= border || y0 + kTileH <= border || x0 >= w - border || y0 >= h - border) return;
+  const int tid = static_cast<int>(threadIdx.x);
+  if (tid == 0) found = 0;
+  if (tid < kPixW / 4 * kPixH) {
+    // Rows are clamped and words off the row's pitch are zeros: neither is
+    // ever read for a point inside the border (19 px or more).
+    const int r = tid / (kPixW / 4), c = tid - r * (kPixW / 4);
+    const int gx = x0 - kHalo + 4 * c;
+    const int gy = min(max(y0 - kHalo + r, 0), h - 1);
+    words[r][c] = gx < 0 || gx >= pitch
+                      ? 0u
+                      : *reinterpret_cast<const std::uint32_t*>(pix + L.offset[l] + static_cast<size_t>(gy) * pitch + gx);
+  }
+  __syncthreads();
+  const orb::Plane tile{reinterpret_cast<const std::uint8_t*>(words), kPixW, kPixH, kPixW};
+  for (int k = tid; k < kScoreW * kScoreH; k += kDetectThreads) {
+    const int r = k / kScoreW, c = k - r * kScoreW;
+    const int gx = x0 - 1 + c, gy = y0 - 1 + r;
+    const bool inside = gx >= border && gy >= border && gx < w - border && gy < h - border;
+    score[r][c] = inside ? static_cast<std::uint8_t>(orb::fast_score(tile, c - 1 + kHalo, r - 1 + kHalo, threshold)) : 0;
+  }
+  __syncthreads();
+  unsigned long long key[kPerThread];
+  std::uint8_t strength[kPerThread];
+  int slot[kPerThread];
+#pragma unroll
+  for (int j = 0; j < kPerThread; ++j) {
+    slot[j] = -1;
+    const int p = tid + j * kDetectThreads;
+    const int r = p / kTileW, c = p - r * kTileW;
+    const int gx = x0 + c, gy = y0 + r;
+    if (gx < border || gy < border || gx >= w - border || gy >= h - border) continue;
+    if (!orb::local_maximum(&score[0][0], kScoreW, c + 1, r + 1)) continue;
+    const float response = orb::harris_response(tile, c + kHalo, r + kHalo);
+    key[j] = orb::level_key(l, __float_as_uint(response), gx, gy);
+    strength[j] = score[r + 1][c + 1];
+    slot[j] = atomicAdd(&found, 1);
+  }
+  __syncthreads();
+  if (tid == 0 && found > 0) {
+    base = atomicAdd(total, found);
+    const int stored = min(found, capacity - base);
+    if (stored > 0) atomicAdd(&counts[l], stored);
+  }
+  __syncthreads();
+#pragma unroll
+  for (int j = 0; j < kPerThread; ++j) {
+    if (slot[j] < 0 || base + slot[j] >= capacity) continue;
+    keys[base + slot[j]] = key[j];
+    fast[base + slot[j]] = strength[j];
   }
 }
 
-// Local maxima of the score with their Harris measure, appended in any
-// order as keys (level, strength, row, column) that sort by level first,
-// then as `stronger` orders candidates.
-__global__ void corners_kernel(Levels L, const std::uint8_t* pix, const std::uint8_t* score, int border,
-                               unsigned long long* keys, std::uint8_t* fast, int* counts, int* total, int capacity) {
-  GRID_STRIDE(i, 0, L.first[L.n]) {
-    int l, x, y;
-    locate(L, i, l, x, y);
-    if (x < border || y < border || x >= L.width[l] - border || y >= L.height[l] - border) continue;
-    const std::uint8_t* s = score + L.offset[l];
-    if (!orb::local_maximum(s, L.pitch[l], x, y)) continue;
-    const float r = orb::harris_response(plane_of(L, pix, l), x, y);
-    const int slot = atomicAdd(total, 1);
-    if (slot >= capacity) continue;
-    keys[slot] = orb::level_key(l, __float_as_uint(r), x, y);
-    fast[slot] = s[y * L.pitch[l] + x];
-    atomicAdd(&counts[l], 1);
-  }
-}
-
-// The first kept[l] of each level's sorted run, rekeyed so that one more sort
-// orders them all as `stronger` does: strength, level, row, column.
+// The first kept[l] of each level's sorted run, merged into one run in
+// `stronger` order as rank keys: a kept candidate's place is its place in its
+// own run plus, for every other level, how many of that level's kept ones
+// are stronger (a binary search: within a level, level keys and rank keys
+// sort alike). Keys are unique, so the places are too.
 struct Runs {
   int n = 0;
   int start[kMaxLevels] = {};      // level l's run in the level-sorted keys
   int out[kMaxLevels + 1] = {};    // level l's kept candidates at out[l]..out[l + 1]
 };
 
-__global__ void keep_kernel(Runs R, const unsigned long long* keys, const std::uint8_t* fast, unsigned long long* kept,
-                            std::uint8_t* kept_fast) {
+__global__ void merge_kernel(Runs R, const unsigned long long* keys, const std::uint8_t* fast, unsigned long long* ranked,
+                             std::uint8_t* ranked_fast) {
   GRID_STRIDE(i, 0, R.out[R.n]) {
     int l = 0;
     while (i >= R.out[l + 1]) ++l;
     const int src = R.start[l] + (i - R.out[l]);
-    kept[i] = orb::rank_key(keys[src]);
-    kept_fast[i] = fast[src];
+    const unsigned long long me = orb::rank_key(keys[src]);
+    int place = i - R.out[l];
+    for (int m = 0; m < R.n; ++m) {
+      if (m == l) continue;
+      const unsigned long long* run = keys + R.start[m];
+      int lo = 0, hi = R.out[m + 1] - R.out[m];
+      while (lo < hi) {
+        const int mid = (lo + hi) >> 1;
+        if (orb::rank_key(run[mid]) < me) lo = mid + 1;
+        else hi = mid;
+      }
+      place += lo;
+    }
+    ranked[place] = me;
+    ranked_fast[place] = fast[src];
   }
 }
 
@@ -331,14 +407,18 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
 
 }  // namespace
 
-struct DeviceOrb::Impl : TimedStream<8> {
+struct DeviceOrb::Impl : TimedStream<10> {
   std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
+  Tiles tiles;
+  // The descriptors' smoothing runs here, beside the corners and the caps.
+  SideStream side;
   orb::CircleRows rows = orb::make_circle_rows();
-  DeviceBuffer<std::uint8_t> pix, smooth, score, fast, fast_sorted, kept_fast;
+  DeviceBuffer<std::uint8_t> pix, smooth, fast, fast_sorted, ranked_fast;
   DeviceBuffer<std::uint16_t> blur_rows;
-  DeviceBuffer<unsigned long long> keys, keys_sorted, kept, kept_sorted;
+  // Candidates as found, sorted by level, and the kept ones in `stronger` order.
+  DeviceBuffer<unsigned long long> keys, keys_sorted, ranked;
   DeviceBuffer<std::int8_t> pattern;
   DeviceBuffer<int> counters;  // kMaxLevels counts, then the total
   // The selection's scratch (a cell per candidate, masks and bases per chunk
@@ -426,13 +506,22 @@ struct DeviceOrb::Impl : TimedStream<8> {
     pool = static_cast<std::size_t>(offset);
     return L;
   }
+  static Tiles tile_table(const Levels& L) {
+    Tiles T;
+    for (int l = 0; l < L.n; ++l) {
+      T.cols[l] = (L.width[l] + kTileW - 1) / kTileW;
+      T.first[l + 1] = T.first[l] + T.cols[l] * ((L.height[l] + kTileH - 1) / kTileH);
+    }
+    for (int l = L.n + 1; l <= kMaxLevels; ++l) T.first[l] = T.first[L.n];
+    return T;
+  }
   // The level table, and the pixel pools and candidate buffers it needs.
   void layout(const orb::Pyramid& p) {
     std::size_t pool = 0;
     levels = level_table(p, pool, capacity);
+    tiles = tile_table(levels);
     pix.reserve(pool);
     smooth.reserve(pool);
-    score.reserve(pool);
     blur_rows.reserve(pool);
     const std::size_t cap = static_cast<std::size_t>(capacity);
     keys.reserve(cap);
@@ -473,15 +562,20 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   d.record(1);
   for (int l = 1; l < L.n; ++l)
     resize_kernel<<<blocks_for(L.width[l] * L.height[l], T), T, 0, d.stream>>>(L, d.pix.ptr, l);
-  blur_rows_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.blur_rows.ptr);
-  blur_columns_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.blur_rows.ptr, d.smooth.ptr);
-  check(cudaGetLastError(), "pyramid kernels");
+  check(cudaGetLastError(), "resampling kernels");
   d.record(2);
+  // The smoothing on the side stream; describe waits for it.
+  d.side.fork(d.stream);
+  d.record(8, d.side.stream);
+  blur_rows_kernel<<<blocks_for(pixels, T), T, 0, d.side.stream>>>(L, d.pix.ptr, d.blur_rows.ptr);
+  blur_columns_kernel<<<blocks_for(pixels, T), T, 0, d.side.stream>>>(L, d.blur_rows.ptr, d.smooth.ptr);
+  check(cudaGetLastError(), "smoothing kernels");
+  d.record(9, d.side.stream);
   check(cudaMemsetAsync(d.counters.ptr, 0, (kMaxLevels + 1) * sizeof(int), d.stream), "memset");
-  fast_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.score.ptr, fast_threshold, border);
-  corners_kernel<<<blocks_for(pixels, T), T, 0, d.stream>>>(L, d.pix.ptr, d.score.ptr, border, d.keys.ptr, d.fast.ptr,
-                                                            d.counters.ptr, d.counters.ptr + kMaxLevels, d.capacity);
-  check(cudaGetLastError(), "corner kernels");
+  detect_kernel<<<d.tiles.first[L.n], kDetectThreads, 0, d.stream>>>(L, d.tiles, d.pix.ptr, fast_threshold, border,
+                                                                     d.keys.ptr, d.fast.ptr, d.counters.ptr,
+                                                                     d.counters.ptr + kMaxLevels, d.capacity);
+  check(cudaGetLastError(), "corner kernel");
   d.record(3);
   check(cudaMemcpyAsync(d.counters_host.ptr, d.counters.ptr, (kMaxLevels + 1) * sizeof(int), cudaMemcpyDeviceToHost,
                         d.stream),
@@ -510,6 +604,8 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     timing_.corners_ms = d.elapsed(2, 3);
   };
   if (n_kept == 0) {
+    // The next frame's upload must not overwrite pixels the smoothing reads.
+    d.side.join(d.stream);
     d.descriptors = d.pool->acquire(0);
     hand_over();
     return;
@@ -519,22 +615,17 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
                                            found, 0, 64, d.stream);
   });
-  d.kept.reserve(static_cast<std::size_t>(n_kept));
-  d.kept_sorted.reserve(static_cast<std::size_t>(n_kept));
-  d.kept_fast.reserve(static_cast<std::size_t>(n_kept));
-  keep_kernel<<<blocks_for(n_kept, T), T, 0, d.stream>>>(R, d.keys_sorted.ptr, d.fast_sorted.ptr, d.kept.ptr,
-                                                         d.kept_fast.ptr);
-  check(cudaGetLastError(), "keep kernel");
-  // The kept candidates' FAST scores follow their keys into `fast`.
-  d.radix_sort([&](void* temp, std::size_t& bytes) {
-    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.kept.ptr, d.kept_sorted.ptr, d.kept_fast.ptr, d.fast.ptr,
-                                           n_kept, 0, 64, d.stream);
-  });
+  d.ranked.reserve(static_cast<std::size_t>(n_kept));
+  d.ranked_fast.reserve(static_cast<std::size_t>(n_kept));
+  merge_kernel<<<blocks_for(n_kept, T), T, 0, d.stream>>>(R, d.keys_sorted.ptr, d.fast_sorted.ptr, d.ranked.ptr,
+                                                          d.ranked_fast.ptr);
+  check(cudaGetLastError(), "merge kernel");
   d.record(5);
   // At most `limit` are chosen: that many slots for the keypoints.
   const int most = std::min(n_kept, grid.limit);
-  d.select(L, grid, d.kept_sorted.ptr, d.fast.ptr, n_kept, most);
+  d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, n_kept, most);
   d.record(6);
+  d.side.join(d.stream);
   d.descriptors = d.pool->acquire(static_cast<std::size_t>(most));
   d.angles.reserve(static_cast<std::size_t>(most));
   d.angles_host.reserve(static_cast<std::size_t>(most));
@@ -564,6 +655,7 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   timing_.caps_ms = d.elapsed(4, 5);
   timing_.select_ms = d.elapsed(5, 6);
   timing_.describe_ms = d.elapsed(6, 7);
+  timing_.smoothing_ms = d.elapsed(8, 9);
 }
 
 void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
@@ -577,13 +669,13 @@ void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
   std::size_t pool = 0;
   int most_maxima = 0;
   const Levels L = DeviceOrb::Impl::level_table(pyramid, pool, most_maxima);
-  d.kept_sorted.reserve(rank_keys.size());
-  d.fast.reserve(rank_keys.size());
-  check(cudaMemcpyAsync(d.kept_sorted.ptr, rank_keys.data(), rank_keys.size() * 8, cudaMemcpyHostToDevice, d.stream),
+  d.ranked.reserve(rank_keys.size());
+  d.ranked_fast.reserve(rank_keys.size());
+  check(cudaMemcpyAsync(d.ranked.ptr, rank_keys.data(), rank_keys.size() * 8, cudaMemcpyHostToDevice, d.stream),
         "keys");
-  check(cudaMemcpyAsync(d.fast.ptr, fast.data(), fast.size(), cudaMemcpyHostToDevice, d.stream), "scores");
+  check(cudaMemcpyAsync(d.ranked_fast.ptr, fast.data(), fast.size(), cudaMemcpyHostToDevice, d.stream), "scores");
   const int most = std::min(n, grid.limit);
-  d.select(L, grid, d.kept_sorted.ptr, d.fast.ptr, n, most);
+  d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, n, most);
   d.download_keys(most);
   check(cudaStreamSynchronize(d.stream), "select");
   chosen.assign(d.chosen_keys_host.ptr, d.chosen_keys_host.ptr + *d.chosen_count_host.ptr);
