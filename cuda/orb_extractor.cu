@@ -49,16 +49,14 @@ __device__ __forceinline__ orb::Plane plane_of(const Levels& L, const std::uint8
 #define GRID_STRIDE(i, begin, end) \
   for (int i = (begin) + blockIdx.x * blockDim.x + threadIdx.x; i < (end); i += gridDim.x * blockDim.x)
 
-// Level l resampled from level l - 1 (one launch per level: each reads the
-// one before it).
-__global__ void resize_kernel(Levels L, std::uint8_t* pix, int l) {
-  const orb::Plane above = plane_of(L, pix, l - 1);
-  const int w = L.width[l];
-  std::uint8_t* out = pix + L.offset[l];
-  GRID_STRIDE(i, 0, w * L.height[l]) {
-    const int y = i / w, x = i - y * w;
-    out[y * L.pitch[l] + x] = orb::resize_pixel(above, w, L.height[l], x, y);
-  }
+// Level l resampled from level l - 1, a thread per pixel on a grid of rows
+// (one launch per level: each reads the one before it). qx and qy: the
+// level's resampling positions per column and per row.
+constexpr int kResizeThreads = 128;
+__global__ void resize_kernel(Levels L, std::uint8_t* pix, int l, const int* qx, const int* qy) {
+  const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x), y = static_cast<int>(blockIdx.y);
+  if (x >= L.width[l]) return;
+  pix[L.offset[l] + y * L.pitch[l] + x] = orb::resample(plane_of(L, pix, l - 1), qx[x], qy[y]);
 }
 
 __global__ void blur_rows_kernel(Levels L, const std::uint8_t* pix, std::uint16_t* rows) {
@@ -223,6 +221,7 @@ __global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long lon
                               int* chosen_base, unsigned long long* chosen_keys, std::uint8_t* chosen_fast,
                               int* chosen_count) {
   extern __shared__ int counts[];  // per cell
+  __shared__ std::uint16_t window_cells[32 * 32];
   const int cells = g.cols * g.rows, chunks = (n + 31) / 32;
   const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5, warps = blockDim.x >> 5;
   for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
@@ -251,43 +250,70 @@ __global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long lon
   for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
   __syncthreads();
   if (warp == 0) {
+    // Both passes go through windows of 32 chunks, loaded together so a
+    // step waits on no global memory: lane k holds chunk k's masks, the
+    // window's cells are in shared memory, lane k keeps chunk k's results.
     // First pass: up to the quota per cell, at most `limit` in all.
     int taken = 0;
-    for (int c = 0; c < chunks && g.quota > 0 && taken < g.limit; ++c) {
-      const unsigned adm = admitted[c];
-      const bool mine = (adm >> lane) & 1u;
-      bool take = false;
-      int cell = 0, before = 0;
-      unsigned peers = 0;
-      if (mine) {
-        cell = cell_of[c * 32 + lane];
-        peers = __match_any_sync(adm, cell);
-        before = counts[cell];
-        take = before + __popc(peers & lanes_below(lane)) < g.quota;
+    for (int c0 = 0; c0 < chunks && g.quota > 0 && taken < g.limit; c0 += 32) {
+      const int in_window = min(32, chunks - c0);
+      const unsigned adm_window = lane < in_window ? admitted[c0 + lane] : 0u;
+      for (int k = 0; k < in_window; ++k) {
+        const int i = (c0 + k) * 32 + lane;
+        window_cells[k * 32 + lane] = i < n ? cell_of[i] : 0;
       }
-      const unsigned wanted = __ballot_sync(kAllLanes, take);
-      take = take && taken + __popc(wanted & lanes_below(lane)) < g.limit;
-      const unsigned took = __ballot_sync(kAllLanes, take);
-      __syncwarp();  // every lane has read its cell's count
-      if (mine && lane == __ffs(peers) - 1) counts[cell] = min(g.quota, before + __popc(peers));
-      if (lane == 0) chosen_mask[c] = took;
-      taken += __popc(took);
       __syncwarp();
+      unsigned took_window = 0;
+      for (int k = 0; k < in_window && taken < g.limit; ++k) {
+        const unsigned adm = __shfl_sync(kAllLanes, adm_window, k);
+        const bool mine = (adm >> lane) & 1u;
+        bool take = false;
+        int cell = 0, before = 0;
+        unsigned peers = 0;
+        if (mine) {
+          cell = window_cells[k * 32 + lane];
+          peers = __match_any_sync(adm, cell);
+          before = counts[cell];
+          take = before + __popc(peers & lanes_below(lane)) < g.quota;
+        }
+        const unsigned wanted = __ballot_sync(kAllLanes, take);
+        take = take && taken + __popc(wanted & lanes_below(lane)) < g.limit;
+        const unsigned took = __ballot_sync(kAllLanes, take);
+        __syncwarp();  // every lane has read its cell's count
+        if (mine && lane == __ffs(peers) - 1) counts[cell] = min(g.quota, before + __popc(peers));
+        if (lane == k) took_window = took;
+        taken += __popc(took);
+        __syncwarp();
+      }
+      if (lane < in_window) chosen_mask[c0 + lane] = took_window;
+      __syncwarp();  // the window's cells are read before the next load
     }
     // Second pass: the admitted ones left, by strength, up to `limit`; and
-    // where each chunk's chosen ones go in the output.
+    // where each chunk's chosen ones go in the output. A lane reads back
+    // only the masks it wrote.
     int out = 0;
-    for (int c = 0; c < chunks; ++c) {
-      const unsigned first = chosen_mask[c];
-      const unsigned rest = admitted[c] & ~first;
-      const bool take = ((rest >> lane) & 1u) && taken + __popc(rest & lanes_below(lane)) < g.limit;
-      const unsigned second = __ballot_sync(kAllLanes, take);
-      taken += __popc(second);
-      if (lane == 0) {
-        chosen_mask[c] = first | second;
-        chosen_base[c] = out;
+    for (int c0 = 0; c0 < chunks; c0 += 32) {
+      const int in_window = min(32, chunks - c0);
+      const unsigned first_window = lane < in_window ? chosen_mask[c0 + lane] : 0u;
+      const unsigned adm_window = lane < in_window ? admitted[c0 + lane] : 0u;
+      unsigned mask_window = 0;
+      int base_window = 0;
+      for (int k = 0; k < in_window; ++k) {
+        const unsigned first = __shfl_sync(kAllLanes, first_window, k);
+        const unsigned rest = __shfl_sync(kAllLanes, adm_window, k) & ~first;
+        const bool take = ((rest >> lane) & 1u) && taken + __popc(rest & lanes_below(lane)) < g.limit;
+        const unsigned second = __ballot_sync(kAllLanes, take);
+        taken += __popc(second);
+        if (lane == k) {
+          mask_window = first | second;
+          base_window = out;
+        }
+        out += __popc(first | second);
       }
-      out += __popc(first | second);
+      if (lane < in_window) {
+        chosen_mask[c0 + lane] = mask_window;
+        chosen_base[c0 + lane] = base_window;
+      }
     }
     if (lane == 0) *chosen_count = out;
   }
@@ -412,6 +438,11 @@ struct DeviceOrb::Impl : TimedStream<10> {
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
   Tiles tiles;
+  // Every level's resampling positions (orb::resample_position), level l's
+  // columns from column_positions[l], its rows from row_positions[l].
+  std::vector<int> positions_host;
+  DeviceBuffer<int> positions;
+  int column_positions[kMaxLevels] = {}, row_positions[kMaxLevels] = {};
   // The descriptors' smoothing runs here, beside the corners and the caps.
   SideStream side;
   orb::CircleRows rows = orb::make_circle_rows();
@@ -515,11 +546,32 @@ struct DeviceOrb::Impl : TimedStream<10> {
     for (int l = L.n + 1; l <= kMaxLevels; ++l) T.first[l] = T.first[L.n];
     return T;
   }
-  // The level table, and the pixel pools and candidate buffers it needs.
+  // The level table, and the pixel pools and candidate buffers it needs;
+  // the tiles and the resampling positions when the levels' sizes change.
   void layout(const orb::Pyramid& p) {
     std::size_t pool = 0;
-    levels = level_table(p, pool, capacity);
-    tiles = tile_table(levels);
+    const Levels next = level_table(p, pool, capacity);
+    const bool resized = next.n != levels.n || std::memcmp(next.width, levels.width, sizeof next.width) != 0 ||
+                         std::memcmp(next.height, levels.height, sizeof next.height) != 0;
+    levels = next;
+    if (resized) {
+      tiles = tile_table(levels);
+      positions_host.clear();
+      for (int l = 1; l < levels.n; ++l) {
+        column_positions[l] = static_cast<int>(positions_host.size());
+        for (int x = 0; x < levels.width[l]; ++x)
+          positions_host.push_back(orb::resample_position(x, levels.width[l - 1], levels.width[l]));
+        row_positions[l] = static_cast<int>(positions_host.size());
+        for (int y = 0; y < levels.height[l]; ++y)
+          positions_host.push_back(orb::resample_position(y, levels.height[l - 1], levels.height[l]));
+      }
+      positions.reserve(positions_host.size());
+      // In stream order, from memory that stays: the resampling after it reads them.
+      if (!positions_host.empty())
+        check(cudaMemcpyAsync(positions.ptr, positions_host.data(), positions_host.size() * sizeof(int),
+                              cudaMemcpyHostToDevice, stream),
+              "resampling positions");
+    }
     pix.reserve(pool);
     smooth.reserve(pool);
     blur_rows.reserve(pool);
@@ -561,7 +613,9 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
         "frame upload");
   d.record(1);
   for (int l = 1; l < L.n; ++l)
-    resize_kernel<<<blocks_for(L.width[l] * L.height[l], T), T, 0, d.stream>>>(L, d.pix.ptr, l);
+    resize_kernel<<<dim3((L.width[l] + kResizeThreads - 1) / kResizeThreads, L.height[l]), kResizeThreads, 0,
+                    d.stream>>>(L, d.pix.ptr, l, d.positions.ptr + d.column_positions[l],
+                                d.positions.ptr + d.row_positions[l]);
   check(cudaGetLastError(), "resampling kernels");
   d.record(2);
   // The smoothing on the side stream; describe waits for it.

@@ -206,21 +206,24 @@ AEROMOSAIC_HOST_DEVICE inline void rbrief(const Plane& smooth, int x, int y, flo
 
 // ---- The pyramid, in integers so every device computes the same pixels ----
 
-// Pixel (x, y) of a level of size dw x dh resampled bilinearly from `src`,
-// the level above it (as cv::ORB builds its pyramid, each level from the
-// one before, so every step smooths a little and the coarse levels do not
-// alias): the level pixel's centre mapped onto src ((x + 0.5) sw / dw - 0.5,
-// clamped at the edges), weights in 1/2048ths as exact integer quotients.
-// Centre-to-centre maps compose, so a level pixel lies in the frame where
-// frame_coordinate() says.
-AEROMOSAIC_HOST_DEVICE inline std::uint8_t resize_pixel(const Plane& src, int dw, int dh, int x, int y) {
-  // Source coordinate times 2048: ((2x + 1) sw - dw) * 1024 / dw.
-  long long qx = ((2LL * x + 1) * src.width - dw) * 1024 / dw;
-  long long qy = ((2LL * y + 1) * src.height - dh) * 1024 / dh;
-  qx = qx < 0 ? 0 : qx;
-  qy = qy < 0 ? 0 : qy;
-  const int x0 = static_cast<int>(qx >> 11), y0 = static_cast<int>(qy >> 11);
-  const int wx = static_cast<int>(qx & 2047), wy = static_cast<int>(qy & 2047);
+// Each level is resampled bilinearly from the one above it (as cv::ORB
+// builds its pyramid, so every step smooths a little and the coarse levels
+// do not alias). Column (or row) i of a level `dst` pixels across samples
+// the level above, `src` across, at its centre mapped there: (i + 0.5) src /
+// dst - 0.5, clamped at 0, in 1/2048ths of a pixel as an exact integer
+// quotient. A level's columns and rows each take one such position, so it
+// is computed once per column and once per row. Centre-to-centre maps
+// compose, so a level pixel lies in the frame where frame_coordinate() says.
+AEROMOSAIC_HOST_DEVICE inline int resample_position(int i, int src, int dst) {
+  const long long q = ((2LL * i + 1) * src - dst) * 1024 / dst;
+  return q < 0 ? 0 : static_cast<int>(q);
+}
+
+// The level pixel whose column and row sample `src` at (qx, qy)
+// (resample_position), weights in 1/2048ths, clamped at the far edges.
+AEROMOSAIC_HOST_DEVICE inline std::uint8_t resample(const Plane& src, int qx, int qy) {
+  const int x0 = qx >> 11, y0 = qy >> 11;
+  const int wx = qx & 2047, wy = qy & 2047;
   const int x1 = x0 + 1 < src.width ? x0 + 1 : src.width - 1;
   const int y1 = y0 + 1 < src.height ? y0 + 1 : src.height - 1;
   const int top = src.at(x0, y0) * (2048 - wx) + src.at(x1, y0) * wx;

@@ -48,12 +48,19 @@ class PortableOrbExtractor final : public FeatureExtractor {
       lv.width = pyramid_.width[l];
       lv.height = pyramid_.height[l];
       lv.pixels.resize(std::size_t(lv.width) * lv.height);
-      for (int y = 0; y < lv.height; ++y) {
-        std::uint8_t* row = &lv.pixels[std::size_t(y) * lv.width];
-        if (l == 0) std::memcpy(row, image.data + std::size_t(y) * image.stride, std::size_t(lv.width));
-        else
-          for (int x = 0; x < lv.width; ++x)
-            row[x] = orb::resize_pixel(levels_[static_cast<std::size_t>(l - 1)].plane(), lv.width, lv.height, x, y);
+      if (l == 0) {
+        for (int y = 0; y < lv.height; ++y)
+          std::memcpy(&lv.pixels[std::size_t(y) * lv.width], image.data + std::size_t(y) * image.stride,
+                      std::size_t(lv.width));
+      } else {
+        const orb::Plane above = levels_[static_cast<std::size_t>(l - 1)].plane();
+        columns_.resize(std::size_t(lv.width));
+        for (int x = 0; x < lv.width; ++x) columns_[std::size_t(x)] = orb::resample_position(x, above.width, lv.width);
+        for (int y = 0; y < lv.height; ++y) {
+          const int qy = orb::resample_position(y, above.height, lv.height);
+          std::uint8_t* row = &lv.pixels[std::size_t(y) * lv.width];
+          for (int x = 0; x < lv.width; ++x) row[x] = orb::resample(above, columns_[std::size_t(x)], qy);
+        }
       }
       const orb::Plane p = lv.plane();
       blur_rows_.resize(lv.pixels.size());
@@ -114,6 +121,7 @@ class PortableOrbExtractor final : public FeatureExtractor {
   orb::Pyramid pyramid_;
   std::vector<Level> levels_, smooth_;
   std::vector<std::uint16_t> blur_rows_;
+  std::vector<int> columns_;  // a level's resampling positions, per column
   std::vector<std::uint8_t> score_;
   std::vector<orb::Candidate> level_, candidates_, chosen_;
 };
