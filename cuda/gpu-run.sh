@@ -21,7 +21,13 @@ pack() { [ -n "${OUT:-}" ] && tar cf "$OUT/results.tar" -C "$out" .; }
 frames=${2:-16}
 pframes=${3:-120}
 sframes=${4:-0}
+# A warm machine keeps earlier calls' files for the same bundle (so one
+# results.tar gathers every stage of a lease); files of another bundle, or
+# of a run on this host before the lease, go.
+stamp=$(cksum < "$1" | cut -d' ' -f1)
+[ "$(cat "$out/bundle.cksum" 2>/dev/null)" = "$stamp" ] || rm -rf "$out"
 mkdir -p "$out" /tmp/b
+echo "$stamp" > "$out/bundle.cksum"
 tar xf "$1" -C /tmp/b
 . /tmp/b/env.sh
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.sm,clocks.max.sm --format=csv | tee "$out/gpu.txt"
