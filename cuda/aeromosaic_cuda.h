@@ -147,8 +147,8 @@ class DeviceFrame {
 // over tiles, each level's cap of its strongest corners (a device radix
 // sort by level, the kept ones merged in `stronger` order), the grid
 // selection, then the intensity-centroid angle and rotated BRIEF, one warp
-// per keypoint. Pixels,
-// keypoints and descriptors are those of the portable CPU extractor.
+// per keypoint. Pixels, keypoints and descriptors are those of the portable
+// CPU extractor.
 class DeviceOrb {
  public:
   DeviceOrb();
@@ -164,7 +164,7 @@ class DeviceOrb {
   // (out.device), in a block of this frame's own that stays valid while any
   // holder keeps it. `frame` is host memory, or device memory when
   // `on_device`. The host waits twice: for the per-level counts (which size
-  // the sorts) and for the results. Throws std::runtime_error on a CUDA
+  // the sort and the merge) and for the results. Throws std::runtime_error on a CUDA
   // failure.
   void extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
                int fast_threshold, const orb::GridPlan& grid, Features& out);
