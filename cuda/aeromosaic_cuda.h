@@ -111,10 +111,7 @@ struct OrbTiming {
   float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
   float caps_ms = 0;     // per-level caps: a radix sort by level, then the kept ones merged
   float select_ms = 0;   // the grid selection
-  float describe_ms = 0; // orientation and rotated BRIEF, results to the host
-  // The descriptors' smoothing, on a second stream beside the corners, the
-  // caps and the selection: not in the frame's time unless it outlasts them.
-  float smoothing_ms = 0;
+  float describe_ms = 0; // orientation, each patch smoothed, rotated BRIEF, results to the host
 };
 
 // An 8-bit frame in device memory (pitch bytes per row), for input that is
@@ -142,13 +139,13 @@ class DeviceFrame {
 };
 
 // The stages of orb_core.h as kernels over every level at once: the
-// pyramid (integer resampling; the smoothing on a second stream), FAST
-// scores, 3x3 non-maximum suppression and the Harris measure in one pass
-// over tiles, each level's cap of its strongest corners (a device radix
-// sort by level, the kept ones merged in `stronger` order), the grid
-// selection, then the intensity-centroid angle and rotated BRIEF, one warp
-// per keypoint. Pixels, keypoints and descriptors are those of the portable
-// CPU extractor.
+// pyramid (integer resampling), FAST scores, 3x3 non-maximum suppression
+// and the Harris measure in one pass over tiles, each level's cap of its
+// strongest corners (a device radix sort by level, the kept ones merged in
+// `stronger` order), the grid selection, then the intensity-centroid angle
+// and rotated BRIEF on the keypoint's patch smoothed as the whole level
+// would be, one warp per keypoint. Pixels, keypoints and descriptors are
+// those of the portable CPU extractor.
 class DeviceOrb {
  public:
   DeviceOrb();

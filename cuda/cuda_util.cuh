@@ -82,41 +82,12 @@ struct TimedStream {
       if (e) cudaEventDestroy(e);
     if (stream) cudaStreamDestroy(stream);
   }
-  // Event i on this stream, or on `on` (a side stream's step).
-  void record(int i, cudaStream_t on = nullptr) { cudaEventRecord(ev[i], on ? on : stream); }
+  void record(int i) { cudaEventRecord(ev[i], stream); }
   // Milliseconds between two recorded events.
   float elapsed(int a, int b) const {
     float ms = 0;
     cudaEventElapsedTime(&ms, ev[a], ev[b]);
     return ms;
-  }
-};
-
-// A second non-blocking stream for work beside another stream's: fork()
-// starts it after what the other stream has queued so far, join() holds the
-// other stream's next work until it is done.
-struct SideStream {
-  cudaStream_t stream = nullptr;
-  cudaEvent_t forked = nullptr, joined = nullptr;
-  SideStream() {
-    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
-    check(cudaEventCreateWithFlags(&forked, cudaEventDisableTiming), "event");
-    check(cudaEventCreateWithFlags(&joined, cudaEventDisableTiming), "event");
-  }
-  SideStream(const SideStream&) = delete;
-  SideStream& operator=(const SideStream&) = delete;
-  ~SideStream() {
-    if (joined) cudaEventDestroy(joined);
-    if (forked) cudaEventDestroy(forked);
-    if (stream) cudaStreamDestroy(stream);
-  }
-  void fork(cudaStream_t from) {
-    check(cudaEventRecord(forked, from), "fork");
-    check(cudaStreamWaitEvent(stream, forked, 0), "fork");
-  }
-  void join(cudaStream_t into) {
-    check(cudaEventRecord(joined, stream), "join");
-    check(cudaStreamWaitEvent(into, joined, 0), "join");
   }
 };
 

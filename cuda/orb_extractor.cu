@@ -1,6 +1,7 @@
-// ORB on the device: the stages of orb_core.h as kernels, every pyramid
-// level in one launch per stage, so a frame costs a fixed handful of
-// launches whatever its level count.
+// ORB on the device: the stages of orb_core.h as kernels. Past the
+// resampling (a launch per level, each reading the last) every stage covers
+// all levels in one launch, so a frame costs a fixed handful of launches
+// whatever its level count.
 #include <cuda.h>
 #include <cudaTypedefs.h>
 #include <cuda_runtime.h>
@@ -24,23 +25,13 @@ namespace {
 
 using orb::kMaxLevels;
 
-// The levels in the pixel pools: level l at offset[l], pitch[l] elements a
-// row. A flattened launch gives pixel i to the level with
-// first[l] <= i < first[l + 1].
+// The levels in the pixel pool: level l at offset[l], pitch[l] elements a
+// row.
 struct Levels {
   int n = 0;
   int width[kMaxLevels] = {}, height[kMaxLevels] = {}, pitch[kMaxLevels] = {};
   int offset[kMaxLevels] = {};
-  int first[kMaxLevels + 1] = {};
 };
-
-__device__ __forceinline__ void locate(const Levels& L, int i, int& l, int& x, int& y) {
-  l = 0;
-  while (i >= L.first[l + 1]) ++l;
-  const int j = i - L.first[l];
-  y = j / L.width[l];
-  x = j - y * L.width[l];
-}
 
 __device__ __forceinline__ orb::Plane plane_of(const Levels& L, const std::uint8_t* pool, int l) {
   return {pool + L.offset[l], L.width[l], L.height[l], L.pitch[l]};
@@ -59,30 +50,13 @@ __global__ void resize_kernel(Levels L, std::uint8_t* pix, int l, const int* qx,
   pix[L.offset[l] + y * L.pitch[l] + x] = orb::resample(plane_of(L, pix, l - 1), qx[x], qy[y]);
 }
 
-__global__ void blur_rows_kernel(Levels L, const std::uint8_t* pix, std::uint16_t* rows) {
-  GRID_STRIDE(i, 0, L.first[L.n]) {
-    int l, x, y;
-    locate(L, i, l, x, y);
-    rows[L.offset[l] + y * L.pitch[l] + x] = orb::blur_row_pixel(plane_of(L, pix, l), x, y);
-  }
-}
-
-__global__ void blur_columns_kernel(Levels L, const std::uint16_t* rows, std::uint8_t* smooth) {
-  GRID_STRIDE(i, 0, L.first[L.n]) {
-    int l, x, y;
-    locate(L, i, l, x, y);
-    smooth[L.offset[l] + y * L.pitch[l] + x] =
-        orb::blur_column_pixel(rows + L.offset[l], L.pitch[l], L.height[l], x, y);
-  }
-}
-
 // Corners, one block per tile of a level: the tile's pixels with a margin of
 // kHalo (Harris reaches 4 px: its 7x7 window and the Sobel taps; a FAST score
 // next to the tile reaches 3 + 1) into shared memory as words, FAST scores of
 // the tile and a 1-pixel ring around it (0 in the border), then the 3x3
 // local maxima with their Harris measure, appended in any order as keys
 // (level, strength, row, column) that sort by level first, then as
-// `stronger` orders candidates. A block counts its corners in shared memory
+// `stronger` orders candidates. A block lists its maxima in shared memory
 // and takes their slots with one global atomic for the total and one for its
 // level.
 constexpr int kTileW = 32, kTileH = 16, kHalo = 4;
@@ -106,6 +80,10 @@ __global__ void __launch_bounds__(kDetectThreads)
                   std::uint8_t* fast, int* counts, int* total, int capacity) {
   __shared__ std::uint32_t words[kPixH][kPixW / 4];
   __shared__ std::uint8_t score[kScoreH][kScoreW];
+  // At most one local maximum in any 2x2 pixels: a quarter of the tile.
+  constexpr int kMostMaxima = kTileW * kTileH / 4;
+  __shared__ std::uint16_t at[kMostMaxima];  // row * kTileW + column
+  __shared__ int sums[kMostMaxima][3];       // Harris: Ix^2, Iy^2, Ix Iy
   __shared__ int found, base;
   int l = 0;
   while (static_cast<int>(blockIdx.x) >= T.first[l + 1]) ++l;
@@ -136,34 +114,42 @@ __global__ void __launch_bounds__(kDetectThreads)
     score[r][c] = inside ? static_cast<std::uint8_t>(orb::fast_score(tile, c - 1 + kHalo, r - 1 + kHalo, threshold)) : 0;
   }
   __syncthreads();
-  unsigned long long key[kPerThread];
-  std::uint8_t strength[kPerThread];
-  int slot[kPerThread];
-#pragma unroll
+  // The tile's local maxima, listed; then their Harris sums a window row
+  // per thread, so every lane works however few maxima a warp holds.
   for (int j = 0; j < kPerThread; ++j) {
-    slot[j] = -1;
     const int p = tid + j * kDetectThreads;
     const int r = p / kTileW, c = p - r * kTileW;
     const int gx = x0 + c, gy = y0 + r;
     if (gx < border || gy < border || gx >= w - border || gy >= h - border) continue;
     if (!orb::local_maximum(&score[0][0], kScoreW, c + 1, r + 1)) continue;
-    const float response = orb::harris_response(tile, c + kHalo, r + kHalo);
-    key[j] = orb::level_key(l, __float_as_uint(response), gx, gy);
-    strength[j] = score[r + 1][c + 1];
-    slot[j] = atomicAdd(&found, 1);
+    const int m = atomicAdd(&found, 1);
+    at[m] = static_cast<std::uint16_t>(r * kTileW + c);
+    sums[m][0] = sums[m][1] = sums[m][2] = 0;
   }
   __syncthreads();
-  if (tid == 0 && found > 0) {
-    base = atomicAdd(total, found);
-    const int stored = min(found, capacity - base);
+  const int n = found;
+  if (n == 0) return;
+  if (tid == 0) {
+    base = atomicAdd(total, n);
+    const int stored = min(n, capacity - base);
     if (stored > 0) atomicAdd(&counts[l], stored);
   }
+  constexpr int kRows = 2 * orb::kHarrisRadius + 1;
+  for (int k = tid; k < n * kRows; k += kDetectThreads) {
+    const int m = k / kRows, dy = k - m * kRows - orb::kHarrisRadius;
+    const int r = at[m] / kTileW, c = at[m] - r * kTileW;
+    int a = 0, b = 0, ab = 0;
+    orb::harris_row(tile, c + kHalo, r + kHalo, dy, a, b, ab);
+    atomicAdd(&sums[m][0], a);
+    atomicAdd(&sums[m][1], b);
+    atomicAdd(&sums[m][2], ab);
+  }
   __syncthreads();
-#pragma unroll
-  for (int j = 0; j < kPerThread; ++j) {
-    if (slot[j] < 0 || base + slot[j] >= capacity) continue;
-    keys[base + slot[j]] = key[j];
-    fast[base + slot[j]] = strength[j];
+  for (int m = tid; m < n && base + m < capacity; m += kDetectThreads) {
+    const int r = at[m] / kTileW, c = at[m] - r * kTileW;
+    const float response = orb::harris_measure(sums[m][0], sums[m][1], sums[m][2]);
+    keys[base + m] = orb::level_key(l, __float_as_uint(response), x0 + c, y0 + r);
+    fast[base + m] = score[r + 1][c + 1];
   }
 }
 
@@ -328,25 +314,54 @@ __global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long lon
   }
 }
 
-// One warp per keypoint: lanes 0..15 add the moment rows, the warp reduces
-// them, each lane then computes one descriptor byte.
-// The keypoints are the chosen rank keys, *count of them.
-__global__ void describe_kernel(Levels L, const std::uint8_t* pix, const std::uint8_t* smooth,
-                                const unsigned long long* chosen, const int* count, orb::CircleRows rows,
-                                const std::int8_t* pattern, float* angles, std::uint8_t* descriptors) {
-  const int k = (blockIdx.x * blockDim.x + threadIdx.x) >> 5;
+// One warp per keypoint, kDescribeWarps a block. Lanes 0..15 add the
+// moment rows, the warp reduces them; the warp smooths the patch rotated
+// BRIEF samples (kPatchRadius each way) into its shared memory, as the
+// whole level would be smoothed there (rows reflected at the level's edges:
+// the row passes of the rows the column passes read, then the column
+// passes); each lane then computes one descriptor byte. The keypoints are
+// the chosen rank keys, *count of them.
+constexpr int kDescribeWarps = 8;
+// The pattern's coordinates are within 13 of the keypoint, so turned they
+// reach rint(13 sqrt 2) = 18 pixels.
+constexpr int kPatchRadius = 18;
+constexpr int kPatch = 2 * kPatchRadius + 1;
+constexpr int kPatchRows = kPatch + 2 * orb::kBlurRadius;  // the row passes the column passes read
+
+__global__ void __launch_bounds__(kDescribeWarps * 32)
+    describe_kernel(Levels L, const std::uint8_t* pix, const unsigned long long* chosen, const int* count,
+                    orb::CircleRows rows, const std::int8_t* pattern, float* angles, std::uint8_t* descriptors) {
+  __shared__ std::uint16_t row_pass[kDescribeWarps][kPatchRows][kPatch];
+  __shared__ std::uint8_t smooth[kDescribeWarps][kPatch][kPatch];
+  const int warp = static_cast<int>(threadIdx.x) >> 5;
+  const int k = static_cast<int>(blockIdx.x) * kDescribeWarps + warp;
   const int lane = threadIdx.x & 31;
   if (k >= *count) return;
   const orb::KeyFields c = orb::decode_rank_key(chosen[k]);
+  const orb::Plane level = plane_of(L, pix, c.level);
   int m10 = 0, m01 = 0;
-  if (lane <= orb::CircleRows::kRadius) orb::ic_moments_row(plane_of(L, pix, c.level), c.x, c.y, rows, lane, m10, m01);
+  if (lane <= orb::CircleRows::kRadius) orb::ic_moments_row(level, c.x, c.y, rows, lane, m10, m01);
   for (int d = 16; d > 0; d >>= 1) {
     m10 += __shfl_xor_sync(0xffffffffu, m10, d);
     m01 += __shfl_xor_sync(0xffffffffu, m01, d);
   }
   const float angle = orb::ic_angle_from_moments(m10, m01);
+  const int top = c.y - kPatchRadius - orb::kBlurRadius;
+  for (int i = lane; i < kPatchRows * kPatch; i += 32) {
+    const int r = i / kPatch, x = i - r * kPatch;
+    row_pass[warp][r][x] = orb::blur_row_pixel(level, c.x - kPatchRadius + x, orb::reflect101(top + r, level.height));
+  }
+  __syncwarp();
+  // Rows kBlurRadius .. of the row passes are the patch's; the column pass
+  // of the local buffer reflects nothing.
+  for (int i = lane; i < kPatch * kPatch; i += 32) {
+    const int r = i / kPatch, x = i - r * kPatch;
+    smooth[warp][r][x] = orb::blur_column_pixel(&row_pass[warp][0][0], kPatch, kPatchRows, x, r + orb::kBlurRadius);
+  }
+  __syncwarp();
+  const orb::Plane patch{&smooth[warp][0][0], kPatch, kPatch, kPatch};
   descriptors[static_cast<size_t>(k) * 32 + lane] =
-      orb::rbrief_byte(plane_of(L, smooth, c.level), c.x, c.y, orb::brief_rotation(angle), pattern, lane);
+      orb::rbrief_byte(patch, kPatchRadius, kPatchRadius, orb::brief_rotation(angle), pattern, lane);
   if (lane == 0) angles[k] = angle;
 }
 
@@ -433,7 +448,7 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
 
 }  // namespace
 
-struct DeviceOrb::Impl : TimedStream<10> {
+struct DeviceOrb::Impl : TimedStream<8> {
   std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
@@ -443,11 +458,8 @@ struct DeviceOrb::Impl : TimedStream<10> {
   std::vector<int> positions_host;
   DeviceBuffer<int> positions;
   int column_positions[kMaxLevels] = {}, row_positions[kMaxLevels] = {};
-  // The descriptors' smoothing runs here, beside the corners and the caps.
-  SideStream side;
   orb::CircleRows rows = orb::make_circle_rows();
-  DeviceBuffer<std::uint8_t> pix, smooth, fast, fast_sorted, ranked_fast;
-  DeviceBuffer<std::uint16_t> blur_rows;
+  DeviceBuffer<std::uint8_t> pix, fast, fast_sorted, ranked_fast;
   // Candidates as found, sorted by level, and the kept ones in `stronger` order.
   DeviceBuffer<unsigned long long> keys, keys_sorted, ranked;
   DeviceBuffer<std::int8_t> pattern;
@@ -515,25 +527,22 @@ struct DeviceOrb::Impl : TimedStream<10> {
           "descriptors");
   }
   // The level table of a pyramid (sizes, pitches, where each level starts
-  // in the pixel pools and in the flat pixel index), the pools' size and
-  // the most local maxima it can hold.
+  // in the pixel pool), the pool's size and the most local maxima it can
+  // hold.
   static Levels level_table(const orb::Pyramid& p, std::size_t& pool, int& most_maxima) {
     Levels L;
     L.n = p.levels;
-    int offset = 0, first = 0;
+    int offset = 0;
     most_maxima = 0;
     for (int l = 0; l < p.levels; ++l) {
       L.width[l] = p.width[l];
       L.height[l] = p.height[l];
       L.pitch[l] = (p.width[l] + 63) / 64 * 64;
       L.offset[l] = offset;
-      L.first[l] = first;
       offset += L.pitch[l] * p.height[l];
-      first += p.width[l] * p.height[l];
       // Local maxima of a 3x3 suppression are at least 2 px apart.
       most_maxima += ((p.width[l] + 1) / 2) * ((p.height[l] + 1) / 2);
     }
-    for (int l = p.levels; l <= kMaxLevels; ++l) L.first[l] = first;
     pool = static_cast<std::size_t>(offset);
     return L;
   }
@@ -573,8 +582,6 @@ struct DeviceOrb::Impl : TimedStream<10> {
               "resampling positions");
     }
     pix.reserve(pool);
-    smooth.reserve(pool);
-    blur_rows.reserve(pool);
     const std::size_t cap = static_cast<std::size_t>(capacity);
     keys.reserve(cap);
     keys_sorted.reserve(cap);
@@ -603,7 +610,6 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     throw std::runtime_error("CUDA ORB takes frames under 16384 pixels each way");
   d.layout(pyramid);
   const Levels& L = d.levels;
-  const int pixels = L.first[L.n];
   constexpr int T = 256;
 
   d.record(0);
@@ -618,13 +624,6 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
                                 d.positions.ptr + d.row_positions[l]);
   check(cudaGetLastError(), "resampling kernels");
   d.record(2);
-  // The smoothing on the side stream; describe waits for it.
-  d.side.fork(d.stream);
-  d.record(8, d.side.stream);
-  blur_rows_kernel<<<blocks_for(pixels, T), T, 0, d.side.stream>>>(L, d.pix.ptr, d.blur_rows.ptr);
-  blur_columns_kernel<<<blocks_for(pixels, T), T, 0, d.side.stream>>>(L, d.blur_rows.ptr, d.smooth.ptr);
-  check(cudaGetLastError(), "smoothing kernels");
-  d.record(9, d.side.stream);
   check(cudaMemsetAsync(d.counters.ptr, 0, (kMaxLevels + 1) * sizeof(int), d.stream), "memset");
   detect_kernel<<<d.tiles.first[L.n], kDetectThreads, 0, d.stream>>>(L, d.tiles, d.pix.ptr, fast_threshold, border,
                                                                      d.keys.ptr, d.fast.ptr, d.counters.ptr,
@@ -658,8 +657,6 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     timing_.corners_ms = d.elapsed(2, 3);
   };
   if (n_kept == 0) {
-    // The next frame's upload must not overwrite pixels the smoothing reads.
-    d.side.join(d.stream);
     d.descriptors = d.pool->acquire(0);
     hand_over();
     return;
@@ -679,13 +676,12 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   const int most = std::min(n_kept, grid.limit);
   d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, n_kept, most);
   d.record(6);
-  d.side.join(d.stream);
   d.descriptors = d.pool->acquire(static_cast<std::size_t>(most));
   d.angles.reserve(static_cast<std::size_t>(most));
   d.angles_host.reserve(static_cast<std::size_t>(most));
   d.descriptors_host.reserve(static_cast<std::size_t>(most) * 32);
-  describe_kernel<<<static_cast<int>((most * 32LL + T - 1) / T), T, 0, d.stream>>>(
-      L, d.pix.ptr, d.smooth.ptr, d.chosen_keys.ptr, d.chosen_count.ptr, d.rows, d.pattern.ptr, d.angles.ptr,
+  describe_kernel<<<(most + kDescribeWarps - 1) / kDescribeWarps, kDescribeWarps * 32, 0, d.stream>>>(
+      L, d.pix.ptr, d.chosen_keys.ptr, d.chosen_count.ptr, d.rows, d.pattern.ptr, d.angles.ptr,
       reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
   check(cudaGetLastError(), "describe kernel");
   // Everything the host needs in one wait: the count, the chosen keys and
@@ -709,7 +705,6 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   timing_.caps_ms = d.elapsed(4, 5);
   timing_.select_ms = d.elapsed(5, 6);
   timing_.describe_ms = d.elapsed(6, 7);
-  timing_.smoothing_ms = d.elapsed(8, 9);
 }
 
 void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
