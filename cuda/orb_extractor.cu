@@ -6,6 +6,7 @@
 #include <cudaTypedefs.h>
 #include <cuda_runtime.h>
 
+#include <cub/block/block_scan.cuh>
 #include <cub/device/device_radix_sort.cuh>
 
 #include <algorithm>
@@ -190,27 +191,48 @@ __global__ void merge_kernel(Runs R, const unsigned long long* keys, const std::
 
 // The grid selection of orb_select.cpp on the device, one block of
 // kSelectThreads over a frame's candidates (rank keys in `stronger` order,
-// their FAST scores). The candidates go in chunks of 32, one bit per
-// candidate in a chunk's masks: which are admitted, which the first pass
-// takes, which are chosen. Counting and admitting run over all the block;
-// the two passes that depend on what came before run in warp 0, 32
-// candidates a step (the cells of a step by __match_any_sync, ranks by
-// ballot counts); the chosen ones are then written out in parallel, in
-// order, with their count.
+// their FAST scores), in chunks of 32 with one bit per candidate in a
+// chunk's masks. The host's first pass takes, in order and up to `limit`,
+// the admitted candidates with fewer than `quota` admitted ones before them
+// in their cell; the second the admitted ones left, up to `limit` in all.
+// So a candidate's rank in its cell decides the first pass: the block takes
+// a window of chunks a step, a warp a chunk, ranks within a warp by
+// __match_any_sync and across the window's warps by a scan of per-warp cell
+// counts in shared memory (kRankSlots of them: windows narrow as cells
+// grow). Both passes' limits, and where each chunk's chosen ones go, are
+// then block scans over the chunks' bit counts; the chosen ones are written
+// out in parallel, in order, with their count.
 constexpr int kSelectThreads = 1024;
+constexpr int kRankSlots = 6144;
 constexpr unsigned kAllLanes = 0xffffffffu;
+
+// Chunks (warps) per rank step for a grid of `cells`.
+__host__ __device__ constexpr int rank_window(int cells) {
+  return cells * (kSelectThreads / 32) <= kRankSlots ? kSelectThreads / 32
+                                                     : (kRankSlots / cells > 1 ? kRankSlots / cells : 1);
+}
 
 __device__ __forceinline__ unsigned lanes_below(int lane) { return (1u << lane) - 1u; }
 
-__global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long long* keys, const std::uint8_t* fast,
-                              int n, std::uint16_t* cell_of, unsigned* admitted, unsigned* chosen_mask,
-                              int* chosen_base, unsigned long long* chosen_keys, std::uint8_t* chosen_fast,
-                              int* chosen_count) {
-  extern __shared__ int counts[];  // per cell
-  __shared__ std::uint16_t window_cells[32 * 32];
-  const int cells = g.cols * g.rows, chunks = (n + 31) / 32;
+// The lowest `k` set bits of `mask` (none when k <= 0).
+__device__ __forceinline__ unsigned first_bits(unsigned mask, int k) {
+  if (k <= 0) return 0u;
+  while (__popc(mask) > k) mask &= ~(0x80000000u >> __clz(mask));
+  return mask;
+}
+
+__global__ void __launch_bounds__(kSelectThreads)
+    select_kernel(Levels L, orb::GridPlan g, const unsigned long long* keys, const std::uint8_t* fast, int n,
+                  std::uint16_t* cell_of, unsigned* admitted, unsigned* chosen_mask, int* chosen_base,
+                  unsigned long long* chosen_keys, std::uint8_t* chosen_fast, int* chosen_count) {
+  using Scan = cub::BlockScan<int, kSelectThreads>;
+  __shared__ typename Scan::TempStorage scan;
+  extern __shared__ int shared[];
+  const int cells = g.cols * g.rows, chunks = (n + 31) / 32, window = rank_window(cells);
+  int* counts = shared;          // per cell
+  int* before = shared + cells;  // per warp of a window and cell
   const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5, warps = blockDim.x >> 5;
-  for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
+  for (int c = threadIdx.x; c < cells * (window + 1); c += blockDim.x) shared[c] = 0;
   __syncthreads();
   // Strong corners per cell.
   for (int i = threadIdx.x; i < n; i += blockDim.x) {
@@ -224,86 +246,81 @@ __global__ void select_kernel(Levels L, orb::GridPlan g, const unsigned long lon
   // Admitted: strong, or in a cell short of a quarter of its quota.
   for (int c = warp; c < chunks; c += warps) {
     const int i = c * 32 + lane;
-    const bool in = i < n;
-    const bool admit = in && (fast[i] > g.fast_threshold || counts[cell_of[i]] * 4 < g.quota);
+    const bool admit = i < n && (fast[i] > g.fast_threshold || counts[cell_of[i]] * 4 < g.quota);
     const unsigned mask = __ballot_sync(kAllLanes, admit);
-    if (lane == 0) {
-      admitted[c] = mask;
-      chosen_mask[c] = 0;
+    if (lane == 0) admitted[c] = mask;
+  }
+  __syncthreads();
+  for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;  // now: admitted ones so far
+  __syncthreads();
+  // Ranks in cells; chosen_mask first holds the candidates under the quota.
+  for (int c0 = 0; c0 < chunks; c0 += window) {
+    const int c = c0 + warp;
+    const bool active = warp < window && c < chunks;  // the same in a warp
+    unsigned adm = 0, peers = 0;
+    int cell = 0;
+    if (active) {
+      adm = admitted[c];
+      if ((adm >> lane) & 1u) {
+        cell = cell_of[c * 32 + lane];
+        peers = __match_any_sync(adm, cell);
+        if (lane == __ffs(peers) - 1) before[warp * cells + cell] = __popc(peers);
+      }
+    }
+    __syncthreads();
+    // Each cell's counts become those before the warp (only the non-zero
+    // ones are written, so the leaders below reset every one that was).
+    for (int k = threadIdx.x; k < cells; k += blockDim.x) {
+      int run = counts[k];
+      for (int w = 0; w < window; ++w) {
+        const int v = before[w * cells + k];
+        if (v) before[w * cells + k] = run;
+        run += v;
+      }
+      counts[k] = run;
+    }
+    __syncthreads();
+    if (active) {
+      const bool mine = (adm >> lane) & 1u;
+      const bool under = mine && before[warp * cells + cell] + __popc(peers & lanes_below(lane)) < g.quota;
+      const unsigned m = __ballot_sync(kAllLanes, under);  // every lane has read its cell's count
+      if (mine && lane == __ffs(peers) - 1) before[warp * cells + cell] = 0;
+      if (lane == 0) chosen_mask[c] = m;
     }
   }
   __syncthreads();
-  for (int c = threadIdx.x; c < cells; c += blockDim.x) counts[c] = 0;
-  __syncthreads();
-  if (warp == 0) {
-    // Both passes go through windows of 32 chunks, loaded together so a
-    // step waits on no global memory: lane k holds chunk k's masks, the
-    // window's cells are in shared memory, lane k keeps chunk k's results.
-    // First pass: up to the quota per cell, at most `limit` in all.
-    int taken = 0;
-    for (int c0 = 0; c0 < chunks && g.quota > 0 && taken < g.limit; c0 += 32) {
-      const int in_window = min(32, chunks - c0);
-      const unsigned adm_window = lane < in_window ? admitted[c0 + lane] : 0u;
-      for (int k = 0; k < in_window; ++k) {
-        const int i = (c0 + k) * 32 + lane;
-        window_cells[k * 32 + lane] = i < n ? cell_of[i] : 0;
-      }
-      __syncwarp();
-      unsigned took_window = 0;
-      for (int k = 0; k < in_window && taken < g.limit; ++k) {
-        const unsigned adm = __shfl_sync(kAllLanes, adm_window, k);
-        const bool mine = (adm >> lane) & 1u;
-        bool take = false;
-        int cell = 0, before = 0;
-        unsigned peers = 0;
-        if (mine) {
-          cell = window_cells[k * 32 + lane];
-          peers = __match_any_sync(adm, cell);
-          before = counts[cell];
-          take = before + __popc(peers & lanes_below(lane)) < g.quota;
-        }
-        const unsigned wanted = __ballot_sync(kAllLanes, take);
-        take = take && taken + __popc(wanted & lanes_below(lane)) < g.limit;
-        const unsigned took = __ballot_sync(kAllLanes, take);
-        __syncwarp();  // every lane has read its cell's count
-        if (mine && lane == __ffs(peers) - 1) counts[cell] = min(g.quota, before + __popc(peers));
-        if (lane == k) took_window = took;
-        taken += __popc(took);
-        __syncwarp();
-      }
-      if (lane < in_window) chosen_mask[c0 + lane] = took_window;
-      __syncwarp();  // the window's cells are read before the next load
-    }
-    // Second pass: the admitted ones left, by strength, up to `limit`; and
-    // where each chunk's chosen ones go in the output. A lane reads back
-    // only the masks it wrote.
-    int out = 0;
-    for (int c0 = 0; c0 < chunks; c0 += 32) {
-      const int in_window = min(32, chunks - c0);
-      const unsigned first_window = lane < in_window ? chosen_mask[c0 + lane] : 0u;
-      const unsigned adm_window = lane < in_window ? admitted[c0 + lane] : 0u;
-      unsigned mask_window = 0;
-      int base_window = 0;
-      for (int k = 0; k < in_window; ++k) {
-        const unsigned first = __shfl_sync(kAllLanes, first_window, k);
-        const unsigned rest = __shfl_sync(kAllLanes, adm_window, k) & ~first;
-        const bool take = ((rest >> lane) & 1u) && taken + __popc(rest & lanes_below(lane)) < g.limit;
-        const unsigned second = __ballot_sync(kAllLanes, take);
-        taken += __popc(second);
-        if (lane == k) {
-          mask_window = first | second;
-          base_window = out;
-        }
-        out += __popc(first | second);
-      }
-      if (lane < in_window) {
-        chosen_mask[c0 + lane] = mask_window;
-        chosen_base[c0 + lane] = base_window;
-      }
-    }
-    if (lane == 0) *chosen_count = out;
+  // First pass: the first `limit` of those, a thread a chunk.
+  int taken = 0;
+  for (int c0 = 0; c0 < chunks; c0 += blockDim.x) {
+    const int c = c0 + threadIdx.x;
+    const unsigned under = c < chunks ? chosen_mask[c] : 0u;
+    int ahead, total;
+    Scan(scan).ExclusiveSum(__popc(under), ahead, total);
+    if (c < chunks) chosen_mask[c] = first_bits(under, g.limit - taken - ahead);
+    taken += total;
+    __syncthreads();  // the scan's storage is used again
   }
-  __syncthreads();
+  taken = min(taken, g.limit);
+  // Second pass, and where each chunk's chosen ones go.
+  int rest_taken = 0, out = 0;
+  for (int c0 = 0; c0 < chunks; c0 += blockDim.x) {
+    const int c = c0 + threadIdx.x;
+    const unsigned first = c < chunks ? chosen_mask[c] : 0u;
+    const unsigned rest = c < chunks ? admitted[c] & ~first : 0u;
+    int ahead, total;
+    Scan(scan).ExclusiveSum(__popc(rest), ahead, total);
+    const unsigned mask = first | first_bits(rest, g.limit - taken - rest_taken - ahead);
+    rest_taken += total;
+    __syncthreads();
+    Scan(scan).ExclusiveSum(__popc(mask), ahead, total);
+    if (c < chunks) {
+      chosen_mask[c] = mask;
+      chosen_base[c] = out + ahead;
+    }
+    out += total;
+    __syncthreads();
+  }
+  if (threadIdx.x == 0) *chosen_count = out;
   for (int i = threadIdx.x; i < n; i += blockDim.x) {
     const int c = i >> 5, bit = i & 31;
     const unsigned mask = chosen_mask[c];
@@ -499,7 +516,8 @@ struct DeviceOrb::Impl : TimedStream<8> {
     chosen_base.reserve(chunks);
     chosen_keys.reserve(static_cast<std::size_t>(most));
     chosen_fast.reserve(static_cast<std::size_t>(most));
-    const std::size_t shared = static_cast<std::size_t>(grid.cols * grid.rows) * sizeof(int);
+    const int cells = grid.cols * grid.rows;
+    const std::size_t shared = static_cast<std::size_t>(cells * (rank_window(cells) + 1)) * sizeof(int);
     select_kernel<<<1, kSelectThreads, shared, stream>>>(L, grid, keys, scores, n, cell_of.ptr, admitted.ptr,
                                                          chosen_mask.ptr, chosen_base.ptr, chosen_keys.ptr,
                                                          chosen_fast.ptr, chosen_count.ptr);
