@@ -109,7 +109,7 @@ struct OrbTiming {
   float pyramid_ms = 0;  // resampling of every level
   float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
   float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
-  float caps_ms = 0;     // per-level caps: a radix sort by level, then the kept ones merged
+  float caps_ms = 0;     // per-level caps: each level's strongest bins, a radix sort of them, the kept merged
   float select_ms = 0;   // the grid selection
   float describe_ms = 0; // orientation, each patch smoothed, rotated BRIEF, results to the host
 };
@@ -141,10 +141,11 @@ class DeviceFrame {
 // The stages of orb_core.h as kernels over every level at once: the
 // pyramid (integer resampling), FAST scores, 3x3 non-maximum suppression
 // and the Harris measure in one pass over tiles, each level's cap of its
-// strongest corners (a device radix sort by level, the kept ones merged in
-// `stronger` order), the grid selection, then the intensity-centroid angle
-// and rotated BRIEF on the keypoint's patch smoothed as the whole level
-// would be, one warp per keypoint. Pixels, keypoints and descriptors are
+// strongest corners (counted by strength bin, the bins that reach the cap
+// radix-sorted by level, the kept ones merged in `stronger` order), the grid
+// selection, then the intensity-centroid angle and rotated BRIEF on the
+// keypoint's patch smoothed as the whole level would be, one warp per
+// keypoint. Pixels, keypoints and descriptors are
 // those of the portable CPU extractor.
 class DeviceOrb {
  public:

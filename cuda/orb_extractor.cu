@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cstring>
 #include <mutex>
+#include <stdexcept>
 #include <string>
 #include <utility>
 
@@ -69,6 +70,17 @@ static_assert(kPixW % 4 == 0 && kTileW % 4 == 0 && kHalo % 4 == 0, "tile rows lo
 static_assert(kPixW / 4 * kPixH <= kDetectThreads, "one word per thread");
 static_assert(kTileW * kTileH % kDetectThreads == 0, "whole pixels per thread");
 
+// Strength bins of the caps' pre-selection (cutoff_kernel).
+constexpr int kStrengthBits = 14, kStrengthBins = 1 << kStrengthBits;
+constexpr int kCutoffThreads = 1024;
+static_assert(kStrengthBins % kCutoffThreads == 0, "whole bins per thread");
+__device__ __forceinline__ unsigned strength_bin(unsigned long long level_key) {
+  return static_cast<unsigned>(level_key >> 28) >> (32 - kStrengthBits);
+}
+struct Caps {
+  int cap[kMaxLevels] = {};
+};
+
 // The tiles of each level, level l's tiles numbered first[l] ..
 // first[l + 1], `cols[l]` a row.
 struct Tiles {
@@ -78,7 +90,7 @@ struct Tiles {
 
 __global__ void __launch_bounds__(kDetectThreads)
     detect_kernel(Levels L, Tiles T, const std::uint8_t* pix, int threshold, int border, unsigned long long* keys,
-                  std::uint8_t* fast, int* counts, int* total, int capacity) {
+                  std::uint8_t* fast, int* counts, int* total, int* bins, int capacity) {
   __shared__ std::uint32_t words[kPixH][kPixW / 4];
   __shared__ std::uint8_t score[kScoreH][kScoreW];
   // At most one local maximum in any 2x2 pixels: a quarter of the tile.
@@ -149,8 +161,65 @@ __global__ void __launch_bounds__(kDetectThreads)
   for (int m = tid; m < n && base + m < capacity; m += kDetectThreads) {
     const int r = at[m] / kTileW, c = at[m] - r * kTileW;
     const float response = orb::harris_measure(sums[m][0], sums[m][1], sums[m][2]);
-    keys[base + m] = orb::level_key(l, __float_as_uint(response), x0 + c, y0 + r);
+    const unsigned long long key = orb::level_key(l, __float_as_uint(response), x0 + c, y0 + r);
+    keys[base + m] = key;
     fast[base + m] = score[r + 1][c + 1];
+    atomicAdd(&bins[l * kStrengthBins + strength_bin(key)], 1);
+  }
+}
+
+// Each level's cap, before the sort: candidates counted by strength bin
+// (the top kStrengthBits of a level key's strength field, so a stronger bin
+// holds only stronger candidates), then per level the bin where the count
+// reaches the cap. Only the candidates in it and the bins before go to the
+// sort (a few more than the caps, against every corner found): the sort's
+// first cap[l] of a level are the same.
+__global__ void __launch_bounds__(kCutoffThreads) cutoff_kernel(Caps caps, const int* bins, int* cutoff, int* survivors) {
+  using Scan = cub::BlockScan<int, kCutoffThreads>;
+  __shared__ typename Scan::TempStorage scan;
+  constexpr int kPer = kStrengthBins / kCutoffThreads;
+  const int l = static_cast<int>(blockIdx.x), tid = static_cast<int>(threadIdx.x);
+  const int* h = bins + l * kStrengthBins + tid * kPer;
+  int sum = 0;
+  for (int j = 0; j < kPer; ++j) sum += h[j];
+  int ahead, total;
+  Scan(scan).ExclusiveSum(sum, ahead, total);
+  const int cap = caps.cap[l];
+  if (total <= cap) {
+    if (tid == 0) {
+      cutoff[l] = kStrengthBins - 1;
+      survivors[l] = total;
+    }
+  } else if (ahead < cap && ahead + sum >= cap) {
+    int run = ahead, j = 0;
+    while (run + h[j] < cap) run += h[j++];
+    cutoff[l] = tid * kPer + j;
+    survivors[l] = run + h[j];
+  }
+}
+
+// The candidates in each level's bins up to its cutoff, in any order (a
+// warp's ones take their slots with one atomic).
+__global__ void compact_kernel(const unsigned long long* keys, const std::uint8_t* fast, const int* total,
+                               const int* cutoff, unsigned long long* kept_keys, std::uint8_t* kept_fast,
+                               int* kept_total) {
+  const int n = *total, lane = static_cast<int>(threadIdx.x & 31);
+  for (int i0 = static_cast<int>(blockIdx.x * blockDim.x); i0 < n; i0 += static_cast<int>(gridDim.x * blockDim.x)) {
+    const int i = i0 + static_cast<int>(threadIdx.x);
+    unsigned long long key = 0;
+    bool keep = false;
+    if (i < n) {
+      key = keys[i];
+      keep = static_cast<int>(strength_bin(key)) <= cutoff[key >> 60];
+    }
+    const unsigned want = __ballot_sync(0xffffffffu, keep);
+    int slot = 0;
+    if (lane == 0 && want) slot = atomicAdd(kept_total, __popc(want));
+    slot = __shfl_sync(0xffffffffu, slot, 0) + __popc(want & ((1u << lane) - 1u));
+    if (keep) {
+      kept_keys[slot] = key;
+      kept_fast[slot] = fast[i];
+    }
   }
 }
 
@@ -465,7 +534,7 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
 
 }  // namespace
 
-struct DeviceOrb::Impl : TimedStream<8> {
+struct DeviceOrb::Impl : TimedStream<9> {
   std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
@@ -476,11 +545,25 @@ struct DeviceOrb::Impl : TimedStream<8> {
   DeviceBuffer<int> positions;
   int column_positions[kMaxLevels] = {}, row_positions[kMaxLevels] = {};
   orb::CircleRows rows = orb::make_circle_rows();
-  DeviceBuffer<std::uint8_t> pix, fast, fast_sorted, ranked_fast;
-  // Candidates as found, sorted by level, and the kept ones in `stronger` order.
-  DeviceBuffer<unsigned long long> keys, keys_sorted, ranked;
+  DeviceBuffer<std::uint8_t> pix, fast, fast_presorted, fast_sorted, ranked_fast;
+  // Candidates as found, those of the caps' strongest bins, sorted by level,
+  // and the kept ones in `stronger` order.
+  DeviceBuffer<unsigned long long> keys, keys_presorted, keys_sorted, ranked;
   DeviceBuffer<std::int8_t> pattern;
-  DeviceBuffer<int> counters;  // kMaxLevels counts, then the total
+  // Counts per frame: candidates found per level, their total, those of
+  // each level that go to the sort, their total, each level's cutoff bin;
+  // then the strength bins, kStrengthBins a level.
+  enum : int {
+    kFound = 0,
+    kFoundTotal = kMaxLevels,
+    kSorted = kMaxLevels + 1,
+    kSortedTotal = 2 * kMaxLevels + 1,
+    kCutoff = 2 * kMaxLevels + 2,
+    kCounts = 3 * kMaxLevels + 2,
+    kBins = kCounts,
+    kCounters = kBins + kMaxLevels * kStrengthBins
+  };
+  DeviceBuffer<int> counters;
   // The selection's scratch (a cell per candidate, masks and bases per chunk
   // of 32) and its output.
   DeviceBuffer<std::uint16_t> cell_of;
@@ -499,8 +582,8 @@ struct DeviceOrb::Impl : TimedStream<8> {
   Impl() {
     pattern.reserve(sizeof(orb::kBriefPattern));
     check(cudaMemcpy(pattern.ptr, orb::kBriefPattern, sizeof(orb::kBriefPattern), cudaMemcpyHostToDevice), "pattern");
-    counters.reserve(kMaxLevels + 1);
-    counters_host.reserve(kMaxLevels + 1);
+    counters.reserve(kCounters);
+    counters_host.reserve(kCounts);
     chosen_count.reserve(1);
     chosen_count_host.reserve(1);
   }
@@ -602,8 +685,10 @@ struct DeviceOrb::Impl : TimedStream<8> {
     pix.reserve(pool);
     const std::size_t cap = static_cast<std::size_t>(capacity);
     keys.reserve(cap);
+    keys_presorted.reserve(cap);
     keys_sorted.reserve(cap);
     fast.reserve(cap);
+    fast_presorted.reserve(cap);
     fast_sorted.reserve(cap);
   }
   template <typename Sort>
@@ -642,27 +727,39 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
                                 d.positions.ptr + d.row_positions[l]);
   check(cudaGetLastError(), "resampling kernels");
   d.record(2);
-  check(cudaMemsetAsync(d.counters.ptr, 0, (kMaxLevels + 1) * sizeof(int), d.stream), "memset");
-  detect_kernel<<<d.tiles.first[L.n], kDetectThreads, 0, d.stream>>>(L, d.tiles, d.pix.ptr, fast_threshold, border,
-                                                                     d.keys.ptr, d.fast.ptr, d.counters.ptr,
-                                                                     d.counters.ptr + kMaxLevels, d.capacity);
+  int* counters = d.counters.ptr;
+  check(cudaMemsetAsync(counters, 0, static_cast<std::size_t>(Impl::kCounts + L.n * kStrengthBins) * sizeof(int),
+                        d.stream),
+        "memset");
+  detect_kernel<<<d.tiles.first[L.n], kDetectThreads, 0, d.stream>>>(
+      L, d.tiles, d.pix.ptr, fast_threshold, border, d.keys.ptr, d.fast.ptr, counters + Impl::kFound,
+      counters + Impl::kFoundTotal, counters + Impl::kBins, d.capacity);
   check(cudaGetLastError(), "corner kernel");
   d.record(3);
-  check(cudaMemcpyAsync(d.counters_host.ptr, d.counters.ptr, (kMaxLevels + 1) * sizeof(int), cudaMemcpyDeviceToHost,
-                        d.stream),
+  Caps caps;
+  for (int l = 0; l < L.n; ++l) caps.cap[l] = pyramid.cap[l];
+  cutoff_kernel<<<L.n, kCutoffThreads, 0, d.stream>>>(caps, counters + Impl::kBins, counters + Impl::kCutoff,
+                                                       counters + Impl::kSorted);
+  compact_kernel<<<blocks_for(d.capacity / 4, T), T, 0, d.stream>>>(
+      d.keys.ptr, d.fast.ptr, counters + Impl::kFoundTotal, counters + Impl::kCutoff, d.keys_presorted.ptr,
+      d.fast_presorted.ptr, counters + Impl::kSortedTotal);
+  check(cudaGetLastError(), "cutoff kernels");
+  d.record(8);
+  check(cudaMemcpyAsync(d.counters_host.ptr, counters, Impl::kCounts * sizeof(int), cudaMemcpyDeviceToHost, d.stream),
         "counts");
   check(cudaStreamSynchronize(d.stream), "corners");
 
   // Each level's run in the level-sorted keys, and how much of it is kept.
+  const int* counted = d.counters_host.ptr;
   Runs R;
   R.n = L.n;
-  int found = 0;
+  int sorted = 0;
   for (int l = 0; l < L.n; ++l) {
-    const int count = d.counters_host.ptr[l];
-    R.start[l] = found;
-    R.out[l + 1] = R.out[l] + std::min(count, pyramid.cap[l]);
-    found += count;
+    R.start[l] = sorted;
+    R.out[l + 1] = R.out[l] + std::min(counted[Impl::kFound + l], pyramid.cap[l]);
+    sorted += counted[Impl::kSorted + l];
   }
+  if (sorted != counted[Impl::kSortedTotal]) throw std::logic_error("CUDA ORB: the caps' bins disagree");
   for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
   const int n_kept = R.out[L.n];
   // The features take the descriptors' block with them; the stages up to
@@ -681,8 +778,8 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   }
   d.record(4);
   d.radix_sort([&](void* temp, std::size_t& bytes) {
-    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys.ptr, d.keys_sorted.ptr, d.fast.ptr, d.fast_sorted.ptr,
-                                           found, 0, 64, d.stream);
+    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys_presorted.ptr, d.keys_sorted.ptr, d.fast_presorted.ptr,
+                                           d.fast_sorted.ptr, sorted, 0, 64, d.stream);
   });
   d.ranked.reserve(static_cast<std::size_t>(n_kept));
   d.ranked_fast.reserve(static_cast<std::size_t>(n_kept));
@@ -719,8 +816,8 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   }
   std::memcpy(out.descriptor_words.data(), d.descriptors_host.ptr, static_cast<std::size_t>(n) * 32);
   hand_over();
-  timing_.counts_ms = d.elapsed(3, 4);
-  timing_.caps_ms = d.elapsed(4, 5);
+  timing_.counts_ms = d.elapsed(8, 4);
+  timing_.caps_ms = d.elapsed(3, 8) + d.elapsed(4, 5);
   timing_.select_ms = d.elapsed(5, 6);
   timing_.describe_ms = d.elapsed(6, 7);
 }
