@@ -64,9 +64,9 @@ struct Timing {
   float total_ms() const { return upload_ms + fill_ms + search_ms + download_ms; }
 };
 
-// The seed paper's section 4.2 on the GPU: FillHashTables (per-table key
-// histograms with atomics, exclusive prefix sums, scatter into one key-sorted
-// index array per table, the CPU's flat layout) and SearchHashingMatching
+// The seed paper's section 4.2 on the GPU: FillHashTables (a block per
+// table: its key histogram, the exclusive prefix sum, a stable scatter into
+// one key-sorted index array, the CPU's flat layout) and SearchHashingMatching
 // (blocks of queries x tables, query descriptors staged in shared memory, one
 // thread per query and table scanning its bucket with __popcll, a reduction
 // over tables), plus a brute-force search as the GPU peer. One stream,

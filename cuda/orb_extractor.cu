@@ -355,6 +355,7 @@ __global__ void __launch_bounds__(kSelectThreads)
       const unsigned m = __ballot_sync(kAllLanes, under);  // every lane has read its cell's count
       if (mine && lane == __ffs(peers) - 1) before[warp * cells + cell] = 0;
       if (lane == 0) chosen_mask[c] = m;
+      __syncwarp();  // reset before another lane of the warp writes the next step's counts
     }
   }
   __syncthreads();
