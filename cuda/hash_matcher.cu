@@ -36,64 +36,38 @@ __device__ __forceinline__ int hamming(const unsigned long long* a, const ulongl
 // atomics), its exclusive prefix sum (the bucket offsets), then every
 // descriptor index into its bucket in ascending order, the CPU layout
 // exactly. The scatter takes kFillThreads descriptors a step: a
-// descriptor's place in its bucket is the bucket's fill so far, plus those
-// of the same key in the step's earlier warps (per-warp key counts scanned
-// across warps) and earlier lanes (__match_any_sync).
+// descriptor's place is its bucket's offset plus its rank among the
+// descriptors of its key (stable_rank).
 constexpr int kFillThreads = 1024, kFillWarps = kFillThreads / 32;
 
 __global__ void __launch_bounds__(kFillThreads)
     fill_kernel(const ulonglong2* __restrict__ desc, int n, unsigned* __restrict__ offsets,
                 unsigned* __restrict__ indices) {
-  using Scan = cub::BlockScan<unsigned, kFillThreads>;
+  using Scan = cub::BlockScan<int, kFillThreads>;
   __shared__ typename Scan::TempStorage scan;
-  __shared__ unsigned fill[kKeys];                // the histogram, then each bucket's fill
-  __shared__ unsigned before[kFillWarps][kKeys];  // per warp of a step and key
+  __shared__ int fill[kKeys];                // the histogram, then each bucket's fill
+  __shared__ int before[kFillWarps][kKeys];  // per warp of a step and key (stable_rank)
   const int t = static_cast<int>(blockIdx.x), tid = static_cast<int>(threadIdx.x);
-  const int lane = tid & 31, warp = tid >> 5;
   for (int k = tid; k < kKeys; k += kFillThreads) fill[k] = 0;
   for (int k = tid; k < kFillWarps * kKeys; k += kFillThreads) before[k / kKeys][k % kKeys] = 0;
   __syncthreads();
-  for (int i = tid; i < n; i += kFillThreads) atomicAdd(&fill[key_of(desc[2 * i], desc[2 * i + 1], t)], 1u);
+  for (int i = tid; i < n; i += kFillThreads) atomicAdd(&fill[key_of(desc[2 * i], desc[2 * i + 1], t)], 1);
   __syncthreads();
-  const unsigned count = tid < kKeys ? fill[tid] : 0u;
-  unsigned start, total;
+  const int count = tid < kKeys ? fill[tid] : 0;
+  int start, total;
   Scan(scan).ExclusiveSum(count, start, total);
   if (tid < kKeys) {
-    offsets[t * kOffsets + tid] = start;
+    offsets[t * kOffsets + tid] = static_cast<unsigned>(start);
     fill[tid] = start;
   }
-  if (tid == 0) offsets[t * kOffsets + kKeys] = total;
+  if (tid == 0) offsets[t * kOffsets + kKeys] = static_cast<unsigned>(total);
   unsigned* out = indices + static_cast<size_t>(t) * n;
   for (int i0 = 0; i0 < n; i0 += kFillThreads) {
     const int i = i0 + tid;
     const bool in = i < n;
-    const unsigned live = __ballot_sync(0xffffffffu, in);
-    int key = 0;
-    unsigned peers = 0;
-    if (in) {
-      key = key_of(desc[2 * i], desc[2 * i + 1], t);
-      peers = __match_any_sync(live, key);
-      if (lane == __ffs(peers) - 1) before[warp][key] = __popc(peers);
-    }
-    __syncthreads();  // also: the offsets' fill is written
-    // Each key's counts become those of the warps before (only the non-zero
-    // ones are written, so the leaders below reset every one that was).
-    for (int k = tid; k < kKeys; k += kFillThreads) {
-      unsigned run = fill[k];
-      for (int w = 0; w < kFillWarps; ++w) {
-        const unsigned v = before[w][k];
-        if (v) before[w][k] = run;
-        run += v;
-      }
-      fill[k] = run;
-    }
-    __syncthreads();
-    if (in) {
-      out[before[warp][key] + __popc(peers & ((1u << lane) - 1u))] = static_cast<unsigned>(i);
-      __syncwarp(live);  // every lane has read its key's count
-      if (lane == __ffs(peers) - 1) before[warp][key] = 0;
-    }
-    __syncwarp();  // reset before another lane writes the next step's counts
+    const int key = in ? key_of(desc[2 * i], desc[2 * i + 1], t) : 0;
+    const int slot = stable_rank(in, key, fill, &before[0][0], kKeys, kFillWarps);
+    if (in) out[slot] = static_cast<unsigned>(i);
   }
 }
 

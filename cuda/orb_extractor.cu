@@ -264,24 +264,20 @@ __global__ void merge_kernel(Runs R, const unsigned long long* keys, const std::
 // chunk's masks. The host's first pass takes, in order and up to `limit`,
 // the admitted candidates with fewer than `quota` admitted ones before them
 // in their cell; the second the admitted ones left, up to `limit` in all.
-// So a candidate's rank in its cell decides the first pass: the block takes
-// a window of chunks a step, a warp a chunk, ranks within a warp by
-// __match_any_sync and across the window's warps by a scan of per-warp cell
-// counts in shared memory (kRankSlots of them: windows narrow as cells
+// So a candidate's rank in its cell decides the first pass: the block ranks
+// a window of chunks a step, a warp a chunk (stable_rank; its per-warp cell
+// counts take kRankSlots of shared memory, so windows narrow as cells
 // grow). Both passes' limits, and where each chunk's chosen ones go, are
 // then block scans over the chunks' bit counts; the chosen ones are written
 // out in parallel, in order, with their count.
 constexpr int kSelectThreads = 1024;
 constexpr int kRankSlots = 6144;
-constexpr unsigned kAllLanes = 0xffffffffu;
 
 // Chunks (warps) per rank step for a grid of `cells`.
 __host__ __device__ constexpr int rank_window(int cells) {
   return cells * (kSelectThreads / 32) <= kRankSlots ? kSelectThreads / 32
                                                      : (kRankSlots / cells > 1 ? kRankSlots / cells : 1);
 }
-
-__device__ __forceinline__ unsigned lanes_below(int lane) { return (1u << lane) - 1u; }
 
 // The lowest `k` set bits of `mask` (none when k <= 0).
 __device__ __forceinline__ unsigned first_bits(unsigned mask, int k) {
@@ -326,37 +322,12 @@ __global__ void __launch_bounds__(kSelectThreads)
   for (int c0 = 0; c0 < chunks; c0 += window) {
     const int c = c0 + warp;
     const bool active = warp < window && c < chunks;  // the same in a warp
-    unsigned adm = 0, peers = 0;
-    int cell = 0;
-    if (active) {
-      adm = admitted[c];
-      if ((adm >> lane) & 1u) {
-        cell = cell_of[c * 32 + lane];
-        peers = __match_any_sync(adm, cell);
-        if (lane == __ffs(peers) - 1) before[warp * cells + cell] = __popc(peers);
-      }
-    }
-    __syncthreads();
-    // Each cell's counts become those before the warp (only the non-zero
-    // ones are written, so the leaders below reset every one that was).
-    for (int k = threadIdx.x; k < cells; k += blockDim.x) {
-      int run = counts[k];
-      for (int w = 0; w < window; ++w) {
-        const int v = before[w * cells + k];
-        if (v) before[w * cells + k] = run;
-        run += v;
-      }
-      counts[k] = run;
-    }
-    __syncthreads();
-    if (active) {
-      const bool mine = (adm >> lane) & 1u;
-      const bool under = mine && before[warp * cells + cell] + __popc(peers & lanes_below(lane)) < g.quota;
-      const unsigned m = __ballot_sync(kAllLanes, under);  // every lane has read its cell's count
-      if (mine && lane == __ffs(peers) - 1) before[warp * cells + cell] = 0;
-      if (lane == 0) chosen_mask[c] = m;
-      __syncwarp();  // reset before another lane of the warp writes the next step's counts
-    }
+    const unsigned adm = active ? admitted[c] : 0u;
+    const bool mine = (adm >> lane) & 1u;
+    const int cell = mine ? cell_of[c * 32 + lane] : 0;
+    const int rank = stable_rank(mine, cell, counts, before, cells, window);
+    const unsigned under = __ballot_sync(kAllLanes, mine && rank < g.quota);
+    if (active && lane == 0) chosen_mask[c] = under;
   }
   __syncthreads();
   // First pass: the first `limit` of those, a thread a chunk.
