@@ -64,9 +64,9 @@ struct Timing {
   float total_ms() const { return upload_ms + fill_ms + search_ms + download_ms; }
 };
 
-// The seed paper's section 4.2 on the GPU: FillHashTables (per-table key
-// histograms with atomics, exclusive prefix sums, scatter into one key-sorted
-// index array per table, the CPU's flat layout) and SearchHashingMatching
+// The seed paper's section 4.2 on the GPU: FillHashTables (a block per
+// table: its key histogram, the exclusive prefix sum, a stable scatter into
+// one key-sorted index array, the CPU's flat layout) and SearchHashingMatching
 // (blocks of queries x tables, query descriptors staged in shared memory, one
 // thread per query and table scanning its bucket with __popcll, a reduction
 // over tables), plus a brute-force search as the GPU peer. One stream,
@@ -109,12 +109,9 @@ struct OrbTiming {
   float pyramid_ms = 0;  // resampling of every level
   float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
   float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
-  float caps_ms = 0;     // per-level caps: a radix sort by level, then the kept ones merged
+  float caps_ms = 0;     // per-level caps: each level's strongest bins, a radix sort of them, the kept merged
   float select_ms = 0;   // the grid selection
-  float describe_ms = 0; // orientation and rotated BRIEF, results to the host
-  // The descriptors' smoothing, on a second stream beside the corners, the
-  // caps and the selection: not in the frame's time unless it outlasts them.
-  float smoothing_ms = 0;
+  float describe_ms = 0; // orientation, each patch smoothed, rotated BRIEF, results to the host
 };
 
 // An 8-bit frame in device memory (pitch bytes per row), for input that is
@@ -142,13 +139,14 @@ class DeviceFrame {
 };
 
 // The stages of orb_core.h as kernels over every level at once: the
-// pyramid (integer resampling; the smoothing on a second stream), FAST
-// scores, 3x3 non-maximum suppression and the Harris measure in one pass
-// over tiles, each level's cap of its strongest corners (a device radix
-// sort by level, the kept ones merged in `stronger` order), the grid
-// selection, then the intensity-centroid angle and rotated BRIEF, one warp
-// per keypoint. Pixels, keypoints and descriptors are those of the portable
-// CPU extractor.
+// pyramid (integer resampling), FAST scores, 3x3 non-maximum suppression
+// and the Harris measure in one pass over tiles, each level's cap of its
+// strongest corners (counted by strength bin, the bins that reach the cap
+// radix-sorted by level, the kept ones merged in `stronger` order), the grid
+// selection, then the intensity-centroid angle and rotated BRIEF on the
+// keypoint's patch smoothed as the whole level would be, one warp per
+// keypoint. Pixels, keypoints and descriptors are
+// those of the portable CPU extractor.
 class DeviceOrb {
  public:
   DeviceOrb();

@@ -71,6 +71,22 @@ TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
   }
 }
 
+// A patch repeated over the frame: every repeat's corners have the same
+// Harris responses, so the caps cut through runs of equal strength (one
+// strength bin holding hundreds of equal candidates) and row and column
+// decide, as on the host.
+TEST(CudaOrb, EqualResponsesAreCutAsOnTheHost) {
+  SKIP_WITHOUT_GPU();
+  const cv::Mat patch = testing::to_gray(testing::terrain()(cv::Rect(600, 400, 64, 48)));
+  cv::Mat tiled;
+  cv::repeat(patch, 24, 24, tiled);  // 1536x1152
+  Features cpu, gpu;
+  make_portable_orb_extractor(OrbOptions{})->extract(testing::gray_view(tiled), cpu);
+  make_feature_extractor(OrbOptions{}, Backend::Cuda)->extract(testing::gray_view(tiled), gpu);
+  ASSERT_GT(cpu.size(), 1000u);
+  expect_same_features(cpu, gpu, "repeated patch");
+}
+
 TEST(CudaOrb, RowStrideIsHonoured) {
   SKIP_WITHOUT_GPU();
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 300, 1100, 700)));
