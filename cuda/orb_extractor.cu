@@ -212,10 +212,10 @@ __global__ void compact_kernel(const unsigned long long* keys, const std::uint8_
       key = keys[i];
       keep = static_cast<int>(strength_bin(key)) <= cutoff[key >> 60];
     }
-    const unsigned want = __ballot_sync(0xffffffffu, keep);
+    const unsigned want = __ballot_sync(kAllLanes, keep);
     int slot = 0;
     if (lane == 0 && want) slot = atomicAdd(kept_total, __popc(want));
-    slot = __shfl_sync(0xffffffffu, slot, 0) + __popc(want & ((1u << lane) - 1u));
+    slot = __shfl_sync(kAllLanes, slot, 0) + __popc(want & lanes_below(lane));
     if (keep) {
       kept_keys[slot] = key;
       kept_fast[slot] = fast[i];
@@ -400,8 +400,8 @@ __global__ void __launch_bounds__(kDescribeWarps * 32)
   int m10 = 0, m01 = 0;
   if (lane <= orb::CircleRows::kRadius) orb::ic_moments_row(level, c.x, c.y, rows, lane, m10, m01);
   for (int d = 16; d > 0; d >>= 1) {
-    m10 += __shfl_xor_sync(0xffffffffu, m10, d);
-    m01 += __shfl_xor_sync(0xffffffffu, m01, d);
+    m10 += __shfl_xor_sync(kAllLanes, m10, d);
+    m01 += __shfl_xor_sync(kAllLanes, m01, d);
   }
   const float angle = orb::ic_angle_from_moments(m10, m01);
   const int top = c.y - kPatchRadius - orb::kBlurRadius;
