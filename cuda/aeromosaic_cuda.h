@@ -108,7 +108,6 @@ struct OrbTiming {
   float upload_ms = 0;   // frame to the device (0 for a frame already there)
   float pyramid_ms = 0;  // resampling of every level
   float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
-  float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
   float caps_ms = 0;     // per-level caps: each level's strongest bins, a radix sort of them, the kept merged
   float select_ms = 0;   // the grid selection
   float describe_ms = 0; // orientation, each patch smoothed, rotated BRIEF, results to the host
@@ -161,12 +160,17 @@ class DeviceOrb {
   // ones, in `stronger` order. The descriptors also stay in device memory
   // (out.device), in a block of this frame's own that stays valid while any
   // holder keeps it. `frame` is host memory, or device memory when
-  // `on_device`. The host waits twice: for the per-level counts (which size
-  // the sort and the merge) and for the results. Throws std::runtime_error on a CUDA
-  // failure.
+  // `on_device`. The host waits once, for the results: the kernels after
+  // detection read the counts on the device, over buffers and launches sized
+  // by the caps' sum (a frame with more candidates in its strongest bins than
+  // the sort has places is sorted again, with more). Throws
+  // std::runtime_error on a CUDA failure.
   void extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
                int fast_threshold, const orb::GridPlan& grid, Features& out);
   const OrbTiming& timing() const { return timing_; }
+  // Places in the caps' sort (0 before the first frame); they grow when a
+  // frame needs more.
+  int sort_places() const;
 
   struct Impl;
 

@@ -81,6 +81,22 @@ struct Caps {
   int cap[kMaxLevels] = {};
 };
 
+// A frame's counters in one device buffer: candidates found per level,
+// their total, those of each level that go to the sort, their total, each
+// level's cutoff bin, how many the caps keep in all; then the strength
+// bins, kStrengthBins a level.
+enum Counter : int {
+  kFound = 0,
+  kFoundTotal = kMaxLevels,
+  kSorted = kMaxLevels + 1,
+  kSortedTotal = 2 * kMaxLevels + 1,
+  kCutoff = 2 * kMaxLevels + 2,
+  kKept = 3 * kMaxLevels + 2,
+  kCounts = 3 * kMaxLevels + 3,
+  kBins = kCounts,
+  kCounters = kBins + kMaxLevels * kStrengthBins
+};
+
 // The tiles of each level, level l's tiles numbered first[l] ..
 // first[l + 1], `cols[l]` a row.
 struct Tiles {
@@ -199,10 +215,11 @@ __global__ void __launch_bounds__(kCutoffThreads) cutoff_kernel(Caps caps, const
 }
 
 // The candidates in each level's bins up to its cutoff, in any order (a
-// warp's ones take their slots with one atomic).
+// warp's ones take their slots with one atomic), into at most `slots`;
+// kept_total counts them all.
 __global__ void compact_kernel(const unsigned long long* keys, const std::uint8_t* fast, const int* total,
                                const int* cutoff, unsigned long long* kept_keys, std::uint8_t* kept_fast,
-                               int* kept_total) {
+                               int* kept_total, int slots) {
   const int n = *total, lane = static_cast<int>(threadIdx.x & 31);
   for (int i0 = static_cast<int>(blockIdx.x * blockDim.x); i0 < n; i0 += static_cast<int>(gridDim.x * blockDim.x)) {
     const int i = i0 + static_cast<int>(threadIdx.x);
@@ -216,7 +233,7 @@ __global__ void compact_kernel(const unsigned long long* keys, const std::uint8_
     int slot = 0;
     if (lane == 0 && want) slot = atomicAdd(kept_total, __popc(want));
     slot = __shfl_sync(kAllLanes, slot, 0) + __popc(want & lanes_below(lane));
-    if (keep) {
+    if (keep && slot < slots) {
       kept_keys[slot] = key;
       kept_fast[slot] = fast[i];
     }
@@ -227,16 +244,35 @@ __global__ void compact_kernel(const unsigned long long* keys, const std::uint8_
 // `stronger` order as rank keys: a kept candidate's place is its place in its
 // own run plus, for every other level, how many of that level's kept ones
 // are stronger (a binary search: within a level, level keys and rank keys
-// sort alike). Keys are unique, so the places are too.
+// sort alike). Keys are unique, so the places are too. The runs come from
+// the frame's counters on the device (each thread reads them), so the host
+// need not see them; when more candidates reached the sort than its `slots`
+// (the sort missed some), nothing is kept and the host sorts again.
 struct Runs {
   int n = 0;
   int start[kMaxLevels] = {};      // level l's run in the level-sorted keys
   int out[kMaxLevels + 1] = {};    // level l's kept candidates at out[l]..out[l + 1]
 };
 
-__global__ void merge_kernel(Runs R, const unsigned long long* keys, const std::uint8_t* fast, unsigned long long* ranked,
-                             std::uint8_t* ranked_fast) {
-  GRID_STRIDE(i, 0, R.out[R.n]) {
+__device__ Runs runs_of(const int* counters, const Caps& caps, int levels) {
+  Runs R;
+  R.n = levels;
+  int sorted = 0;
+  for (int l = 0; l < levels; ++l) {
+    R.start[l] = sorted;
+    R.out[l + 1] = R.out[l] + min(counters[kFound + l], caps.cap[l]);
+    sorted += counters[kSorted + l];
+  }
+  for (int l = levels + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[levels];
+  return R;
+}
+
+__global__ void merge_kernel(Caps caps, int levels, int slots, int* counters, const unsigned long long* keys,
+                             const std::uint8_t* fast, unsigned long long* ranked, std::uint8_t* ranked_fast) {
+  const Runs R = runs_of(counters, caps, levels);
+  const int kept = counters[kSortedTotal] > slots ? 0 : R.out[R.n];
+  if (blockIdx.x == 0 && threadIdx.x == 0) counters[kKept] = kept;
+  GRID_STRIDE(i, 0, kept) {
     int l = 0;
     while (i >= R.out[l + 1]) ++l;
     const int src = R.start[l] + (i - R.out[l]);
@@ -269,7 +305,8 @@ __global__ void merge_kernel(Runs R, const unsigned long long* keys, const std::
 // counts take kRankSlots of shared memory, so windows narrow as cells
 // grow). Both passes' limits, and where each chunk's chosen ones go, are
 // then block scans over the chunks' bit counts; the chosen ones are written
-// out in parallel, in order, with their count.
+// out in parallel, in order, with their count. *count candidates, read on
+// the device.
 constexpr int kSelectThreads = 1024;
 constexpr int kRankSlots = 6144;
 
@@ -287,13 +324,13 @@ __device__ __forceinline__ unsigned first_bits(unsigned mask, int k) {
 }
 
 __global__ void __launch_bounds__(kSelectThreads)
-    select_kernel(Levels L, orb::GridPlan g, const unsigned long long* keys, const std::uint8_t* fast, int n,
-                  std::uint16_t* cell_of, unsigned* admitted, unsigned* chosen_mask, int* chosen_base,
+    select_kernel(Levels L, orb::GridPlan g, const unsigned long long* keys, const std::uint8_t* fast,
+                  const int* count, std::uint16_t* cell_of, unsigned* admitted, unsigned* chosen_mask, int* chosen_base,
                   unsigned long long* chosen_keys, std::uint8_t* chosen_fast, int* chosen_count) {
   using Scan = cub::BlockScan<int, kSelectThreads>;
   __shared__ typename Scan::TempStorage scan;
   extern __shared__ int shared[];
-  const int cells = g.cols * g.rows, chunks = (n + 31) / 32, window = rank_window(cells);
+  const int n = *count, cells = g.cols * g.rows, chunks = (n + 31) / 32, window = rank_window(cells);
   int* counts = shared;          // per cell
   int* before = shared + cells;  // per warp of a window and cell
   const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5, warps = blockDim.x >> 5;
@@ -506,7 +543,7 @@ struct DescriptorPool : std::enable_shared_from_this<DescriptorPool> {
 
 }  // namespace
 
-struct DeviceOrb::Impl : TimedStream<9> {
+struct DeviceOrb::Impl : TimedStream<7> {
   std::shared_ptr<DescriptorPool> pool = std::make_shared<DescriptorPool>();
   std::shared_ptr<std::uint64_t> descriptors;  // the last describe's block
   Levels levels;
@@ -522,19 +559,6 @@ struct DeviceOrb::Impl : TimedStream<9> {
   // and the kept ones in `stronger` order.
   DeviceBuffer<unsigned long long> keys, keys_presorted, keys_sorted, ranked;
   DeviceBuffer<std::int8_t> pattern;
-  // Counts per frame: candidates found per level, their total, those of
-  // each level that go to the sort, their total, each level's cutoff bin;
-  // then the strength bins, kStrengthBins a level.
-  enum : int {
-    kFound = 0,
-    kFoundTotal = kMaxLevels,
-    kSorted = kMaxLevels + 1,
-    kSortedTotal = 2 * kMaxLevels + 1,
-    kCutoff = 2 * kMaxLevels + 2,
-    kCounts = 3 * kMaxLevels + 2,
-    kBins = kCounts,
-    kCounters = kBins + kMaxLevels * kStrengthBins
-  };
   DeviceBuffer<int> counters;
   // The selection's scratch (a cell per candidate, masks and bases per chunk
   // of 32) and its output.
@@ -550,6 +574,10 @@ struct DeviceOrb::Impl : TimedStream<9> {
   PinnedBuffer<std::uint8_t> chosen_fast_host, descriptors_host;
   PinnedBuffer<float> angles_host;
   int capacity = 0;
+  // Places in the caps' sort: a frame's candidates of the strongest bins go
+  // there, the rest padded with keys that sort last; grown when a frame has
+  // more (it is then sorted again).
+  int sort_slots = 0;
 
   Impl() {
     pattern.reserve(sizeof(orb::kBriefPattern));
@@ -559,11 +587,11 @@ struct DeviceOrb::Impl : TimedStream<9> {
     chosen_count.reserve(1);
     chosen_count_host.reserve(1);
   }
-  // The grid selection of n candidates (rank keys in `stronger` order and
-  // their scores) into chosen_keys / chosen_fast (`most` slots, at least
-  // min(n, limit)) and chosen_count.
+  // The grid selection of *count candidates (rank keys in `stronger`
+  // order and their scores; at most n) into chosen_keys / chosen_fast
+  // (`most` slots, at least min(n, limit)) and chosen_count.
   void select(const Levels& L, const orb::GridPlan& grid, const unsigned long long* keys, const std::uint8_t* scores,
-              int n, int most) {
+              const int* count, int n, int most) {
     const std::size_t chunks = static_cast<std::size_t>((n + 31) / 32);
     cell_of.reserve(static_cast<std::size_t>(n));
     admitted.reserve(chunks);
@@ -573,7 +601,7 @@ struct DeviceOrb::Impl : TimedStream<9> {
     chosen_fast.reserve(static_cast<std::size_t>(most));
     const int cells = grid.cols * grid.rows;
     const std::size_t shared = static_cast<std::size_t>(cells * (rank_window(cells) + 1)) * sizeof(int);
-    select_kernel<<<1, kSelectThreads, shared, stream>>>(L, grid, keys, scores, n, cell_of.ptr, admitted.ptr,
+    select_kernel<<<1, kSelectThreads, shared, stream>>>(L, grid, keys, scores, count, cell_of.ptr, admitted.ptr,
                                                          chosen_mask.ptr, chosen_base.ptr, chosen_keys.ptr,
                                                          chosen_fast.ptr, chosen_count.ptr);
     check(cudaGetLastError(), "select kernel");
@@ -674,6 +702,7 @@ struct DeviceOrb::Impl : TimedStream<9> {
 
 DeviceOrb::DeviceOrb() : impl_(std::make_unique<Impl>()) {}
 DeviceOrb::~DeviceOrb() = default;
+int DeviceOrb::sort_places() const { return impl_->sort_slots; }
 
 void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
                         int fast_threshold, const orb::GridPlan& grid, Features& out) {
@@ -700,83 +729,84 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   check(cudaGetLastError(), "resampling kernels");
   d.record(2);
   int* counters = d.counters.ptr;
-  check(cudaMemsetAsync(counters, 0, static_cast<std::size_t>(Impl::kCounts + L.n * kStrengthBins) * sizeof(int),
-                        d.stream),
+  check(cudaMemsetAsync(counters, 0, static_cast<std::size_t>(kCounts + L.n * kStrengthBins) * sizeof(int), d.stream),
         "memset");
   detect_kernel<<<d.tiles.first[L.n], kDetectThreads, 0, d.stream>>>(
-      L, d.tiles, d.pix.ptr, fast_threshold, border, d.keys.ptr, d.fast.ptr, counters + Impl::kFound,
-      counters + Impl::kFoundTotal, counters + Impl::kBins, d.capacity);
+      L, d.tiles, d.pix.ptr, fast_threshold, border, d.keys.ptr, d.fast.ptr, counters + kFound,
+      counters + kFoundTotal, counters + kBins, d.capacity);
   check(cudaGetLastError(), "corner kernel");
   d.record(3);
+  // The caps keep at most their sum, and the selection at most `limit` of
+  // those: the buffers' and launches' sizes, so nothing waits for the
+  // counts; the kernels read how many there are on the device.
   Caps caps;
-  for (int l = 0; l < L.n; ++l) caps.cap[l] = pyramid.cap[l];
-  cutoff_kernel<<<L.n, kCutoffThreads, 0, d.stream>>>(caps, counters + Impl::kBins, counters + Impl::kCutoff,
-                                                       counters + Impl::kSorted);
-  compact_kernel<<<blocks_for(d.capacity / 4, T), T, 0, d.stream>>>(
-      d.keys.ptr, d.fast.ptr, counters + Impl::kFoundTotal, counters + Impl::kCutoff, d.keys_presorted.ptr,
-      d.fast_presorted.ptr, counters + Impl::kSortedTotal);
-  check(cudaGetLastError(), "cutoff kernels");
-  d.record(8);
-  check(cudaMemcpyAsync(d.counters_host.ptr, counters, Impl::kCounts * sizeof(int), cudaMemcpyDeviceToHost, d.stream),
-        "counts");
-  check(cudaStreamSynchronize(d.stream), "corners");
-
-  // Each level's run in the level-sorted keys, and how much of it is kept.
-  const int* counted = d.counters_host.ptr;
-  Runs R;
-  R.n = L.n;
-  int sorted = 0;
+  int kept_most = 0;
   for (int l = 0; l < L.n; ++l) {
-    R.start[l] = sorted;
-    R.out[l + 1] = R.out[l] + std::min(counted[Impl::kFound + l], pyramid.cap[l]);
-    sorted += counted[Impl::kSorted + l];
+    caps.cap[l] = pyramid.cap[l];
+    kept_most += pyramid.cap[l];
   }
-  if (sorted != counted[Impl::kSortedTotal]) throw std::logic_error("CUDA ORB: the caps' bins disagree");
-  for (int l = L.n + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[L.n];
-  const int n_kept = R.out[L.n];
-  // The features take the descriptors' block with them; the stages up to
-  // the corners ran on every path.
-  const auto hand_over = [&] {
-    out.device.words = d.descriptors.get();
-    out.device.owner = d.descriptors;
-    timing_.upload_ms = d.elapsed(0, 1);
-    timing_.pyramid_ms = d.elapsed(1, 2);
-    timing_.corners_ms = d.elapsed(2, 3);
-  };
-  if (n_kept == 0) {
-    d.descriptors = d.pool->acquire(0);
-    hand_over();
-    return;
-  }
-  d.record(4);
-  d.radix_sort([&](void* temp, std::size_t& bytes) {
-    return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys_presorted.ptr, d.keys_sorted.ptr, d.fast_presorted.ptr,
-                                           d.fast_sorted.ptr, sorted, 0, 64, d.stream);
-  });
-  d.ranked.reserve(static_cast<std::size_t>(n_kept));
-  d.ranked_fast.reserve(static_cast<std::size_t>(n_kept));
-  merge_kernel<<<blocks_for(n_kept, T), T, 0, d.stream>>>(R, d.keys_sorted.ptr, d.fast_sorted.ptr, d.ranked.ptr,
-                                                          d.ranked_fast.ptr);
-  check(cudaGetLastError(), "merge kernel");
-  d.record(5);
-  // At most `limit` are chosen: that many slots for the keypoints.
-  const int most = std::min(n_kept, grid.limit);
-  d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, n_kept, most);
-  d.record(6);
+  kept_most = std::min(kept_most, d.capacity);
+  const int most = std::min(kept_most, grid.limit);
+  const auto round_up = [](int n) { return (n + 1023) / 1024 * 1024; };
+  if (d.sort_slots == 0) d.sort_slots = round_up(kept_most + kept_most / 2 + 1024);
+  d.sort_slots = std::min(d.sort_slots, d.capacity);
+  d.ranked.reserve(static_cast<std::size_t>(kept_most));
+  d.ranked_fast.reserve(static_cast<std::size_t>(kept_most));
   d.descriptors = d.pool->acquire(static_cast<std::size_t>(most));
   d.angles.reserve(static_cast<std::size_t>(most));
   d.angles_host.reserve(static_cast<std::size_t>(most));
   d.descriptors_host.reserve(static_cast<std::size_t>(most) * 32);
-  describe_kernel<<<(most + kDescribeWarps - 1) / kDescribeWarps, kDescribeWarps * 32, 0, d.stream>>>(
-      L, d.pix.ptr, d.chosen_keys.ptr, d.chosen_count.ptr, d.rows, d.pattern.ptr, d.angles.ptr,
-      reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
-  check(cudaGetLastError(), "describe kernel");
-  // Everything the host needs in one wait: the count, the chosen keys and
-  // scores, the angles and the descriptors, each for every slot (the
-  // count tells how many hold keypoints).
-  d.download(most);
-  d.record(7);
-  check(cudaEventSynchronize(d.ev[7]), "describe");
+  cutoff_kernel<<<L.n, kCutoffThreads, 0, d.stream>>>(caps, counters + kBins, counters + kCutoff,
+                                                       counters + kSorted);
+  check(cudaGetLastError(), "cutoff kernel");
+  // From the caps to the results: the strongest bins' candidates into the
+  // sort's slots (the rest keys of all ones, which sort last), sorted by
+  // level, the kept ones merged, selected, described, and everything the
+  // host needs (the counters too) downloaded, for one wait.
+  const auto finish = [&] {
+    const int slots = d.sort_slots;
+    check(cudaMemsetAsync(d.keys_presorted.ptr, 0xff, static_cast<std::size_t>(slots) * 8, d.stream), "padding");
+    compact_kernel<<<blocks_for(d.capacity / 4, T), T, 0, d.stream>>>(
+        d.keys.ptr, d.fast.ptr, counters + kFoundTotal, counters + kCutoff, d.keys_presorted.ptr, d.fast_presorted.ptr,
+        counters + kSortedTotal, slots);
+    check(cudaGetLastError(), "compact kernel");
+    d.radix_sort([&](void* temp, std::size_t& bytes) {
+      return cub::DeviceRadixSort::SortPairs(temp, bytes, d.keys_presorted.ptr, d.keys_sorted.ptr,
+                                             d.fast_presorted.ptr, d.fast_sorted.ptr, slots, 0, 64, d.stream);
+    });
+    merge_kernel<<<blocks_for(kept_most, T), T, 0, d.stream>>>(caps, L.n, slots, counters, d.keys_sorted.ptr,
+                                                               d.fast_sorted.ptr, d.ranked.ptr, d.ranked_fast.ptr);
+    check(cudaGetLastError(), "merge kernel");
+    d.record(4);
+    d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, counters + kKept, kept_most, most);
+    d.record(5);
+    describe_kernel<<<(most + kDescribeWarps - 1) / kDescribeWarps, kDescribeWarps * 32, 0, d.stream>>>(
+        L, d.pix.ptr, d.chosen_keys.ptr, d.chosen_count.ptr, d.rows, d.pattern.ptr, d.angles.ptr,
+        reinterpret_cast<std::uint8_t*>(d.descriptors.get()));
+    check(cudaGetLastError(), "describe kernel");
+    // The count, the chosen keys and scores, the angles and the descriptors,
+    // each for every slot (the count tells how many hold keypoints).
+    d.download(most);
+    check(cudaMemcpyAsync(d.counters_host.ptr, counters, kCounts * sizeof(int), cudaMemcpyDeviceToHost, d.stream),
+          "counts");
+    d.record(6);
+    check(cudaEventSynchronize(d.ev[6]), "describe");
+  };
+  finish();
+  const int* counted = d.counters_host.ptr;
+  if (counted[kSortedTotal] > d.sort_slots) {
+    // More candidates in the strongest bins than the sort had places for
+    // (many equal responses): room for them and a quarter more, and the
+    // frame from the caps on again.
+    d.sort_slots = std::min(d.capacity, round_up(counted[kSortedTotal] + counted[kSortedTotal] / 4));
+    check(cudaMemsetAsync(counters + kSortedTotal, 0, sizeof(int), d.stream), "memset");
+    d.record(3);
+    finish();
+  }
+  int sorted = 0;
+  for (int l = 0; l < L.n; ++l) sorted += counted[kSorted + l];
+  if (sorted != counted[kSortedTotal] || counted[kSortedTotal] > d.sort_slots)
+    throw std::logic_error("CUDA ORB: the caps' bins disagree");
   const int n = *d.chosen_count_host.ptr;
   out.resize(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
@@ -787,11 +817,15 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
     out.keypoints[static_cast<std::size_t>(i)] = orb::to_keypoint(pyramid, c, d.angles_host.ptr[i]);
   }
   std::memcpy(out.descriptor_words.data(), d.descriptors_host.ptr, static_cast<std::size_t>(n) * 32);
-  hand_over();
-  timing_.counts_ms = d.elapsed(8, 4);
-  timing_.caps_ms = d.elapsed(3, 8) + d.elapsed(4, 5);
-  timing_.select_ms = d.elapsed(5, 6);
-  timing_.describe_ms = d.elapsed(6, 7);
+  // The features take the descriptors' block with them.
+  out.device.words = d.descriptors.get();
+  out.device.owner = d.descriptors;
+  timing_.upload_ms = d.elapsed(0, 1);
+  timing_.pyramid_ms = d.elapsed(1, 2);
+  timing_.corners_ms = d.elapsed(2, 3);
+  timing_.caps_ms = d.elapsed(3, 4);
+  timing_.select_ms = d.elapsed(4, 5);
+  timing_.describe_ms = d.elapsed(5, 6);
 }
 
 void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
@@ -810,8 +844,9 @@ void select_on_device(const orb::Pyramid& pyramid, const orb::GridPlan& grid,
   check(cudaMemcpyAsync(d.ranked.ptr, rank_keys.data(), rank_keys.size() * 8, cudaMemcpyHostToDevice, d.stream),
         "keys");
   check(cudaMemcpyAsync(d.ranked_fast.ptr, fast.data(), fast.size(), cudaMemcpyHostToDevice, d.stream), "scores");
+  check(cudaMemcpyAsync(d.counters.ptr + kKept, &n, sizeof(int), cudaMemcpyHostToDevice, d.stream), "count");
   const int most = std::min(n, grid.limit);
-  d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, n, most);
+  d.select(L, grid, d.ranked.ptr, d.ranked_fast.ptr, d.counters.ptr + kKept, n, most);
   d.download_keys(most);
   check(cudaStreamSynchronize(d.stream), "select");
   chosen.assign(d.chosen_keys_host.ptr, d.chosen_keys_host.ptr + *d.chosen_count_host.ptr);
