@@ -245,43 +245,37 @@ __global__ void compact_kernel(const unsigned long long* keys, const std::uint8_
 // own run plus, for every other level, how many of that level's kept ones
 // are stronger (a binary search: within a level, level keys and rank keys
 // sort alike). Keys are unique, so the places are too. The runs come from
-// the frame's counters on the device (each thread reads them), so the host
-// need not see them; when more candidates reached the sort than its `slots`
-// (the sort missed some), nothing is kept and the host sorts again.
-struct Runs {
-  int n = 0;
-  int start[kMaxLevels] = {};      // level l's run in the level-sorted keys
-  int out[kMaxLevels + 1] = {};    // level l's kept candidates at out[l]..out[l + 1]
-};
-
-__device__ Runs runs_of(const int* counters, const Caps& caps, int levels) {
-  Runs R;
-  R.n = levels;
-  int sorted = 0;
-  for (int l = 0; l < levels; ++l) {
-    R.start[l] = sorted;
-    R.out[l + 1] = R.out[l] + min(counters[kFound + l], caps.cap[l]);
-    sorted += counters[kSorted + l];
-  }
-  for (int l = levels + 1; l <= kMaxLevels; ++l) R.out[l] = R.out[levels];
-  return R;
-}
-
+// the frame's counters on the device (a block's first thread reads them),
+// so the host need not see them; when more candidates reached the sort than
+// its `slots` (the sort missed some), nothing is kept and the host sorts
+// again.
 __global__ void merge_kernel(Caps caps, int levels, int slots, int* counters, const unsigned long long* keys,
                              const std::uint8_t* fast, unsigned long long* ranked, std::uint8_t* ranked_fast) {
-  const Runs R = runs_of(counters, caps, levels);
-  const int kept = counters[kSortedTotal] > slots ? 0 : R.out[R.n];
-  if (blockIdx.x == 0 && threadIdx.x == 0) counters[kKept] = kept;
+  // Level l's run in the level-sorted keys starts at start[l]; its kept
+  // candidates go to out[l]..out[l + 1].
+  __shared__ int start[kMaxLevels], out[kMaxLevels + 1], kept;
+  if (threadIdx.x == 0) {
+    int sorted = 0;
+    out[0] = 0;
+    for (int l = 0; l < levels; ++l) {
+      start[l] = sorted;
+      out[l + 1] = out[l] + min(counters[kFound + l], caps.cap[l]);
+      sorted += counters[kSorted + l];
+    }
+    kept = counters[kSortedTotal] > slots ? 0 : out[levels];
+    if (blockIdx.x == 0) counters[kKept] = kept;
+  }
+  __syncthreads();
   GRID_STRIDE(i, 0, kept) {
     int l = 0;
-    while (i >= R.out[l + 1]) ++l;
-    const int src = R.start[l] + (i - R.out[l]);
+    while (i >= out[l + 1]) ++l;
+    const int src = start[l] + (i - out[l]);
     const unsigned long long me = orb::rank_key(keys[src]);
-    int place = i - R.out[l];
-    for (int m = 0; m < R.n; ++m) {
+    int place = i - out[l];
+    for (int m = 0; m < levels; ++m) {
       if (m == l) continue;
-      const unsigned long long* run = keys + R.start[m];
-      int lo = 0, hi = R.out[m + 1] - R.out[m];
+      const unsigned long long* run = keys + start[m];
+      int lo = 0, hi = out[m + 1] - out[m];
       while (lo < hi) {
         const int mid = (lo + hi) >> 1;
         if (orb::rank_key(run[mid]) < me) lo = mid + 1;
