@@ -64,6 +64,13 @@ struct OrbOptions {
   int grid_cols = 8;           // [1, 64]
   int grid_rows = 6;           // [1, 64]
   int min_fast_threshold = 7;  // FAST threshold of the retry in short cells
+  // CPU threads of the cv::ORB extractor, [0, 64]; 0: one per core. With
+  // more than one, the frame is cut into as many horizontal bands (fewer on
+  // frames too short for them), each detected and described on its own
+  // thread with a margin wide enough for the coarsest level, so the
+  // features are the same whatever the scheduling but differ a little from
+  // one band's. The other extractors ignore it.
+  int threads = 1;
 };
 
 // Throws std::invalid_argument with a readable message when an option is out of range.

@@ -22,6 +22,12 @@
  * short are searched again with `min-fast-threshold`: aerial frames have wide
  * textureless areas (water, fields, roofs) and registration needs spread.
  *
+ * On the CPU, `n-threads` above 1 cuts each frame into as many horizontal
+ * bands (fewer where the frame is too short for them), each detected and
+ * described on its own thread, with a margin wide enough for the coarsest
+ * pyramid level; the features are the same on every run, and close to, but
+ * not identical with, those of one thread.
+ *
  * Reads: nothing. Writes: #GstAeroFeaturesMeta (frame id = 0-based count of
  * frames this element has seen since it started).
  *
@@ -69,6 +75,7 @@ enum {
   PROP_GRID_COLS,
   PROP_GRID_ROWS,
   PROP_MIN_FAST_THRESHOLD,
+  PROP_N_THREADS,
   PROP_BACKEND,
 };
 
@@ -118,6 +125,7 @@ static void gst_orb_extract_set_property(GObject* object, guint prop_id, const G
     case PROP_GRID_COLS: o.grid_cols = g_value_get_int(value); break;
     case PROP_GRID_ROWS: o.grid_rows = g_value_get_int(value); break;
     case PROP_MIN_FAST_THRESHOLD: o.min_fast_threshold = g_value_get_int(value); break;
+    case PROP_N_THREADS: o.threads = static_cast<int>(g_value_get_uint(value)); break;
     case PROP_BACKEND: self->state->backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
     default:
       G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec);
@@ -142,6 +150,7 @@ static void gst_orb_extract_get_property(GObject* object, guint prop_id, GValue*
     case PROP_GRID_COLS: g_value_set_int(value, o.grid_cols); break;
     case PROP_GRID_ROWS: g_value_set_int(value, o.grid_rows); break;
     case PROP_MIN_FAST_THRESHOLD: g_value_set_int(value, o.min_fast_threshold); break;
+    case PROP_N_THREADS: g_value_set_uint(value, static_cast<guint>(o.threads)); break;
     case PROP_BACKEND: g_value_set_enum(value, self->state->backend); break;
     default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
   }
@@ -175,9 +184,9 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
   if (!need && self->state->extractor) return TRUE;
   try {
     self->state->extractor = aeromosaic::make_feature_extractor(options, gst_aero_backend_to_engine(backend));
-    GST_INFO_OBJECT(self, "ORB on %s: %d features, %d levels x %.2f, FAST %d, grid %s",
+    GST_INFO_OBJECT(self, "ORB on %s: %d features, %d levels x %.2f, FAST %d, grid %s, %d threads",
                     aeromosaic::to_string(self->state->extractor->backend()), options.max_features, options.n_levels,
-                    options.scale_factor, options.fast_threshold, options.grid ? "on" : "off");
+                    options.scale_factor, options.fast_threshold, options.grid ? "on" : "off", options.threads);
     return TRUE;
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid orbextract settings: %s", e.what()), (nullptr));
@@ -403,6 +412,12 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
       g_param_spec_int("min-fast-threshold", "Minimum FAST threshold",
                        "FAST threshold (0-255) of the retry in grid cells left short", 1, 255,
                        kDefaults.min_fast_threshold, flags));
+  g_object_class_install_property(gobject_class, PROP_N_THREADS,
+      g_param_spec_uint("n-threads", "Threads",
+                        "CPU threads of backend=cpu (0 = one per core): more than one cuts frames into that many "
+                        "horizontal bands (fewer on short frames), detected and described in parallel; the "
+                        "features then differ slightly from one thread's", 0, 64,
+                        static_cast<guint>(kDefaults.threads), flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
                         "Where extraction runs: cpu is cv::ORB; cuda the CUDA extractor (an error at start without a "

@@ -109,6 +109,7 @@ struct Variant {
   std::string name;
   bool ours;  // our extractor (grid) vs plain cv::ORB
   std::function<std::unique_ptr<Matcher>()> matcher;
+  int threads = 1;  // our extractor's OrbOptions::threads (orbextract n-threads)
 };
 
 struct Result {
@@ -156,6 +157,7 @@ Result run(const Flight& f, const Resolution& r, const Variant& v, int n_tables_
            const std::function<void(TrackerOptions&)>& tweak = {}) {
   OrbOptions oo;
   oo.max_features = r.features;
+  oo.threads = v.threads;
   std::unique_ptr<FeatureExtractor> ex = v.ours ? make_feature_extractor(oo, Backend::Cpu)
                                                 : std::unique_ptr<FeatureExtractor>(new OpenCvOrb(r.features));
   TrackerOptions to;
@@ -236,6 +238,7 @@ struct PR {
 PR precision_recall(const Flight& f, const Resolution& r, const Variant& v, int gap) {
   OrbOptions oo;
   oo.max_features = r.features;
+  oo.threads = v.threads;
   std::unique_ptr<FeatureExtractor> ex = v.ours ? make_feature_extractor(oo, Backend::Cpu)
                                                 : std::unique_ptr<FeatureExtractor>(new OpenCvOrb(r.features));
   auto m = v.matcher();
@@ -393,6 +396,8 @@ int main(int argc, char** argv) {
        }},
       {"ours: ORB + CPU brute force", true, [mo] { return make_matcher(MatcherKind::BruteForce, mo, Backend::Cpu); }},
       {"ours: ORB + CPU hash tables", true, [mo] { return make_matcher(MatcherKind::HashTables, mo, Backend::Cpu); }},
+      {"ours: ORB on 2 threads + CPU hash tables", true,
+       [mo] { return make_matcher(MatcherKind::HashTables, mo, Backend::Cpu); }, 2},
   };
   std::vector<std::string> names;
   for (const Variant& v : variants) names.push_back(v.name);
@@ -474,12 +479,13 @@ int main(int argc, char** argv) {
   std::printf("\nSummary (accuracy \"equal or better\": local p95 and final drift each at most 0.05 px and 0.01 "
               "points above the better OpenCV row):\n\n");
   for (const Resolution& res : resolutions) {
-    const Result *bf = nullptr, *lsh = nullptr, *ours = nullptr;
+    const Result *bf = nullptr, *lsh = nullptr, *ours = nullptr, *threaded = nullptr;
     for (const Result& r : results) {
       if (r.resolution != res.name) continue;
       if (r.variant == names[0]) bf = &r;
       if (r.variant == names[1]) lsh = &r;
       if (r.variant == names[3]) ours = &r;
+      if (r.variant == names[4]) threaded = &r;
     }
     if (!bf || !lsh || !ours) continue;
     // Equal or better than the better OpenCV row, within the table's own
@@ -495,6 +501,11 @@ int main(int argc, char** argv) {
                 acc ? "equal or better" : "NOT equal or better", ours->accuracy.local_p95, bf->accuracy.local_p95,
                 lsh->accuracy.local_p95, ours->accuracy.drift_final_percent, bf->accuracy.drift_final_percent,
                 lsh->accuracy.drift_final_percent);
+    if (threaded)
+      std::printf("  On 2 threads (`orbextract n-threads=2`, the frame in bands) extraction takes %.1f ms instead of "
+                  "%.1f (%.2fx), the pipeline %.1f frames/s instead of %.1f; local p95 %.2f px, drift %.3f %%.\n",
+                  threaded->extract_ms, ours->extract_ms, ours->extract_ms / threaded->extract_ms, threaded->fps,
+                  ours->fps, threaded->accuracy.local_p95, threaded->accuracy.drift_final_percent);
   }
   std::printf("\n### Matching alone, HD frame pairs 3 frames apart (a match is correct within 3 px of the truth)\n\n");
   std::printf("| pipeline | precision | recall |\n| --- | --- | --- |\n");

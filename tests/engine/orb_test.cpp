@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "flight_score.h"
 #include "test_util.h"
 
 namespace aeromosaic {
@@ -98,6 +99,79 @@ TEST(Orb, BadOptionsAreClearErrors) {
   EXPECT_THROW(make_portable_orb_extractor(o), std::invalid_argument);
 }
 
+TEST(Orb, ThreadCountOutOfRangeIsAClearError) {
+  for (int t : {-1, 65}) {
+    OrbOptions o;
+    o.threads = t;
+    try {
+      make_feature_extractor(o, Backend::Cpu);
+      ADD_FAILURE() << "threads " << t << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("n-threads"), std::string::npos) << e.what();
+    }
+  }
+}
+
+// Keypoints within `r` rows of row y.
+std::size_t near_row(const Features& f, float y, float r) {
+  std::size_t n = 0;
+  for (const Keypoint& k : f.keypoints) n += std::abs(k.y - y) <= r;
+  return n;
+}
+
+// With threads the frame is cut into bands; the bands, not the scheduling
+// or the thread count past what the frame allows, decide the features.
+TEST(Orb, BandsGiveTheSameFeaturesWhateverTheThreads) {
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 100, 1280, 720)));
+  OrbOptions o;
+  o.max_features = 2000;
+  Features one, three, again, many;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), one);
+  o.threads = 3;
+  auto ex = make_feature_extractor(o, Backend::Cpu);
+  ex->extract(testing::gray_view(g), three);
+  ex->extract(testing::gray_view(g), again);
+  o.threads = 64;  // 720 rows hold 3 bands of twice the 114-row margin
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), many);
+  EXPECT_EQ(three.descriptor_words, again.descriptor_words);
+  EXPECT_EQ(three.descriptor_words, many.descriptor_words);
+  ASSERT_EQ(three.size(), many.size());
+  for (std::size_t i = 0; i < three.size(); ++i) {
+    EXPECT_EQ(three.keypoints[i].x, many.keypoints[i].x);
+    EXPECT_EQ(three.keypoints[i].y, many.keypoints[i].y);
+  }
+  EXPECT_EQ(three.size(), one.size());
+  EXPECT_NE(three.descriptor_words, one.descriptor_words);  // three bands, not one
+  // Strongest first, as with one band.
+  for (std::size_t i = 1; i < three.size(); ++i) ASSERT_GE(three.keypoints[i - 1].response, three.keypoints[i].response);
+  // No seam: the rows where bands meet (240 and 480) keep their corners.
+  for (float seam : {240.f, 480.f})
+    EXPECT_GE(near_row(three, seam, 30.f) * 10, near_row(one, seam, 30.f) * 8) << "seam at row " << seam;
+}
+
+// A frame too short for two bands is one band: the same features as one thread.
+TEST(Orb, SmallFramesAreOneBand) {
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 640, 360)));
+  OrbOptions o;
+  Features one, four;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), one);
+  o.threads = 4;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), four);
+  EXPECT_EQ(one.descriptor_words, four.descriptor_words);
+  o.threads = 0;  // one per core
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), four);
+  EXPECT_EQ(one.descriptor_words, four.descriptor_words);
+}
+
+// Bands register a rendered HD flight as well as one band.
+TEST(Orb, BandsRegisterAFlightAsWellAsOneBand) {
+  OrbOptions o = testing::flight_orb_options();
+  const testing::FlightScore one = testing::score_flight(make_feature_extractor(o, Backend::Cpu), "one band", 1000, 1280, 720);
+  o.threads = 3;
+  const testing::FlightScore three = testing::score_flight(make_feature_extractor(o, Backend::Cpu), "three bands", 1000, 1280, 720);
+  testing::expect_as_good(three, one);
+}
+
 TEST(Orb, BrightonFrameSpreadsOverTheFrame) {
   const std::string p = testing::shared_data("brighton-2.7k/DJI_0024.jpg");
   if (p.empty()) GTEST_SKIP() << "../shared/data/brighton-2.7k not present";
@@ -108,6 +182,11 @@ TEST(Orb, BrightonFrameSpreadsOverTheFrame) {
   make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), f);
   EXPECT_GT(f.size(), 4000u);
   EXPECT_GE(occupied_cells(f, 8, 6), 44);
+  o.threads = 4;
+  Features banded;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), banded);
+  EXPECT_GE(banded.size() * 10, f.size() * 9);
+  EXPECT_GE(occupied_cells(banded, 8, 6), 44);
 }
 
 }  // namespace

@@ -1,4 +1,5 @@
 // GstHarness and pipeline tests of orbextract, hashmatch and mosaicstitch.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -105,6 +106,32 @@ TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   const Features ref = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Auto));
   ASSERT_EQ(m->n_features, ref.size());
   EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
+// n-threads: one by default; on the CPU more cut the frame into bands, the
+// features those of the engine's extractor with as many threads.
+TEST(OrbExtract, NThreadsGivesTheEnginesBandedFeatures) {
+  GstElement* e = gst_element_factory_make("orbextract", nullptr);
+  guint threads = 99;
+  g_object_get(e, "n-threads", &threads, nullptr);
+  EXPECT_EQ(threads, 1u);
+  gst_object_unref(e);
+
+  const cv::Mat img = texture(1280, 720);
+  GstHarness* h = gst_harness_new_parse("orbextract backend=cpu n-threads=3");
+  gst_harness_set_src_caps_str(h, caps_string("I420", 1280, 720).c_str());
+  GstBuffer* out = push_pull(h, img, "I420");
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  OrbOptions o;
+  o.threads = 3;
+  const Features ref = features_of(img, *make_feature_extractor(o, Backend::Cpu));
+  const Features one = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Cpu));
+  ASSERT_EQ(m->n_features, ref.size());
+  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+  EXPECT_NE(0, std::memcmp(m->descriptors, one.descriptor_words.data(), std::min(ref.size(), one.size()) * 32));
   gst_buffer_unref(out);
   gst_harness_teardown(h);
 }
