@@ -1,6 +1,7 @@
 #include "orb.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -12,6 +13,7 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
 
 namespace aeromosaic {
 
@@ -25,14 +27,16 @@ void check_range(const char* name, double value, double lo, double hi) {
   }
 }
 
-// Runs task(i) for every i in [0, n) on up to `threads` threads, the
-// caller's among them; rethrows the first task's exception once all are done.
-void run_parallel(int n, int threads, const std::function<void(int)>& task) {
+// Runs task(i, w) for every i in [0, n) on up to `threads` threads (w, in
+// [0, threads), says which; the caller's is 0), each taking the next task
+// when done with one; rethrows the first task's exception once all are done.
+void run_parallel(int n, int threads, const std::function<void(int, int)>& task) {
   const int t = std::max(1, std::min(n, threads));
   std::vector<std::exception_ptr> failed(static_cast<std::size_t>(t));
+  std::atomic<int> next{0};
   auto worker = [&](int w) {
     try {
-      for (int i = w; i < n; i += t) task(i);
+      for (int i = next++; i < n; i = next++) task(i, w);
     } catch (...) {
       failed[static_cast<std::size_t>(w)] = std::current_exception();
     }
@@ -55,8 +59,8 @@ bool stronger(const cv::KeyPoint& a, const cv::KeyPoint& b) {
 // ORB on cv::ORB. The detector runs once over the frame; with the grid on,
 // short cells are searched again at a lower FAST threshold and the selection
 // is made per cell before descriptors are computed once for the survivors.
-// With several threads the frame is cut into horizontal bands that are
-// detected, and later described, in parallel (see OrbOptions::threads).
+// With several threads each pyramid level is cut into horizontal bands that
+// are detected, and later described, in parallel (see OrbOptions::threads).
 class CpuOrbExtractor final : public FeatureExtractor {
  public:
   explicit CpuOrbExtractor(const OrbOptions& o)
@@ -80,9 +84,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const cv::Mat gray(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.data),
                        image.stride);
     keypoints_.clear();
-    plan_bands(gray.rows);
-    if (bands_.size() > 1) {
-      detect_in_bands(gray);
+    if (threads_ > 1) {
+      build_pyramid(gray);
+      plan_bands();
+      detect_in_bands();
       if (options_.grid) {
         distribute(gray);
       } else {
@@ -90,7 +95,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
         if (keypoints_.size() > static_cast<std::size_t>(options_.max_features))
           keypoints_.resize(static_cast<std::size_t>(options_.max_features));
       }
-      describe_in_bands(gray);
+      describe_in_bands();
     } else if (options_.grid) {
       detector_->detect(gray, keypoints_);
       distribute(gray);
@@ -115,92 +120,148 @@ class CpuOrbExtractor final : public FeatureExtractor {
   }
 
  private:
-  // One horizontal band: the rows it owns, [y0, y1), and the rows its
-  // detector sees, [r0, r1), wide enough that a corner on the coarsest level
-  // near the band's edge is found and described as over the whole frame.
+  // One band of one pyramid level: the level rows it owns, [y0, y1), and the
+  // rows its detector sees, [r0, r1), edge_threshold more each way, so the
+  // band finds and describes its corners as a detector over the whole level.
   struct Band {
-    int y0, y1, r0, r1;
-    cv::Ptr<cv::ORB> detector;
+    int level, y0, y1, r0, r1;
+    cv::Ptr<cv::ORB> detector;  // one level, the band's share of the level's quota
     std::vector<cv::KeyPoint> keypoints;
     cv::Mat descriptors;
   };
 
-  cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold) const {
-    return cv::ORB::create(features, options_.scale_factor, options_.n_levels, options_.edge_threshold, 0, 2,
+  cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold, int levels) const {
+    return cv::ORB::create(features, options_.scale_factor, levels, options_.edge_threshold, 0, 2,
                            cv::ORB::HARRIS_SCORE, options_.edge_threshold, fast_threshold);
   }
-
-  // As many bands as threads, fewer where a band would be shorter than
-  // twice its margin (the margins would then cost more than the threads
-  // save): one on small frames.
-  void plan_bands(int height) {
-    const double coarsest = std::pow(static_cast<double>(options_.scale_factor), options_.n_levels - 1);
-    const double margin_d = std::ceil(options_.edge_threshold * coarsest) + 2;
-    const int margin = margin_d > height ? height : static_cast<int>(margin_d);
-    const int n = std::max(1, std::min(threads_, height / (2 * margin)));
-    if (n == 1) {
-      bands_.resize(1);
-      return;
-    }
-    const std::size_t old = bands_.size();
-    bands_.resize(static_cast<std::size_t>(n));
-    for (int b = 0; b < n; ++b) {
-      Band& band = bands_[static_cast<std::size_t>(b)];
-      band.y0 = static_cast<int>(static_cast<long long>(height) * b / n);
-      band.y1 = static_cast<int>(static_cast<long long>(height) * (b + 1) / n);
-      band.r0 = std::max(0, band.y0 - margin);
-      band.r1 = std::min(height, band.y1 + margin);
-      // Its share of the spares the whole-frame detector keeps.
-      const int share = std::max(1, static_cast<int>(static_cast<long long>(options_.max_features) * 3 *
-                                                     (band.y1 - band.y0) / height));
-      if (static_cast<std::size_t>(b) >= old || !band.detector) band.detector = make_detector(share, options_.fast_threshold);
-      band.detector->setMaxFeatures(share);
-    }
+  cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold) const {
+    return make_detector(features, fast_threshold, options_.n_levels);
   }
 
-  int band_of(float y) const {
-    int b = static_cast<int>(bands_.size()) - 1;
-    while (b > 0 && y < static_cast<float>(bands_[static_cast<std::size_t>(b)].y0)) --b;
-    return b;
+  // The pyramid as cv::ORB builds it (OpenCV 4.6, modules/features2d/src/orb.cpp):
+  // level l scaled by (float)pow(scale_factor, l), sized cvRound(size / scale),
+  // each resampled from the level before with INTER_LINEAR_EXACT; and each
+  // level's share of `features`, a geometric series with ratio
+  // 1 / scale_factor, the last level taking what is left.
+  float scale_of(int level) const {
+    return static_cast<float>(std::pow(static_cast<double>(options_.scale_factor), static_cast<double>(level)));
+  }
+  void build_pyramid(const cv::Mat& gray) {
+    pyramid_.resize(static_cast<std::size_t>(options_.n_levels));
+    pyramid_[0] = gray;
+    for (int l = 1; l < options_.n_levels; ++l) {
+      const float s = scale_of(l);
+      const cv::Size size(cvRound(static_cast<float>(gray.cols) / s), cvRound(static_cast<float>(gray.rows) / s));
+      cv::resize(pyramid_[static_cast<std::size_t>(l - 1)], pyramid_[static_cast<std::size_t>(l)], size, 0, 0,
+                 cv::INTER_LINEAR_EXACT);
+    }
+  }
+  std::vector<int> level_quotas(int features) const {
+    const int n = options_.n_levels;
+    std::vector<int> q(static_cast<std::size_t>(n));
+    const float factor = static_cast<float>(1.0 / static_cast<double>(options_.scale_factor));
+    float per_scale = features * (1 - factor) / (1 - static_cast<float>(std::pow(double(factor), double(n))));
+    int sum = 0;
+    for (int l = 0; l < n - 1; ++l) {
+      q[static_cast<std::size_t>(l)] = cvRound(per_scale);
+      sum += q[static_cast<std::size_t>(l)];
+      per_scale *= factor;
+    }
+    q[static_cast<std::size_t>(n - 1)] = std::max(features - sum, 0);
+    return q;
   }
 
-  // Every band's corners whose centre it owns, in band order.
-  void detect_in_bands(const cv::Mat& gray) {
-    run_parallel(static_cast<int>(bands_.size()), threads_, [&](int b) {
-      Band& band = bands_[static_cast<std::size_t>(b)];
-      band.detector->detect(gray.rowRange(band.r0, band.r1), band.keypoints);
+  // Every level cut into up to threads_ bands of at least twice the margin.
+  void plan_bands() {
+    const int margin = options_.edge_threshold;
+    const int oversample = 3;  // the spares the whole-frame detector keeps with the grid on
+    const std::vector<int> quota = level_quotas(options_.max_features * oversample);
+    std::size_t n = 0;
+    for (int l = 0; l < options_.n_levels; ++l) {
+      const int rows = pyramid_[static_cast<std::size_t>(l)].rows;
+      const int count = std::max(1, std::min(threads_, rows / (2 * margin)));
+      for (int b = 0; b < count; ++b, ++n) {
+        if (bands_.size() <= n) bands_.push_back(Band{});
+        Band& band = bands_[n];
+        band.level = l;
+        band.y0 = static_cast<int>(static_cast<long long>(rows) * b / count);
+        band.y1 = static_cast<int>(static_cast<long long>(rows) * (b + 1) / count);
+        band.r0 = std::max(0, band.y0 - margin);
+        band.r1 = std::min(rows, band.y1 + margin);
+        const int share = std::max(1, static_cast<int>(static_cast<long long>(quota[static_cast<std::size_t>(l)]) *
+                                                       (band.y1 - band.y0) / std::max(1, rows)));
+        if (!band.detector) band.detector = make_detector(share, options_.fast_threshold, 1);
+        band.detector->setMaxFeatures(share);
+      }
+    }
+    bands_.resize(n);
+  }
+
+  cv::Mat band_rows(const Band& band) const {
+    return pyramid_[static_cast<std::size_t>(band.level)].rowRange(band.r0, band.r1);
+  }
+
+  // Every band's corners in its rows, placed in the frame as cv::ORB places
+  // a level's corners (level pixel times the level's scale); by level, then band.
+  void detect_in_bands() {
+    run_parallel(static_cast<int>(bands_.size()), threads_, [&](int i, int) {
+      Band& band = bands_[static_cast<std::size_t>(i)];
+      band.detector->detect(band_rows(band), band.keypoints);
+      const float s = scale_of(band.level);
       std::size_t w = 0;
       for (cv::KeyPoint k : band.keypoints) {
-        k.pt.y += static_cast<float>(band.r0);
-        if (k.pt.y >= static_cast<float>(band.y0) && k.pt.y < static_cast<float>(band.y1)) band.keypoints[w++] = k;
+        const float y = k.pt.y + static_cast<float>(band.r0);
+        if (y < static_cast<float>(band.y0) || y >= static_cast<float>(band.y1)) continue;
+        k.pt = cv::Point2f(k.pt.x, y) * s;
+        k.octave = band.level;
+        k.size = static_cast<float>(options_.edge_threshold) * s;
+        band.keypoints[w++] = k;
       }
       band.keypoints.resize(w);
     });
     for (const Band& band : bands_) keypoints_.insert(keypoints_.end(), band.keypoints.begin(), band.keypoints.end());
   }
 
-  // Each kept keypoint described in the band that owns it; the result in
-  // strength order.
-  void describe_in_bands(const cv::Mat& gray) {
+  // The band of `level` that owns level row y.
+  std::size_t band_of(int level, float y) const {
+    std::size_t found = bands_.size();
+    for (std::size_t i = 0; i < bands_.size(); ++i)
+      if (bands_[i].level == level && (found == bands_.size() || static_cast<float>(bands_[i].y0) <= y)) found = i;
+    return found;
+  }
+
+  // Each kept keypoint described by the band of its level that owns its row
+  // (on the band's rows, smoothed as cv::ORB smooths the level); the result
+  // in strength order.
+  void describe_in_bands() {
     for (Band& band : bands_) band.keypoints.clear();
-    for (const cv::KeyPoint& k : keypoints_) bands_[static_cast<std::size_t>(band_of(k.pt.y))].keypoints.push_back(k);
-    run_parallel(static_cast<int>(bands_.size()), threads_, [&](int b) {
-      Band& band = bands_[static_cast<std::size_t>(b)];
-      for (cv::KeyPoint& k : band.keypoints) k.pt.y -= static_cast<float>(band.r0);
-      band.detector->compute(gray.rowRange(band.r0, band.r1), band.keypoints, band.descriptors);
-      for (cv::KeyPoint& k : band.keypoints) k.pt.y += static_cast<float>(band.r0);
+    for (std::size_t i = 0; i < keypoints_.size(); ++i) {
+      cv::KeyPoint k = keypoints_[i];
+      const float s = scale_of(k.octave);
+      const float y = k.pt.y / s;
+      Band& band = bands_[band_of(k.octave, y)];
+      k.pt = cv::Point2f(k.pt.x / s, y - static_cast<float>(band.r0));
+      k.octave = 0;
+      k.class_id = static_cast<int>(i);  // which keypoint it is, through the compute
+      band.keypoints.push_back(k);
+    }
+    run_parallel(static_cast<int>(bands_.size()), threads_, [&](int i, int) {
+      Band& band = bands_[static_cast<std::size_t>(i)];
+      if (!band.keypoints.empty()) band.detector->compute(band_rows(band), band.keypoints, band.descriptors);
     });
     rows_.clear();
     for (const Band& band : bands_)
       for (std::size_t i = 0; i < band.keypoints.size(); ++i)
-        rows_.push_back({&band.keypoints[i], band.descriptors.ptr(static_cast<int>(i))});
+        rows_.push_back({&keypoints_[static_cast<std::size_t>(band.keypoints[i].class_id)],
+                         band.descriptors.ptr(static_cast<int>(i))});
     std::sort(rows_.begin(), rows_.end(), [](const Row& a, const Row& b) { return stronger(*a.k, *b.k); });
-    keypoints_.resize(rows_.size());
+    described_.resize(rows_.size());
     descriptors_.create(static_cast<int>(rows_.size()), kDescriptorBytes, CV_8UC1);
     for (std::size_t i = 0; i < rows_.size(); ++i) {
-      keypoints_[i] = *rows_[i].k;
+      described_[i] = *rows_[i].k;
       std::memcpy(descriptors_.ptr(static_cast<int>(i)), rows_[i].d, kDescriptorBytes);
     }
+    keypoints_.swap(described_);
   }
 
   // Keeps at most max_features keypoints spread over the grid.
@@ -227,7 +288,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
       for (int c = 0; c < cells; ++c)
         if (counts_[c] * 4 < quota) short_.push_back(c);
       extra_.resize(short_.size());
-      run_parallel(static_cast<int>(short_.size()), threads_, [&](int i) {
+      run_parallel(static_cast<int>(short_.size()), threads_, [&](int i, int worker) {
         const int c = short_[static_cast<std::size_t>(i)];
         std::vector<cv::KeyPoint>& found = extra_[static_cast<std::size_t>(i)];
         found.clear();
@@ -237,7 +298,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
         const cv::Rect roi = (cell + cv::Size(2 * margin, 2 * margin) - cv::Point(margin, margin)) &
                              cv::Rect(0, 0, gray.cols, gray.rows);
         if (roi.width <= 2 * margin || roi.height <= 2 * margin) return;
-        retries_[static_cast<std::size_t>(i % threads_)]->detect(gray(roi), found);
+        retries_[static_cast<std::size_t>(worker)]->detect(gray(roi), found);
         std::size_t w = 0;
         for (cv::KeyPoint k : found) {
           k.pt.x += static_cast<float>(roi.x);
@@ -291,8 +352,9 @@ class CpuOrbExtractor final : public FeatureExtractor {
   int threads_;
   cv::Ptr<cv::ORB> detector_;
   std::vector<cv::Ptr<cv::ORB>> retries_;
+  std::vector<cv::Mat> pyramid_;
   std::vector<Band> bands_;
-  std::vector<cv::KeyPoint> keypoints_;
+  std::vector<cv::KeyPoint> keypoints_, described_;
   std::vector<int> short_;
   std::vector<std::vector<cv::KeyPoint>> extra_;
   std::vector<Row> rows_;

@@ -65,11 +65,13 @@ struct OrbOptions {
   int grid_rows = 6;           // [1, 64]
   int min_fast_threshold = 7;  // FAST threshold of the retry in short cells
   // CPU threads of the cv::ORB extractor, [0, 64]; 0: one per core. With
-  // more than one, the frame is cut into as many horizontal bands (fewer on
-  // frames too short for them), each detected and described on its own
-  // thread with a margin wide enough for the coarsest level, so the
-  // features are the same whatever the scheduling but differ a little from
-  // one band's. The other extractors ignore it.
+  // more than one, the pyramid is built once as cv::ORB builds it and each
+  // level is cut into up to that many horizontal bands, each detected and
+  // described on its own thread with edge_threshold rows more each way: a
+  // corner is found and placed where one thread finds it, but the strongest
+  // are kept per band rather than per level, so the features differ a
+  // little from one thread's. They never depend on the scheduling. The
+  // other extractors ignore it.
   int threads = 1;
 };
 

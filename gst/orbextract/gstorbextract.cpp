@@ -22,11 +22,11 @@
  * short are searched again with `min-fast-threshold`: aerial frames have wide
  * textureless areas (water, fields, roofs) and registration needs spread.
  *
- * On the CPU, `n-threads` above 1 cuts each frame into as many horizontal
- * bands (fewer where the frame is too short for them), each detected and
- * described on its own thread, with a margin wide enough for the coarsest
- * pyramid level; the features are the same on every run, and close to, but
- * not identical with, those of one thread.
+ * On the CPU, `n-threads` above 1 cuts each pyramid level into up to that
+ * many horizontal bands, each detected and described on its own thread; a
+ * corner is found where one thread finds it, but the strongest are kept per
+ * band, so the features are close to, not identical with, one thread's
+ * (the same on every run).
  *
  * Reads: nothing. Writes: #GstAeroFeaturesMeta (frame id = 0-based count of
  * frames this element has seen since it started).
@@ -414,9 +414,9 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                        kDefaults.min_fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_N_THREADS,
       g_param_spec_uint("n-threads", "Threads",
-                        "CPU threads of backend=cpu (0 = one per core): more than one cuts frames into that many "
-                        "horizontal bands (fewer on short frames), detected and described in parallel; the "
-                        "features then differ slightly from one thread's", 0, 64,
+                        "CPU threads of backend=cpu (0 = one per core): more than one cuts each pyramid level into "
+                        "that many horizontal bands (fewer on short levels), detected and described in parallel; "
+                        "the features then differ slightly from one thread's", 0, 64,
                         static_cast<guint>(kDefaults.threads), flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",

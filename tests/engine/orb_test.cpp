@@ -1,7 +1,13 @@
 #include "orb.h"
 
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <map>
+
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "flight_score.h"
 #include "test_util.h"
@@ -119,48 +125,130 @@ std::size_t near_row(const Features& f, float y, float r) {
   return n;
 }
 
-// With threads the frame is cut into bands; the bands, not the scheduling
-// or the thread count past what the frame allows, decide the features.
-TEST(Orb, BandsGiveTheSameFeaturesWhateverTheThreads) {
+// With threads each pyramid level is cut into bands; the bands, not the
+// scheduling, decide the features.
+TEST(Orb, BandsGiveTheSameFeaturesOnEveryRun) {
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 100, 1280, 720)));
   OrbOptions o;
   o.max_features = 2000;
-  Features one, three, again, many;
+  Features one, three, again, other;
   make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), one);
   o.threads = 3;
   auto ex = make_feature_extractor(o, Backend::Cpu);
   ex->extract(testing::gray_view(g), three);
   ex->extract(testing::gray_view(g), again);
-  o.threads = 64;  // 720 rows hold 3 bands of twice the 114-row margin
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), many);
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), other);
   EXPECT_EQ(three.descriptor_words, again.descriptor_words);
-  EXPECT_EQ(three.descriptor_words, many.descriptor_words);
-  ASSERT_EQ(three.size(), many.size());
+  EXPECT_EQ(three.descriptor_words, other.descriptor_words);
+  ASSERT_EQ(three.size(), other.size());
   for (std::size_t i = 0; i < three.size(); ++i) {
-    EXPECT_EQ(three.keypoints[i].x, many.keypoints[i].x);
-    EXPECT_EQ(three.keypoints[i].y, many.keypoints[i].y);
+    EXPECT_EQ(three.keypoints[i].x, other.keypoints[i].x);
+    EXPECT_EQ(three.keypoints[i].y, other.keypoints[i].y);
   }
-  EXPECT_EQ(three.size(), one.size());
-  EXPECT_NE(three.descriptor_words, one.descriptor_words);  // three bands, not one
-  // Strongest first, as with one band.
+  EXPECT_GE(three.size() * 100, one.size() * 99);
+  EXPECT_NE(three.descriptor_words, one.descriptor_words);  // bands, not the whole frame
+  // Strongest first, as with one thread.
   for (std::size_t i = 1; i < three.size(); ++i) ASSERT_GE(three.keypoints[i - 1].response, three.keypoints[i].response);
-  // No seam: the rows where bands meet (240 and 480) keep their corners.
+  // No seam: the level-0 rows where bands meet (240 and 480) keep their corners.
   for (float seam : {240.f, 480.f})
     EXPECT_GE(near_row(three, seam, 30.f) * 10, near_row(one, seam, 30.f) * 8) << "seam at row " << seam;
 }
 
-// A frame too short for two bands is one band: the same features as one thread.
-TEST(Orb, SmallFramesAreOneBand) {
-  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 640, 360)));
+// A corner a band finds on a coarse level is reported where the whole-frame
+// detector reports it. Bands cut from the frame, each with a pyramid of its
+// own, placed their coarse corners up to a pixel off (cv::ORB's level sizes
+// are rounded, so a pyramid's levels stretch with the rows it starts from),
+// and registered UHD flights worse (local p95 0.50 px against 0.44); bands
+// cut from the levels of one pyramid place them exactly.
+TEST(Orb, BandCornersLieWhereTheWholeFrameReportsThem) {
   OrbOptions o;
-  Features one, four;
+  o.max_features = 3000;
+  auto whole = make_feature_extractor(o, Backend::Cpu);
+  o.threads = 2;
+  auto banded = make_feature_extractor(o, Backend::Cpu);
+  // The same corner in both: same level, same column, the nearest row within
+  // 2 px. A corner's two rows also differ by a rounding (each level's pixel
+  // grid in a band is offset from the frame's), which averages out over
+  // corners at every sub-pixel phase (the frames are turned a little); a
+  // stretch does not. The mean offset per level and 108-row stripe:
+  std::map<std::pair<int, int>, std::pair<double, int>> bins;
+  for (double deg : {2.0, 5.0, -3.0, 8.0}) {
+    const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(1500.3f, 1200.7f), deg, 1.0);
+    cv::Mat turned;
+    cv::warpAffine(testing::terrain(), turned, rot, testing::terrain().size());
+    const cv::Mat g = testing::to_gray(turned(cv::Rect(540, 660, 1920, 1080)));
+    Features one, two;
+    whole->extract(testing::gray_view(g), one);
+    banded->extract(testing::gray_view(g), two);
+    for (const Keypoint& b : two.keypoints) {
+      if (b.octave < 2) continue;
+      const Keypoint* match = nullptr;
+      for (const Keypoint& a : one.keypoints)
+        if (a.octave == b.octave && a.x == b.x && std::abs(a.y - b.y) < 2.f &&
+            (!match || std::abs(a.y - b.y) < std::abs(match->y - b.y)))
+          match = &a;
+      if (!match) continue;
+      auto& bin = bins[{b.octave, static_cast<int>(b.y / 108)}];
+      bin.first += b.y - match->y;
+      ++bin.second;
+    }
+  }
+  double worst = 0;
+  int used = 0;
+  for (const auto& [key, bin] : bins) {
+    if (bin.second < 30) continue;
+    ++used;
+    worst = std::max(worst, std::abs(bin.first / bin.second));
+  }
+  std::printf("[ bands ] %d level stripes, worst mean row offset %.3f px\n", used, worst);
+  EXPECT_GE(used, 15);
+  EXPECT_LT(worst, 0.05) << "px";
+}
+
+// Keypoints with their descriptors, in (level, row, column) order.
+std::vector<std::pair<Keypoint, std::array<std::uint64_t, 4>>> sorted_features(const Features& f) {
+  std::vector<std::pair<Keypoint, std::array<std::uint64_t, 4>>> v;
+  for (std::size_t i = 0; i < f.size(); ++i) {
+    std::array<std::uint64_t, 4> d;
+    std::copy_n(&f.descriptor_words[i * 4], 4, d.begin());
+    v.emplace_back(f.keypoints[i], d);
+  }
+  std::sort(v.begin(), v.end(), [](const auto& p, const auto& q) {
+    const Keypoint &a = p.first, &b = q.first;
+    if (a.octave != b.octave) return a.octave < b.octave;
+    if (a.y != b.y) return a.y < b.y;
+    return a.x < b.x;
+  });
+  return v;
+}
+
+// On a frame too short for two bands on any level, the levels run one band
+// each: exactly the features of cv::ORB over the whole frame, which shows the
+// pyramid, the levels' quotas and the placement are cv::ORB's own.
+TEST(Orb, OneBandPerLevelIsTheWholeFrameDetector) {
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 400, 120)));
+  OrbOptions o;
+  o.max_features = 300;
+  Features one, two;
   make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), one);
-  o.threads = 4;
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), four);
-  EXPECT_EQ(one.descriptor_words, four.descriptor_words);
+  o.threads = 2;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), two);
+  ASSERT_GT(one.size(), 50u);
+  // The same features; one thread keeps cv::ORB's order, bands strongest first.
+  const auto a = sorted_features(one), b = sorted_features(two);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].first.x, b[i].first.x) << i;
+    EXPECT_EQ(a[i].first.y, b[i].first.y) << i;
+    EXPECT_EQ(a[i].first.octave, b[i].first.octave) << i;
+    EXPECT_EQ(a[i].first.size, b[i].first.size) << i;
+    EXPECT_EQ(a[i].first.angle, b[i].first.angle) << i;
+    EXPECT_EQ(a[i].first.response, b[i].first.response) << i;
+    EXPECT_EQ(a[i].second, b[i].second) << i;
+  }
   o.threads = 0;  // one per core
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), four);
-  EXPECT_EQ(one.descriptor_words, four.descriptor_words);
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), two);
+  EXPECT_EQ(one.size(), two.size());
 }
 
 // Bands register a rendered HD flight as well as one band.
