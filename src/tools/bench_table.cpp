@@ -502,7 +502,7 @@ int main(int argc, char** argv) {
                 lsh->accuracy.local_p95, ours->accuracy.drift_final_percent, bf->accuracy.drift_final_percent,
                 lsh->accuracy.drift_final_percent);
     if (threaded)
-      std::printf("  On 2 threads (`orbextract n-threads=2`, the frame in bands) extraction takes %.1f ms instead of "
+      std::printf("  On 2 threads (`orbextract n-threads=2`) extraction takes %.1f ms instead of "
                   "%.1f (%.2fx), the pipeline %.1f frames/s instead of %.1f; local p95 %.2f px, drift %.3f %%.\n",
                   threaded->extract_ms, ours->extract_ms, ours->extract_ms / threaded->extract_ms, threaded->fps,
                   ours->fps, threaded->accuracy.local_p95, threaded->accuracy.drift_final_percent);
