@@ -93,25 +93,34 @@ TEST(OrbExtract, AttachesFeaturesAndPassesVideoUnchanged) {
   gst_harness_teardown(h);
 }
 
+// Pushes `img` as I420 (whose luma the extractors read as it is) through
+// the harness `launch` and checks that the features meta carries `ref`.
+void expect_features_of_i420(const char* launch, const cv::Mat& img, const Features& ref) {
+  GstHarness* h = gst_harness_new_parse(launch);
+  gst_harness_set_src_caps_str(h, caps_string("I420", img.cols, img.rows).c_str());
+  GstBuffer* out = push_pull(h, img, "I420");
+  const GstAeroFeaturesMeta* m = out ? gst_buffer_get_aero_features_meta(out) : nullptr;
+  EXPECT_NE(m, nullptr);
+  if (m) {
+    EXPECT_EQ(m->n_features, ref.size());
+    if (m->n_features == ref.size()) {
+      EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
+    }
+  }
+  if (out) gst_buffer_unref(out);
+  gst_harness_teardown(h);
+}
+
 // Width 637 (not a multiple of 4): I420's luma stride is padded to 640. The
 // features must be those of the packed image.
 TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   const cv::Mat img = texture(637, 401);
-  GstHarness* h = gst_harness_new("orbextract");
-  gst_harness_set_src_caps_str(h, caps_string("I420", 637, 401).c_str());
-  GstBuffer* out = push_pull(h, img, "I420");
-  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
-  ASSERT_NE(m, nullptr);
   // The element's default backend is the engine's (resolve()).
-  const Features ref = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Auto));
-  ASSERT_EQ(m->n_features, ref.size());
-  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
-  gst_buffer_unref(out);
-  gst_harness_teardown(h);
+  expect_features_of_i420("orbextract", img, features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Auto)));
 }
 
-// n-threads: one by default; on the CPU more cut the frame into bands, the
-// features those of the engine's extractor with as many threads.
+// n-threads: one by default; on the CPU more cut the pyramid levels into
+// bands, the features those of the engine's extractor with as many threads.
 TEST(OrbExtract, NThreadsGivesTheEnginesBandedFeatures) {
   GstElement* e = gst_element_factory_make("orbextract", nullptr);
   guint threads = 99;
@@ -120,20 +129,12 @@ TEST(OrbExtract, NThreadsGivesTheEnginesBandedFeatures) {
   gst_object_unref(e);
 
   const cv::Mat img = texture(1280, 720);
-  GstHarness* h = gst_harness_new_parse("orbextract backend=cpu n-threads=3");
-  gst_harness_set_src_caps_str(h, caps_string("I420", 1280, 720).c_str());
-  GstBuffer* out = push_pull(h, img, "I420");
-  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
-  ASSERT_NE(m, nullptr);
   OrbOptions o;
   o.threads = 3;
-  const Features ref = features_of(img, *make_feature_extractor(o, Backend::Cpu));
+  const Features banded = features_of(img, *make_feature_extractor(o, Backend::Cpu));
   const Features one = features_of(img, *make_feature_extractor(OrbOptions{}, Backend::Cpu));
-  ASSERT_EQ(m->n_features, ref.size());
-  EXPECT_EQ(0, std::memcmp(m->descriptors, ref.descriptor_words.data(), ref.size() * 32));
-  EXPECT_NE(0, std::memcmp(m->descriptors, one.descriptor_words.data(), std::min(ref.size(), one.size()) * 32));
-  gst_buffer_unref(out);
-  gst_harness_teardown(h);
+  EXPECT_NE(banded.descriptor_words, one.descriptor_words);
+  expect_features_of_i420("orbextract backend=cpu n-threads=3", img, banded);
 }
 
 TEST(OrbExtract, RefusesUnsupportedCaps) {
