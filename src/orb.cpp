@@ -68,7 +68,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
         threads_(o.threads > 0 ? o.threads
                                : static_cast<int>(std::max(1u, std::min(64u, std::thread::hardware_concurrency())))) {
     const int oversample = options_.grid ? 3 : 1;
-    detector_ = make_detector(options_.max_features * oversample, options_.fast_threshold);
+    if (threads_ == 1) detector_ = make_detector(options_.max_features * oversample, options_.fast_threshold);
     if (options_.grid) {
       const int cells = options_.grid_cols * options_.grid_rows;
       const int per_cell = std::max(4, options_.max_features / cells);
@@ -96,6 +96,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
           keypoints_.resize(static_cast<std::size_t>(options_.max_features));
       }
       describe_in_bands();
+      pyramid_[0].release();  // the caller's pixels, not kept past the call
     } else if (options_.grid) {
       detector_->detect(gray, keypoints_);
       distribute(gray);
@@ -177,7 +178,9 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const int oversample = 3;  // the spares the whole-frame detector keeps with the grid on
     const std::vector<int> quota = level_quotas(options_.max_features * oversample);
     std::size_t n = 0;
+    first_band_.resize(static_cast<std::size_t>(options_.n_levels) + 1);
     for (int l = 0; l < options_.n_levels; ++l) {
+      first_band_[static_cast<std::size_t>(l)] = n;
       const int rows = pyramid_[static_cast<std::size_t>(l)].rows;
       const int count = std::max(1, std::min(threads_, rows / (2 * margin)));
       for (int b = 0; b < count; ++b, ++n) {
@@ -195,6 +198,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
       }
     }
     bands_.resize(n);
+    first_band_.back() = n;
   }
 
   cv::Mat band_rows(const Band& band) const {
@@ -224,10 +228,9 @@ class CpuOrbExtractor final : public FeatureExtractor {
 
   // The band of `level` that owns level row y.
   std::size_t band_of(int level, float y) const {
-    std::size_t found = bands_.size();
-    for (std::size_t i = 0; i < bands_.size(); ++i)
-      if (bands_[i].level == level && (found == bands_.size() || static_cast<float>(bands_[i].y0) <= y)) found = i;
-    return found;
+    std::size_t i = first_band_[static_cast<std::size_t>(level)];
+    while (i + 1 < first_band_[static_cast<std::size_t>(level) + 1] && static_cast<float>(bands_[i + 1].y0) <= y) ++i;
+    return i;
   }
 
   // Each kept keypoint described by the band of its level that owns its row
@@ -354,6 +357,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
   std::vector<cv::Ptr<cv::ORB>> retries_;
   std::vector<cv::Mat> pyramid_;
   std::vector<Band> bands_;
+  std::vector<std::size_t> first_band_;  // level l's bands: [first_band_[l], first_band_[l + 1])
   std::vector<cv::KeyPoint> keypoints_, described_;
   std::vector<int> short_;
   std::vector<std::vector<cv::KeyPoint>> extra_;
