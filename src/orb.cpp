@@ -67,8 +67,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
       : options_(o),
         threads_(o.threads > 0 ? o.threads
                                : static_cast<int>(std::max(1u, std::min(64u, std::thread::hardware_concurrency())))) {
-    const int oversample = options_.grid ? 3 : 1;
+    const int oversample = options_.grid ? kGridSpares : 1;
     if (threads_ == 1) detector_ = make_detector(options_.max_features * oversample, options_.fast_threshold);
+    for (int l = 0; l < options_.n_levels; ++l) scales_.push_back(scale_of(l));
+    if (threads_ > 1) level_quota_ = level_quotas(options_.max_features * kGridSpares);
     if (options_.grid) {
       const int cells = options_.grid_cols * options_.grid_rows;
       const int per_cell = std::max(4, options_.max_features / cells);
@@ -151,7 +153,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
     pyramid_.resize(static_cast<std::size_t>(options_.n_levels));
     pyramid_[0] = gray;
     for (int l = 1; l < options_.n_levels; ++l) {
-      const float s = scale_of(l);
+      const float s = scales_[static_cast<std::size_t>(l)];
       const cv::Size size(cvRound(static_cast<float>(gray.cols) / s), cvRound(static_cast<float>(gray.rows) / s));
       cv::resize(pyramid_[static_cast<std::size_t>(l - 1)], pyramid_[static_cast<std::size_t>(l)], size, 0, 0,
                  cv::INTER_LINEAR_EXACT);
@@ -175,8 +177,6 @@ class CpuOrbExtractor final : public FeatureExtractor {
   // Every level cut into up to threads_ bands of at least twice the margin.
   void plan_bands() {
     const int margin = options_.edge_threshold;
-    const int oversample = 3;  // the spares the whole-frame detector keeps with the grid on
-    const std::vector<int> quota = level_quotas(options_.max_features * oversample);
     std::size_t n = 0;
     first_band_.resize(static_cast<std::size_t>(options_.n_levels) + 1);
     for (int l = 0; l < options_.n_levels; ++l) {
@@ -191,7 +191,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
         band.y1 = static_cast<int>(static_cast<long long>(rows) * (b + 1) / count);
         band.r0 = std::max(0, band.y0 - margin);
         band.r1 = std::min(rows, band.y1 + margin);
-        const int share = std::max(1, static_cast<int>(static_cast<long long>(quota[static_cast<std::size_t>(l)]) *
+        const int share = std::max(1, static_cast<int>(static_cast<long long>(level_quota_[static_cast<std::size_t>(l)]) *
                                                        (band.y1 - band.y0) / std::max(1, rows)));
         if (!band.detector) band.detector = make_detector(share, options_.fast_threshold, 1);
         band.detector->setMaxFeatures(share);
@@ -211,7 +211,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
     run_parallel(static_cast<int>(bands_.size()), threads_, [&](int i, int) {
       Band& band = bands_[static_cast<std::size_t>(i)];
       band.detector->detect(band_rows(band), band.keypoints);
-      const float s = scale_of(band.level);
+      const float s = scales_[static_cast<std::size_t>(band.level)];
       std::size_t w = 0;
       for (cv::KeyPoint k : band.keypoints) {
         const float y = k.pt.y + static_cast<float>(band.r0);
@@ -240,7 +240,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
     for (Band& band : bands_) band.keypoints.clear();
     for (std::size_t i = 0; i < keypoints_.size(); ++i) {
       cv::KeyPoint k = keypoints_[i];
-      const float s = scale_of(k.octave);
+      const float s = scales_[static_cast<std::size_t>(k.octave)];
       const float y = k.pt.y / s;
       Band& band = bands_[band_of(k.octave, y)];
       k.pt = cv::Point2f(k.pt.x / s, y - static_cast<float>(band.r0));
@@ -351,8 +351,14 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const std::uint8_t* d;
   };
 
+  // Corners the detector keeps per kept keypoint with the grid on (spares
+  // for the selection); the bands always keep them.
+  static constexpr int kGridSpares = 3;
+
   OrbOptions options_;
   int threads_;
+  std::vector<float> scales_;      // each level's scale, as cv::ORB has it
+  std::vector<int> level_quota_;   // each level's share of the spares (bands only)
   cv::Ptr<cv::ORB> detector_;
   std::vector<cv::Ptr<cv::ORB>> retries_;
   std::vector<cv::Mat> pyramid_;

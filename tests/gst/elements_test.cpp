@@ -1,5 +1,4 @@
 // GstHarness and pipeline tests of orbextract, hashmatch and mosaicstitch.
-#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
