@@ -5,6 +5,7 @@ engine_sources = files(
   'canvas.cpp',
   'estimate.cpp',
   'orb.cpp',
+  'parallel.cpp',
   'orb_portable.cpp',
   'orb_select.cpp',
   'flight.cpp',

@@ -1,19 +1,17 @@
 #include "orb.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
-#include <exception>
-#include <functional>
 #include <numeric>
 #include <stdexcept>
 #include <string>
-#include <thread>
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "parallel.h"
 
 namespace aeromosaic {
 
@@ -25,28 +23,6 @@ void check_range(const char* name, double value, double lo, double hi) {
                                 std::to_string(value) + " is outside [" + std::to_string(lo) +
                                 ", " + std::to_string(hi) + "]");
   }
-}
-
-// Runs task(i, w) for every i in [0, n) on up to `threads` threads (w, in
-// [0, threads), says which; the caller's is 0), each taking the next task
-// when done with one; rethrows the first task's exception once all are done.
-void run_parallel(int n, int threads, const std::function<void(int, int)>& task) {
-  const int t = std::max(1, std::min(n, threads));
-  std::vector<std::exception_ptr> failed(static_cast<std::size_t>(t));
-  std::atomic<int> next{0};
-  auto worker = [&](int w) {
-    try {
-      for (int i = next++; i < n; i = next++) task(i, w);
-    } catch (...) {
-      failed[static_cast<std::size_t>(w)] = std::current_exception();
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < t; ++w) pool.emplace_back(worker, w);
-  worker(0);
-  for (std::thread& th : pool) th.join();
-  for (const std::exception_ptr& e : failed)
-    if (e) std::rethrow_exception(e);
 }
 
 // Strongest first, ties broken by position so the order is deterministic.
@@ -65,8 +41,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
  public:
   explicit CpuOrbExtractor(const OrbOptions& o)
       : options_(o),
-        threads_(o.threads > 0 ? o.threads
-                               : static_cast<int>(std::max(1u, std::min(64u, std::thread::hardware_concurrency())))) {
+        threads_(resolve_threads(o.threads)) {
     const int oversample = options_.grid ? kGridSpares : 1;
     if (threads_ == 1) detector_ = make_detector(options_.max_features * oversample, options_.fast_threshold);
     for (int l = 0; l < options_.n_levels; ++l) scales_.push_back(scale_of(l));
@@ -384,7 +359,7 @@ void validate(const OrbOptions& o) {
   check_range("grid-cols", o.grid_cols, 1, 64);
   check_range("grid-rows", o.grid_rows, 1, 64);
   check_range("min-fast-threshold", o.min_fast_threshold, 1, 255);
-  check_range("n-threads", o.threads, 0, 64);
+  check_range("n-threads", o.threads, 0, kMaxThreads);
 }
 
 void FeatureExtractor::extract_device(const GrayView&, const void*, Features&) {

@@ -55,6 +55,7 @@
 #include "common/frameconvert.h"
 #include "common/pinnedallocator.h"
 #include "orb.h"
+#include "parallel.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
 #define GST_CAT_DEFAULT gst_orb_extract_debug
@@ -416,7 +417,7 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
       g_param_spec_uint("n-threads", "Threads",
                         "CPU threads of backend=cpu (0 = one per core): more than one cuts each pyramid level into "
                         "that many horizontal bands (fewer on short levels), detected and described in parallel; "
-                        "the features then differ slightly from one thread's", 0, 64,
+                        "the features then differ slightly from one thread's", 0, aeromosaic::kMaxThreads,
                         static_cast<guint>(kDefaults.threads), flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
