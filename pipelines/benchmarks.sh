@@ -42,7 +42,7 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "lawnmower path with a turn, 1 degree tilt wobble, sensor noise, JPEG quality 90; three flights"
   echo "per resolution, differing in seed, and every figure of the first table is their mean), inside the same"
   echo "keyframe tracker and RANSAC, so rows differ only in feature extraction and matching. Times are"
-  echo "wall-clock means per frame on one thread (but for the row on 2 threads, whose extraction uses two);"
+  echo "wall-clock means per frame on one thread (but for the row on 2 threads, whose extraction and matching use two);"
   echo "ratios are computed within the run, so they hold on a"
   echo "busy machine even when the absolute numbers move. Accuracy is against the renderer's exact truth:"
   echo "local p95 is the 95th percentile of the corner error of each frame's transform to its keyframe,"

@@ -5,24 +5,44 @@
 #include <string>
 
 #include "nearest.h"
+#include "parallel.h"
 
 namespace aeromosaic {
 
-void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out) {
-  out.assign(query.count, Nearest2{});
-  for (std::size_t q = 0; q < query.count; ++q) {
+namespace {
+
+// Queries per task when a search is split over threads: enough work to
+// outweigh taking a task, few enough to keep the threads evenly loaded.
+constexpr std::size_t kQueriesPerTask = 256;
+
+// Sets out[q] = nearest(q) for every query, on up to `threads` threads.
+template <typename Nearest>
+void search_each(std::size_t queries, int threads, std::vector<Nearest2>& out, Nearest nearest) {
+  out.assign(queries, Nearest2{});
+  const int tasks = static_cast<int>((queries + kQueriesPerTask - 1) / kQueriesPerTask);
+  run_parallel(tasks, threads, [&](int task, int) {
+    const std::size_t begin = static_cast<std::size_t>(task) * kQueriesPerTask;
+    const std::size_t end = std::min(queries, begin + kQueriesPerTask);
+    for (std::size_t q = begin; q < end; ++q) out[q] = nearest(q);
+  });
+}
+
+}  // namespace
+
+void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out,
+                        int threads) {
+  search_each(query.count, threads, out, [&](std::size_t q) {
     const std::uint64_t* a = query[q];
     Nearest2 best;
     for (std::size_t t = 0; t < train.count; ++t) best.offer(static_cast<int>(t), hamming256(a, train[t]));
-    out[q] = best;
-  }
+    return best;
+  });
 }
 
 void hash_search(const HashTables& tables, DescriptorView train, DescriptorView query,
-                 std::vector<Nearest2>& out) {
-  out.assign(query.count, Nearest2{});
+                 std::vector<Nearest2>& out, int threads) {
   const int m = tables.n_tables();
-  for (std::size_t q = 0; q < query.count; ++q) {
+  search_each(query.count, threads, out, [&](std::size_t q) {
     const std::uint64_t* a = query[q];
     Nearest2 best;
     for (int t = 0; t < m; ++t) {
@@ -34,8 +54,8 @@ void hash_search(const HashTables& tables, DescriptorView train, DescriptorView 
         best.offer(static_cast<int>(i), hamming256(a, train[i]));
       }
     }
-    out[q] = best;
-  }
+    return best;
+  });
 }
 
 void select_matches(const std::vector<Nearest2>& forward, const std::vector<Nearest2>* reverse,
@@ -60,6 +80,9 @@ void validate(const MatcherOptions& o) {
                                 " is outside [0, 256]");
   if (!(o.ratio >= 0.f && o.ratio <= 1.f))
     throw std::invalid_argument("ratio = " + std::to_string(o.ratio) + " is outside [0, 1]");
+  if (o.threads < 0 || o.threads > kMaxThreads)
+    throw std::invalid_argument("n-threads = " + std::to_string(o.threads) + " is outside [0, " +
+                                std::to_string(kMaxThreads) + "]");
 }
 
 namespace {
@@ -67,11 +90,12 @@ namespace {
 // Owns a copy of the train descriptors; subclasses add their index.
 class CpuMatcher : public Matcher {
  public:
-  explicit CpuMatcher(const MatcherOptions& o) : options_(o) {}
+  explicit CpuMatcher(const MatcherOptions& o) : options_(o), threads_(resolve_threads(o.threads)) {}
   void train(DescriptorView train) override {
     train_.assign(train.words, train.words + train.count * kDescriptorWords);
     index();
   }
+  void set_threads(int threads) override { threads_ = resolve_threads(threads); }
   std::size_t train_size() const override { return train_.size() / kDescriptorWords; }
   Backend backend() const override { return Backend::Cpu; }
   void match(DescriptorView query, std::vector<Match>& out) override {
@@ -92,6 +116,7 @@ class CpuMatcher : public Matcher {
   virtual void reverse_search(DescriptorView query, std::vector<Nearest2>& out) = 0;
 
   MatcherOptions options_;
+  int threads_;  // options_.threads resolved
   std::vector<std::uint64_t> train_;
   std::vector<Nearest2> forward_, reverse_;
 };
@@ -104,10 +129,10 @@ class BruteForceMatcher final : public CpuMatcher {
  private:
   void index() override {}
   void search(DescriptorView query, std::vector<Nearest2>& out) override {
-    brute_force_search(query, train_view(), out);
+    brute_force_search(query, train_view(), out, threads_);
   }
   void reverse_search(DescriptorView query, std::vector<Nearest2>& out) override {
-    brute_force_search(train_view(), query, out);
+    brute_force_search(train_view(), query, out, threads_);
   }
 };
 
@@ -119,11 +144,11 @@ class HashTableMatcher final : public CpuMatcher {
  private:
   void index() override { tables_.build(train_view(), options_.n_tables); }
   void search(DescriptorView query, std::vector<Nearest2>& out) override {
-    hash_search(tables_, train_view(), query, out);
+    hash_search(tables_, train_view(), query, out, threads_);
   }
   void reverse_search(DescriptorView query, std::vector<Nearest2>& out) override {
     query_tables_.build(query, options_.n_tables);
-    hash_search(query_tables_, query, train_view(), out);
+    hash_search(query_tables_, query, train_view(), out, threads_);
   }
 
   HashTables tables_, query_tables_;

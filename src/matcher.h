@@ -30,6 +30,10 @@ struct MatcherOptions {
   // Keep a pair only when the query is also the best match of its train
   // descriptor among all query descriptors (searched the same way).
   bool mutual = false;
+  // CPU threads of the search, [0, 64]; 0: one per core. Every query is
+  // searched on its own, so the matches are the same on any number of
+  // threads. The CUDA matcher ignores it.
+  int threads = 1;
 };
 
 void validate(const MatcherOptions& options);
@@ -42,6 +46,9 @@ class Matcher {
   // Matches every query against the train set. `out` is overwritten, sorted by
   // query index, at most one match per query.
   virtual void match(DescriptorView query, std::vector<Match>& out) = 0;
+  // CPU threads of later searches, as MatcherOptions::threads (validated by
+  // the caller); the matches stay the same. Matchers off the CPU ignore it.
+  virtual void set_threads(int threads) { (void)threads; }
   virtual std::size_t train_size() const = 0;
   virtual MatcherKind kind() const = 0;
   virtual Backend backend() const = 0;

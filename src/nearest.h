@@ -12,12 +12,15 @@
 namespace aeromosaic {
 
 // For every query: the two nearest train descriptors over all of `train`.
-void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out);
+// `threads` (a count, at least 1) split the queries; the result is the same.
+void brute_force_search(DescriptorView query, DescriptorView train, std::vector<Nearest2>& out,
+                        int threads = 1);
 
 // For every query: the two nearest train descriptors among those that share
 // its key in at least one table (the best per table, then the best over tables).
+// `threads` as for brute_force_search.
 void hash_search(const HashTables& tables, DescriptorView train, DescriptorView query,
-                 std::vector<Nearest2>& out);
+                 std::vector<Nearest2>& out, int threads = 1);
 
 // Applies max_distance and the ratio test to `forward` and, when `reverse`
 // is given, the mutual check (reverse[train].index1 must be the query).

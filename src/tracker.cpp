@@ -143,6 +143,16 @@ std::unique_ptr<Matcher> Tracker::new_matcher() const {
 
 Tracker::~Tracker() = default;
 
+void Tracker::set_threads(int threads) {
+  MatcherOptions o = options_.matcher;
+  o.threads = threads;
+  validate(o);
+  options_.matcher.threads = threads;
+  for (const auto& kf : keyframes_) kf->matcher->set_threads(threads);
+  for (const auto& kf : spare_) kf->matcher->set_threads(threads);
+  if (place_) place_->set_threads(threads);
+}
+
 void Tracker::reset() {
   while (!keyframes_.empty()) {
     spare_.push_back(std::move(keyframes_.front()));
@@ -364,6 +374,7 @@ void Tracker::rebuild_place_index() {
     MatcherOptions o;
     o.n_tables = options_.matcher.n_tables;
     o.max_distance = options_.matcher.max_distance;
+    o.threads = options_.matcher.threads;
     place_ = make_matcher(MatcherKind::HashTables, o, Backend::Cpu);
   }
   place_->train(DescriptorView{place_words_.data(), place_owner_.size()});

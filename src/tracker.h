@@ -111,6 +111,9 @@ class Tracker {
   // Forgets all keyframes: the next frame starts a new segment (segment ids
   // keep counting up).
   void reset();
+  // CPU threads of matching from now on (MatcherOptions::threads): the
+  // registrations stay the same. Throws std::invalid_argument outside [0, 64].
+  void set_threads(int threads);
   int segments() const { return next_segment_; }
   std::size_t keyframes_kept() const { return keyframes_.size(); }
 

@@ -44,6 +44,7 @@
 
 #include "common/aeroenums.h"
 #include "common/featuresmeta.h"
+#include "parallel.h"
 #include "tracker.h"
 #include "trajectory.h"
 
@@ -67,6 +68,7 @@ enum {
   PROP_MIN_INLIERS,
   PROP_KEYFRAME_OVERLAP,
   PROP_BACKEND,
+  PROP_N_THREADS,
   PROP_POST_MESSAGES,
   PROP_TRAJECTORY_LOCATION,
 };
@@ -148,6 +150,7 @@ static void gst_hash_match_set_property(GObject* object, guint prop_id, const GV
     case PROP_MIN_INLIERS: o.min_inliers = g_value_get_int(value); break;
     case PROP_KEYFRAME_OVERLAP: o.keyframe_overlap = g_value_get_double(value); break;
     case PROP_BACKEND: self->state->backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
+    case PROP_N_THREADS: o.matcher.threads = static_cast<int>(g_value_get_uint(value)); break;
     case PROP_POST_MESSAGES:
       // Read per frame: takes effect at once, nothing to restart.
       self->state->post_messages = g_value_get_boolean(value);
@@ -180,6 +183,7 @@ static void gst_hash_match_get_property(GObject* object, guint prop_id, GValue* 
     case PROP_MIN_INLIERS: g_value_set_int(value, o.min_inliers); break;
     case PROP_KEYFRAME_OVERLAP: g_value_set_double(value, o.keyframe_overlap); break;
     case PROP_BACKEND: g_value_set_enum(value, self->state->backend); break;
+    case PROP_N_THREADS: g_value_set_uint(value, static_cast<guint>(o.matcher.threads)); break;
     case PROP_POST_MESSAGES: g_value_set_boolean(value, self->state->post_messages); break;
     case PROP_TRAJECTORY_LOCATION:
       g_value_set_string(value, self->state->trajectory_location.empty() ? nullptr
@@ -202,7 +206,8 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   const std::string location = st.trajectory_location;
   st.need_update = false;
   GST_OBJECT_UNLOCK(self);
-  // A restart with the same settings continues the flight.
+  // A restart with the same settings continues the flight (n-threads aside:
+  // it changes the speed, never the registrations).
   const std::string key = run_key(options, location);
   const bool resume = st.tracker && key == st.run_key;
   if (resume) {
@@ -216,7 +221,10 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   }
   st.run_key = key;
   try {
-    if (!resume) st.tracker = std::make_unique<aeromosaic::Tracker>(options);
+    if (resume)
+      st.tracker->set_threads(options.matcher.threads);
+    else
+      st.tracker = std::make_unique<aeromosaic::Tracker>(options);
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid hashmatch settings: %s", e.what()), (nullptr));
     return FALSE;
@@ -234,9 +242,9 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
       return FALSE;
     }
   }
-  GST_INFO_OBJECT(self, "matching with %d tables, max distance %d, model %s%s", options.matcher.n_tables,
+  GST_INFO_OBJECT(self, "matching with %d tables, max distance %d, model %s%s, %d threads", options.matcher.n_tables,
                   options.matcher.max_distance, aeromosaic::to_string(options.ransac.model),
-                  options.auto_homography ? " or homography" : "");
+                  options.auto_homography ? " or homography" : "", options.matcher.threads);
   return TRUE;
 }
 
@@ -437,6 +445,11 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
                         "Where matching runs: cpu on the CPU; cuda the CUDA matcher (the CPU's matches, bit for bit; "
                         "an error at start without a CUDA build or device); auto is cuda where available, else cpu",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
+  g_object_class_install_property(gobject_class, PROP_N_THREADS,
+      g_param_spec_uint("n-threads", "Threads",
+                        "CPU threads of matching on the CPU (0 = one per core): the queries are split between "
+                        "them, the matches stay the same; a restart with another value continues the flight",
+                        0, aeromosaic::kMaxThreads, static_cast<guint>(kDefaults.matcher.threads), flags));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",
                            "Post an element message \"aeromosaic-transform\" per frame (frame, pts, status, "

@@ -386,6 +386,8 @@ int main(int argc, char** argv) {
                                          {"UHD", 1920, 1080, 3000}, {"2.7K", 2704, 1521, 5000}};
   if (quick) resolutions.resize(2);
   const MatcherOptions mo = TrackerOptions{}.matcher;  // what hashmatch uses
+  MatcherOptions mo2 = mo;                             // ... with hashmatch n-threads=2
+  mo2.threads = 2;
   const std::vector<Variant> variants = {
       {"OpenCV ORB + BFMatcher kNN", false,
        [] { return std::make_unique<OpenCvKnnMatcher>(cv::BFMatcher::create(cv::NORM_HAMMING), 0.8f); }},
@@ -396,8 +398,8 @@ int main(int argc, char** argv) {
        }},
       {"ours: ORB + CPU brute force", true, [mo] { return make_matcher(MatcherKind::BruteForce, mo, Backend::Cpu); }},
       {"ours: ORB + CPU hash tables", true, [mo] { return make_matcher(MatcherKind::HashTables, mo, Backend::Cpu); }},
-      {"ours: ORB on 2 threads + CPU hash tables", true,
-       [mo] { return make_matcher(MatcherKind::HashTables, mo, Backend::Cpu); }, 2},
+      {"ours on 2 threads: ORB + CPU hash tables", true,
+       [mo2] { return make_matcher(MatcherKind::HashTables, mo2, Backend::Cpu); }, 2},
   };
   std::vector<std::string> names;
   for (const Variant& v : variants) names.push_back(v.name);
@@ -502,10 +504,12 @@ int main(int argc, char** argv) {
                 lsh->accuracy.local_p95, ours->accuracy.drift_final_percent, bf->accuracy.drift_final_percent,
                 lsh->accuracy.drift_final_percent);
     if (threaded)
-      std::printf("  On 2 threads (`orbextract n-threads=2`) extraction takes %.1f ms instead of "
-                  "%.1f (%.2fx), the pipeline %.1f frames/s instead of %.1f; local p95 %.2f px, drift %.3f %%.\n",
-                  threaded->extract_ms, ours->extract_ms, ours->extract_ms / threaded->extract_ms, threaded->fps,
-                  ours->fps, threaded->accuracy.local_p95, threaded->accuracy.drift_final_percent);
+      std::printf("  On 2 threads (`orbextract n-threads=2`, `hashmatch n-threads=2`) extraction takes %.1f ms "
+                  "instead of %.1f (%.2fx), matching %.2f ms instead of %.2f (%.2fx), the pipeline %.1f frames/s "
+                  "instead of %.1f; local p95 %.2f px, drift %.3f %%.\n",
+                  threaded->extract_ms, ours->extract_ms, ours->extract_ms / threaded->extract_ms, threaded->match_ms,
+                  ours->match_ms, ours->match_ms / threaded->match_ms, threaded->fps, ours->fps,
+                  threaded->accuracy.local_p95, threaded->accuracy.drift_final_percent);
   }
   std::printf("\n### Matching alone, HD frame pairs 3 frames apart (a match is correct within 3 px of the truth)\n\n");
   std::printf("| pipeline | precision | recall |\n| --- | --- | --- |\n");

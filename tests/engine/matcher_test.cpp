@@ -173,6 +173,46 @@ TEST(Matchers, RatioAndMutualChecksAgreeBetweenBackends) {
   }
 }
 
+// Threads split the queries between them: the matches are one thread's, pair
+// for pair, for either kind with every check, and after set_threads too.
+TEST(Matchers, ThreadsGiveOneThreadsMatches) {
+  const std::size_t n = 1300;  // not a whole number of a thread's tasks
+  const auto train = testing::random_descriptors(n, 17);
+  const auto query = noisy_copies(train, 14, 18);
+  auto same = [](const std::vector<Match>& a, const std::vector<Match>& b) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (a[i].query != b[i].query || a[i].train != b[i].train || a[i].distance != b[i].distance) return false;
+    return true;
+  };
+  for (MatcherKind kind : {MatcherKind::BruteForce, MatcherKind::HashTables}) {
+    for (bool mutual : {false, true}) {
+      for (float ratio : {0.f, 0.8f}) {
+        MatcherOptions o;
+        o.max_distance = 80;
+        o.ratio = ratio;
+        o.mutual = mutual;
+        auto one = make_matcher(kind, o, Backend::Cpu);
+        one->train({train.data(), n});
+        std::vector<Match> expected, got;
+        one->match({query.data(), n}, expected);
+        ASSERT_GT(expected.size(), n / 2);
+        for (int threads : {2, 3, 0}) {
+          o.threads = threads;
+          auto many = make_matcher(kind, o, Backend::Cpu);
+          many->train({train.data(), n});
+          many->match({query.data(), n}, got);
+          EXPECT_TRUE(same(got, expected)) << to_string(kind) << " mutual " << mutual << " ratio " << ratio
+                                           << " threads " << threads;
+        }
+        one->set_threads(4);
+        one->match({query.data(), n}, got);
+        EXPECT_TRUE(same(got, expected)) << to_string(kind) << " after set_threads(4)";
+      }
+    }
+  }
+}
+
 TEST(Matchers, DeterministicAndTiesBrokenByLowestIndex) {
   // Three identical train descriptors: every backend picks index 0.
   auto train = testing::random_descriptors(3, 9);
@@ -203,6 +243,16 @@ TEST(Matchers, EmptyInputsAndBadOptions) {
   o.n_tables = 10;
   o.max_distance = 300;
   EXPECT_THROW(make_matcher(MatcherKind::HashTables, o, Backend::Cpu), std::invalid_argument);
+  o.max_distance = 64;
+  for (int threads : {-1, 65}) {
+    o.threads = threads;
+    try {
+      make_matcher(MatcherKind::BruteForce, o, Backend::Cpu);
+      ADD_FAILURE() << "threads " << threads << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("n-threads"), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(Matchers, CudaBackendWithoutDeviceIsAClearError) {

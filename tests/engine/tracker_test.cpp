@@ -1,5 +1,7 @@
 #include "tracker.h"
 
+#include <numeric>
+
 #include <gtest/gtest.h>
 
 #include "flight.h"
@@ -223,6 +225,40 @@ TEST(Tracker, AJumpBackRelocalisesInTheSameSegment) {
   n = 0;
   for (const Features& f : a.features) plain.process(n++, f);
   EXPECT_EQ(plain.process(n++, a.features[3]).status, FrameStatus::Lost);
+}
+
+// Matching threads change the speed alone: every frame's registration is one
+// thread's, bit for bit, also after the count changes mid-flight and for a
+// frame found by re-localisation.
+TEST(Tracker, MatchingThreadsLeaveEveryRegistrationAsItIs) {
+  const Flight a = fly(FlightPath::Line, 60, 640, 360, 0.06);
+  TrackerOptions o;
+  Tracker one(o);
+  o.matcher.threads = 3;
+  Tracker many(o);
+  std::vector<std::size_t> order(a.features.size());
+  std::iota(order.begin(), order.end(), 0);
+  order.push_back(3);  // a jump back: re-localised among all keyframes
+  std::int64_t n = 0;
+  bool recovered = false;
+  for (std::size_t i : order) {
+    if (n == 20) many.set_threads(2);
+    const FrameResult expected = one.process(n, a.features[i]);
+    const FrameResult& r = many.process(n++, a.features[i]);
+    ASSERT_EQ(r.status, expected.status) << "frame " << n;
+    EXPECT_EQ(r.ref, expected.ref);
+    EXPECT_EQ(r.keyframe, expected.keyframe);
+    EXPECT_EQ(r.recovered, expected.recovered);
+    EXPECT_EQ(r.matches, expected.matches);
+    EXPECT_EQ(r.inliers, expected.inliers);
+    EXPECT_EQ(r.H_world, expected.H_world) << "frame " << n;
+    recovered = r.recovered;
+  }
+  EXPECT_TRUE(recovered) << "the jump back exercised re-localisation";
+  EXPECT_EQ(many.options().matcher.threads, 2);
+  EXPECT_THROW(many.set_threads(65), std::invalid_argument);
+  EXPECT_THROW(many.set_threads(-1), std::invalid_argument);
+  EXPECT_EQ(many.options().matcher.threads, 2) << "a refused count changes nothing";
 }
 
 TEST(Tracker, OverlapFraction) {

@@ -284,6 +284,20 @@ TEST(HashMatch, DeviceDescriptorsRegisterAsTheHostCopiesDo) {
   EXPECT_EQ(device, host);
 }
 
+// n-threads splits the matching: every transform is one thread's.
+TEST(HashMatch, NThreadsRegistersAsOneThreadDoes) {
+  const auto one = register_frames("orbextract ! hashmatch");
+  const auto many = register_frames("orbextract ! hashmatch n-threads=3");
+  ASSERT_EQ(one.size(), 6u);
+  EXPECT_GT(one.back().back(), 50) << "the frames were matched";
+  EXPECT_EQ(many, one);
+  GstElement* hm = gst_element_factory_make("hashmatch", nullptr);
+  guint threads = 7;
+  g_object_get(hm, "n-threads", &threads, nullptr);
+  EXPECT_EQ(threads, 1u) << "one thread by default";
+  gst_object_unref(hm);
+}
+
 TEST(Metas, SurviveQueueAndTee) {
   GstHarness* h = gst_harness_new_parse("orbextract ! queue ! tee ! queue ! hashmatch");
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());

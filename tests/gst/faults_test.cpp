@@ -463,12 +463,13 @@ TEST(Faults, AFlushingSeekBackRelocalisesInTheSameSegment) {
 
 // Row 14: an application sets the pipeline to NULL mid-flight and back to
 // PLAYING: the mosaic is written at the stop, the flight then continues
-// (frame numbers, keyframes, the same trajectory file, the same mosaic).
+// (frame numbers, keyframes, the same trajectory file, the same mosaic),
+// also with another hashmatch n-threads (a speed setting, not a matching one).
 TEST(Faults, NullAndBackMidFlightContinuesTheSameFlight) {
   const std::string dir = temp_dir("null-and-back");
   const std::string traj = dir + "/t.jsonl", loc = dir + "/m.png";
   const std::string launch = "appsrc name=src format=time caps=" + caps_string("BGR", kW, kH) +
-                             " ! orbextract ! hashmatch trajectory-location=" + traj +
+                             " ! orbextract ! hashmatch name=hm trajectory-location=" + traj +
                              " ! mosaicstitch stitch-mode=all location=" + loc + " ! fakesink";
   GError* err = nullptr;
   GstElement* p = gst_parse_launch(launch.c_str(), &err);
@@ -510,6 +511,9 @@ TEST(Faults, NullAndBackMidFlightContinuesTheSameFlight) {
   ASSERT_TRUE(parse_json(read_text(loc + ".json"), side)) << "written at the stop";
   const double frames_then = side.find("frames_stitched")->number;
   EXPECT_EQ(frames_then, 12);
+  GstElement* hm = gst_bin_get_by_name(GST_BIN(p), "hm");
+  g_object_set(hm, "n-threads", 2u, nullptr);
+  gst_object_unref(hm);
   run(12, 24, true);
   EXPECT_EQ(read_text(traj).compare(0, first_part.size(), first_part), 0) << "appended, not truncated";
   const auto t = read_trajectory(traj);
