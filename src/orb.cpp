@@ -32,25 +32,24 @@ bool stronger(const cv::KeyPoint& a, const cv::KeyPoint& b) {
   return a.pt.x < b.pt.x;
 }
 
-// ORB on cv::ORB. The detector runs once over the frame; with the grid on,
-// short cells are searched again at a lower FAST threshold and the selection
-// is made per cell before descriptors are computed once for the survivors.
-// With several threads each pyramid level is cut into horizontal bands that
-// are detected, and later described, in parallel (see OrbOptions::threads).
+// ORB on cv::ORB. The pyramid is built once, as cv::ORB builds it, and each
+// level is cut into up to `threads` horizontal bands (one with one thread),
+// each a one-level cv::ORB that detects, and later describes, in its rows.
+// With the grid on, short cells are searched again at a lower FAST threshold
+// and the selection is made per cell before the survivors are described.
 class CpuOrbExtractor final : public FeatureExtractor {
  public:
   explicit CpuOrbExtractor(const OrbOptions& o)
       : options_(o),
         threads_(resolve_threads(o.threads)) {
-    const int oversample = options_.grid ? kGridSpares : 1;
-    if (threads_ == 1) detector_ = make_detector(options_.max_features * oversample, options_.fast_threshold);
     for (int l = 0; l < options_.n_levels; ++l) scales_.push_back(scale_of(l));
-    if (threads_ > 1) level_quota_ = level_quotas(options_.max_features * kGridSpares);
+    level_quota_ = level_quotas(options_.max_features * (options_.grid ? kGridSpares : 1));
     if (options_.grid) {
       const int cells = options_.grid_cols * options_.grid_rows;
       const int per_cell = std::max(4, options_.max_features / cells);
       // One retry detector per thread: the cells are searched in parallel.
-      for (int t = 0; t < threads_; ++t) retries_.push_back(make_detector(per_cell * 2, options_.min_fast_threshold));
+      for (int t = 0; t < threads_; ++t)
+        retries_.push_back(make_detector(per_cell * 2, options_.min_fast_threshold, options_.n_levels));
     }
   }
 
@@ -61,26 +60,19 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const cv::Mat gray(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.data),
                        image.stride);
     keypoints_.clear();
-    if (threads_ > 1) {
-      build_pyramid(gray);
-      plan_bands();
-      detect_in_bands();
-      if (options_.grid) {
-        distribute(gray);
-      } else {
-        std::sort(keypoints_.begin(), keypoints_.end(), stronger);
-        if (keypoints_.size() > static_cast<std::size_t>(options_.max_features))
-          keypoints_.resize(static_cast<std::size_t>(options_.max_features));
-      }
-      describe_in_bands();
-      pyramid_[0].release();  // the caller's pixels, not kept past the call
-    } else if (options_.grid) {
-      detector_->detect(gray, keypoints_);
+    build_pyramid(gray);
+    plan_bands();
+    detect_in_bands();
+    if (options_.grid) {
       distribute(gray);
-      detector_->compute(gray, keypoints_, descriptors_);
-    } else {
-      detector_->detectAndCompute(gray, cv::noArray(), keypoints_, descriptors_);
+    } else if (keypoints_.size() > static_cast<std::size_t>(options_.max_features)) {
+      // Each band keeps its share of its level's quota, as cv::ORB keeps a
+      // level's; a share rounded up on a tiny level may leave a few too many.
+      std::sort(keypoints_.begin(), keypoints_.end(), stronger);
+      keypoints_.resize(static_cast<std::size_t>(options_.max_features));
     }
+    describe_in_bands();
+    pyramid_[0].release();  // the caller's pixels, not kept past the call
     const std::size_t n = keypoints_.size();
     out.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
@@ -111,9 +103,6 @@ class CpuOrbExtractor final : public FeatureExtractor {
   cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold, int levels) const {
     return cv::ORB::create(features, options_.scale_factor, levels, options_.edge_threshold, 0, 2,
                            cv::ORB::HARRIS_SCORE, options_.edge_threshold, fast_threshold);
-  }
-  cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold) const {
-    return make_detector(features, fast_threshold, options_.n_levels);
   }
 
   // The pyramid as cv::ORB builds it (OpenCV 4.6, modules/features2d/src/orb.cpp):
@@ -326,15 +315,14 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const std::uint8_t* d;
   };
 
-  // Corners the detector keeps per kept keypoint with the grid on (spares
-  // for the selection); the bands always keep them.
+  // Corners the levels keep per kept keypoint with the grid on (spares for
+  // the selection).
   static constexpr int kGridSpares = 3;
 
   OrbOptions options_;
   int threads_;
   std::vector<float> scales_;      // each level's scale, as cv::ORB has it
-  std::vector<int> level_quota_;   // each level's share of the spares (bands only)
-  cv::Ptr<cv::ORB> detector_;
+  std::vector<int> level_quota_;   // each level's share of the corners kept
   std::vector<cv::Ptr<cv::ORB>> retries_;
   std::vector<cv::Mat> pyramid_;
   std::vector<Band> bands_;

@@ -59,19 +59,20 @@ struct OrbOptions {
   // Grid distribution: the frame is cut into grid_cols x grid_rows cells with
   // an equal quota each; cells left short are searched again with
   // min_fast_threshold, and quota a cell cannot use goes to the strongest
-  // keypoints elsewhere. Off: the strongest max_features over the whole frame.
+  // keypoints elsewhere. Off: each pyramid level's share of max_features,
+  // its strongest corners (cv::ORB's rule).
   bool grid = true;
   int grid_cols = 8;           // [1, 64]
   int grid_rows = 6;           // [1, 64]
   int min_fast_threshold = 7;  // FAST threshold of the retry in short cells
-  // CPU threads of the cv::ORB extractor, [0, 64]; 0: one per core. With
-  // more than one, the pyramid is built once as cv::ORB builds it and each
-  // level is cut into up to that many horizontal bands, each detected and
-  // described on its own thread with edge_threshold rows more each way: a
-  // corner is found and placed where one thread finds it, but the strongest
-  // are kept per band rather than per level, so the features differ a
-  // little from one thread's. They never depend on the scheduling. The
-  // other extractors ignore it.
+  // CPU threads of the cv::ORB extractor, [0, 64]; 0: one per core. It
+  // builds the pyramid once, as cv::ORB builds it, and cuts each level into
+  // up to this many horizontal bands, each detected and described on its own
+  // thread with edge_threshold rows more each way: a corner is found and
+  // placed where one band over the level finds it, but the strongest are
+  // kept per band rather than per level, so the features of several threads
+  // differ a little from one thread's. They never depend on the scheduling.
+  // The other extractors ignore it.
   int threads = 1;
 };
 

@@ -22,11 +22,11 @@
  * short are searched again with `min-fast-threshold`: aerial frames have wide
  * textureless areas (water, fields, roofs) and registration needs spread.
  *
- * On the CPU, `n-threads` above 1 cuts each pyramid level into up to that
- * many horizontal bands, each detected and described on its own thread; a
- * corner is found where one thread finds it, but the strongest are kept per
- * band, so the features are close to, not identical with, one thread's
- * (the same on every run).
+ * On the CPU (cv::ORB, its pyramid built once), `n-threads` above 1 cuts
+ * each pyramid level into up to that many horizontal bands, each detected
+ * and described on its own thread; a corner is found where one thread finds
+ * it, but the strongest are kept per band, so the features are close to,
+ * not identical with, one thread's (the same on every run).
  *
  * Reads: nothing. Writes: #GstAeroFeaturesMeta (frame id = 0-based count of
  * frames this element has seen since it started).

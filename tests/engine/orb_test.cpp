@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <map>
 
 #include <gtest/gtest.h>
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -118,6 +120,25 @@ TEST(Orb, ThreadCountOutOfRangeIsAClearError) {
   }
 }
 
+// cv::ORB over the whole frame with the options' pyramid, thresholds and
+// Harris score, keeping `features`: the reference the bands are held to.
+Features cv_orb_features(const cv::Mat& gray, const OrbOptions& o, int features) {
+  auto orb = cv::ORB::create(features, o.scale_factor, o.n_levels, o.edge_threshold, 0, 2, cv::ORB::HARRIS_SCORE,
+                             o.edge_threshold, o.fast_threshold);
+  std::vector<cv::KeyPoint> k;
+  cv::Mat d;
+  orb->detectAndCompute(gray, cv::noArray(), k, d);
+  Features f;
+  f.width = gray.cols;
+  f.height = gray.rows;
+  f.resize(k.size());
+  for (std::size_t i = 0; i < k.size(); ++i) {
+    f.keypoints[i] = Keypoint{k[i].pt.x, k[i].pt.y, k[i].size, k[i].angle, k[i].response, k[i].octave};
+    std::memcpy(&f.descriptor_words[i * kDescriptorWords], d.ptr(static_cast<int>(i)), kDescriptorBytes);
+  }
+  return f;
+}
+
 // Keypoints within `r` rows of row y.
 std::size_t near_row(const Features& f, float y, float r) {
   std::size_t n = 0;
@@ -154,8 +175,8 @@ TEST(Orb, BandsGiveTheSameFeaturesOnEveryRun) {
     EXPECT_GE(near_row(three, seam, 30.f) * 10, near_row(one, seam, 30.f) * 8) << "seam at row " << seam;
 }
 
-// A corner a band finds on a coarse level is reported where the whole-frame
-// detector reports it. Bands cut from the frame, each with a pyramid of its
+// A corner a band finds on a coarse level is reported where cv::ORB over the
+// whole frame reports it. Bands cut from the frame, each with a pyramid of its
 // own, placed their coarse corners up to a pixel off (cv::ORB's level sizes
 // are rounded, so a pyramid's levels stretch with the rows it starts from),
 // and registered UHD flights worse (local p95 0.50 px against 0.44); bands
@@ -163,7 +184,6 @@ TEST(Orb, BandsGiveTheSameFeaturesOnEveryRun) {
 TEST(Orb, BandCornersLieWhereTheWholeFrameReportsThem) {
   OrbOptions o;
   o.max_features = 3000;
-  auto whole = make_feature_extractor(o, Backend::Cpu);
   o.threads = 2;
   auto banded = make_feature_extractor(o, Backend::Cpu);
   // The same corner in both: same level, same column, the nearest row within
@@ -177,8 +197,8 @@ TEST(Orb, BandCornersLieWhereTheWholeFrameReportsThem) {
     cv::Mat turned;
     cv::warpAffine(testing::terrain(), turned, rot, testing::terrain().size());
     const cv::Mat g = testing::to_gray(turned(cv::Rect(540, 660, 1920, 1080)));
-    Features one, two;
-    whole->extract(testing::gray_view(g), one);
+    Features two;
+    const Features one = cv_orb_features(g, o, 3 * o.max_features);  // what the grid chooses from
     banded->extract(testing::gray_view(g), two);
     for (const Keypoint& b : two.keypoints) {
       if (b.octave < 2) continue;
@@ -222,33 +242,40 @@ std::vector<std::pair<Keypoint, std::array<std::uint64_t, 4>>> sorted_features(c
   return v;
 }
 
-// On a frame too short for two bands on any level, the levels run one band
-// each: exactly the features of cv::ORB over the whole frame, which shows the
-// pyramid, the levels' quotas and the placement are cv::ORB's own.
-TEST(Orb, OneBandPerLevelIsTheWholeFrameDetector) {
-  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 400, 120)));
-  OrbOptions o;
-  o.max_features = 300;
-  Features one, two;
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), one);
-  o.threads = 2;
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), two);
-  ASSERT_GT(one.size(), 50u);
-  // The same features; one thread keeps cv::ORB's order, bands strongest first.
-  const auto a = sorted_features(one), b = sorted_features(two);
-  ASSERT_EQ(a.size(), b.size());
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    EXPECT_EQ(a[i].first.x, b[i].first.x) << i;
-    EXPECT_EQ(a[i].first.y, b[i].first.y) << i;
-    EXPECT_EQ(a[i].first.octave, b[i].first.octave) << i;
-    EXPECT_EQ(a[i].first.size, b[i].first.size) << i;
-    EXPECT_EQ(a[i].first.angle, b[i].first.angle) << i;
-    EXPECT_EQ(a[i].first.response, b[i].first.response) << i;
-    EXPECT_EQ(a[i].second, b[i].second) << i;
+// One band per level (one thread, or a frame too short for two bands on any
+// level) is cv::ORB over the whole frame: with the grid off, exactly its
+// features, which shows the pyramid, the levels' quotas, the placement and
+// the descriptors are cv::ORB's own.
+TEST(Orb, OneBandPerLevelIsCvOrb) {
+  struct Case {
+    cv::Rect rect;
+    int features, threads;
+  };
+  for (const Case& c : {Case{{0, 0, 400, 120}, 300, 2}, Case{{300, 100, 1280, 720}, 2000, 1}}) {
+    const cv::Mat g = testing::to_gray(testing::terrain()(c.rect));
+    OrbOptions o;
+    o.max_features = c.features;
+    o.grid = false;
+    o.threads = c.threads;
+    Features ours;
+    make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), ours);
+    const Features ref = cv_orb_features(g, o, o.max_features);
+    ASSERT_GT(ours.size(), 50u);
+    // The same features; ours strongest first, cv::ORB's level by level.
+    const auto a = sorted_features(ref), b = sorted_features(ours);
+    ASSERT_EQ(a.size(), b.size()) << c.rect;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a[i].first.x, b[i].first.x) << i;
+      ASSERT_EQ(a[i].first.y, b[i].first.y) << i;
+      ASSERT_EQ(a[i].first.octave, b[i].first.octave) << i;
+      ASSERT_EQ(a[i].first.size, b[i].first.size) << i;
+      ASSERT_EQ(a[i].first.angle, b[i].first.angle) << i;
+      ASSERT_EQ(a[i].first.response, b[i].first.response) << i;
+      ASSERT_EQ(a[i].second, b[i].second) << i;
+    }
+    for (std::size_t i = 1; i < ours.size(); ++i)
+      ASSERT_GE(ours.keypoints[i - 1].response, ours.keypoints[i].response);
   }
-  o.threads = 0;  // one per core
-  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), two);
-  EXPECT_EQ(one.size(), two.size());
 }
 
 // Bands register a rendered HD flight as well as one band.
