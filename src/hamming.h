@@ -31,6 +31,11 @@ struct Nearest2 {
       distance2 = distance;
     }
   }
+  // offer() behind one compare: a candidate farther than the second best,
+  // which offer() leaves alone, is most of a search's candidates.
+  AEROMOSAIC_HOST_DEVICE void offer_if_near(int index, int distance) {
+    if (distance <= distance2) offer(index, distance);
+  }
 };
 
 }  // namespace aeromosaic

@@ -34,7 +34,7 @@ void brute_force_search(DescriptorView query, DescriptorView train, std::vector<
   search_each(query.count, threads, out, [&](std::size_t q) {
     const std::uint64_t* a = query[q];
     Nearest2 best;
-    for (std::size_t t = 0; t < train.count; ++t) best.offer(static_cast<int>(t), hamming256(a, train[t]));
+    for (std::size_t t = 0; t < train.count; ++t) best.offer_if_near(static_cast<int>(t), hamming256(a, train[t]));
     return best;
   });
 }
@@ -51,7 +51,7 @@ void hash_search(const HashTables& tables, DescriptorView train, DescriptorView 
       const std::uint32_t* idx = tables.indices(t);
       for (std::uint32_t e = offsets[k], end = offsets[k + 1]; e < end; ++e) {
         const std::uint32_t i = idx[e];
-        best.offer(static_cast<int>(i), hamming256(a, train[i]));
+        best.offer_if_near(static_cast<int>(i), hamming256(a, train[i]));
       }
     }
     return best;

@@ -213,6 +213,47 @@ TEST(Matchers, ThreadsGiveOneThreadsMatches) {
   }
 }
 
+// The two nearest of every search are those of sorting all its candidates
+// by (distance, index), ties and all: descriptors a few bits apart give
+// many equal distances, first and second.
+TEST(Matchers, SearchesKeepTheTwoNearestByDistanceThenIndex) {
+  const std::size_t n = 400;
+  const auto base = testing::random_descriptors(8, 21);
+  std::vector<std::uint64_t> train(n * 4);
+  std::mt19937_64 rng(22);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::copy_n(&base[(i % 8) * 4], 4, &train[i * 4]);
+    train[i * 4 + rng() % 4] ^= 1ULL << (rng() % 64);  // one bit off a common root
+  }
+  const auto query = noisy_copies(train, 2, 23);
+  const DescriptorView t{train.data(), n}, q{query.data(), n};
+  HashTables tables;
+  tables.build(t, 4);
+  std::vector<Nearest2> bf, hash;
+  brute_force_search(q, t, bf);
+  hash_search(tables, t, q, hash);
+  int ties = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    for (bool hashed : {false, true}) {
+      std::vector<std::pair<int, int>> c;  // (distance, index) of every candidate
+      for (std::size_t j = 0; j < n; ++j) {
+        bool candidate = !hashed;
+        for (int k = 0; k < 4 && !candidate; ++k) candidate = HashTables::key(q[i], k) == HashTables::key(t[j], k);
+        if (candidate) c.emplace_back(hamming256(q[i], t[j]), static_cast<int>(j));
+      }
+      std::sort(c.begin(), c.end());
+      const Nearest2& got = hashed ? hash[i] : bf[i];
+      ASSERT_EQ(got.index1, c.size() > 0 ? c[0].second : -1) << "query " << i << (hashed ? " hashed" : "");
+      ASSERT_EQ(got.index2, c.size() > 1 ? c[1].second : -1) << "query " << i << (hashed ? " hashed" : "");
+      if (c.size() > 1) {
+        ASSERT_EQ(got.distance2, c[1].first);
+        ties += c[0].first == c[1].first;
+      }
+    }
+  }
+  EXPECT_GT(ties, 50) << "the set has equal distances to break";
+}
+
 TEST(Matchers, DeterministicAndTiesBrokenByLowestIndex) {
   // Three identical train descriptors: every backend picks index 0.
   auto train = testing::random_descriptors(3, 9);
