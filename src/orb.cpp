@@ -67,8 +67,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
     } else if (keypoints_.size() > static_cast<std::size_t>(options_.max_features)) {
       // Each band keeps its share of its level's quota, as cv::ORB keeps a
       // level's; a share rounded up on a tiny level may leave a few too many.
-      std::sort(keypoints_.begin(), keypoints_.end(), stronger);
-      keypoints_.resize(static_cast<std::size_t>(options_.max_features));
+      // The strongest are kept; describe_in_bands puts them in order.
+      const auto keep = keypoints_.begin() + options_.max_features;
+      std::nth_element(keypoints_.begin(), keep, keypoints_.end(), stronger);
+      keypoints_.erase(keep, keypoints_.end());
     }
     describe_in_bands();
     pyramid_[0].release();  // the caller's pixels, not kept past the call

@@ -386,8 +386,10 @@ int main(int argc, char** argv) {
                                          {"UHD", 1920, 1080, 3000}, {"2.7K", 2704, 1521, 5000}};
   if (quick) resolutions.resize(2);
   const MatcherOptions mo = TrackerOptions{}.matcher;  // what hashmatch uses
-  MatcherOptions mo2 = mo;                             // ... with hashmatch n-threads=2
-  mo2.threads = 2;
+  // The threaded row: orbextract n-threads and hashmatch n-threads both this.
+  constexpr int kThreads = 2;
+  MatcherOptions mo_threaded = mo;
+  mo_threaded.threads = kThreads;
   const std::vector<Variant> variants = {
       {"OpenCV ORB + BFMatcher kNN", false,
        [] { return std::make_unique<OpenCvKnnMatcher>(cv::BFMatcher::create(cv::NORM_HAMMING), 0.8f); }},
@@ -398,8 +400,8 @@ int main(int argc, char** argv) {
        }},
       {"ours: ORB + CPU brute force", true, [mo] { return make_matcher(MatcherKind::BruteForce, mo, Backend::Cpu); }},
       {"ours: ORB + CPU hash tables", true, [mo] { return make_matcher(MatcherKind::HashTables, mo, Backend::Cpu); }},
-      {"ours on 2 threads: ORB + CPU hash tables", true,
-       [mo2] { return make_matcher(MatcherKind::HashTables, mo2, Backend::Cpu); }, 2},
+      {"ours on " + std::to_string(kThreads) + " threads: ORB + CPU hash tables", true,
+       [mo_threaded] { return make_matcher(MatcherKind::HashTables, mo_threaded, Backend::Cpu); }, kThreads},
   };
   std::vector<std::string> names;
   for (const Variant& v : variants) names.push_back(v.name);
@@ -504,10 +506,11 @@ int main(int argc, char** argv) {
                 lsh->accuracy.local_p95, ours->accuracy.drift_final_percent, bf->accuracy.drift_final_percent,
                 lsh->accuracy.drift_final_percent);
     if (threaded)
-      std::printf("  On 2 threads (`orbextract n-threads=2`, `hashmatch n-threads=2`) extraction takes %.1f ms "
+      std::printf("  On %d threads (`orbextract n-threads=%d`, `hashmatch n-threads=%d`) extraction takes %.1f ms "
                   "instead of %.1f (%.2fx), matching %.2f ms instead of %.2f (%.2fx), the pipeline %.1f frames/s "
                   "instead of %.1f; local p95 %.2f px, drift %.3f %%.\n",
-                  threaded->extract_ms, ours->extract_ms, ours->extract_ms / threaded->extract_ms, threaded->match_ms,
+                  kThreads, kThreads, kThreads, threaded->extract_ms, ours->extract_ms,
+                  ours->extract_ms / threaded->extract_ms, threaded->match_ms,
                   ours->match_ms, ours->match_ms / threaded->match_ms, threaded->fps, ours->fps,
                   threaded->accuracy.local_p95, threaded->accuracy.drift_final_percent);
   }
