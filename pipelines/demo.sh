@@ -28,11 +28,13 @@ start=$(date +%s.%N)
 "${launch[@]}" >/dev/null
 end=$(date +%s.%N)
 
-ok=$(grep -c '"status":"ok"' "$out/trajectory.jsonl" || true)
+# Placed in the mosaic: every frame but the lost ones (a new segment's first
+# frame is its origin).
+ok=$(grep -vc '"status":"lost"' "$out/trajectory.jsonl" || true)
 kf=$(grep -c '"keyframe":true' "$out/trajectory.jsonl" || true)
 total=$(wc -l < "$out/trajectory.jsonl")
 awk -v s="$start" -v e="$end" -v n="$total" -v ok="$ok" -v kf="$kf" -v out="$out" 'BEGIN {
-  printf "== %d frames in %.1f s (%.1f fps): %d registered, %d keyframes\n", n, e - s, n / (e - s), ok, kf
+  printf "== %d frames in %.1f s (%.1f fps): %d placed in the mosaic, %d keyframes\n", n, e - s, n / (e - s), ok, kf
   printf "== mosaic: %s/mosaic.png (+ .json), trajectory: %s/trajectory.jsonl\n", out, out }'
 # The flight was rendered, so the trajectory can be scored against its truth.
 echo "== accuracy against the rendered truth:"
