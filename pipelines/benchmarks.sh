@@ -15,6 +15,8 @@ echo "== aeromosaic-bench (several minutes)" >&2
 build/src/aeromosaic-bench "$@" --csv docs/benchmarks.csv --plots docs/img > "$tmp/table.md"
 echo "== aeromosaic-bench-matcher" >&2
 build/src/aeromosaic-bench-matcher "$@" > "$tmp/matcher.md" 2>/dev/null
+echo "== aeromosaic-bench-stitch" >&2
+build/src/aeromosaic-bench-stitch > "$tmp/stitch.md"
 brighton="$root/../shared/data/brighton-2.7k"
 if [ -f "$brighton/DJI_0018.jpg" ]; then
   echo "== Brighton Beach survey (real 2.7K frames)" >&2
@@ -42,7 +44,8 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "lawnmower path with a turn, 1 degree tilt wobble, sensor noise, JPEG quality 90; three flights"
   echo "per resolution, differing in seed, and every figure of the first table is their mean), inside the same"
   echo "keyframe tracker and RANSAC, so rows differ only in feature extraction and matching. Times are"
-  echo "wall-clock means per frame on one thread (but for the row on 2 threads, whose extraction and matching use two);"
+  echo "wall-clock means per frame on one thread, OpenCV's own parallel loops included (\`cv::setNumThreads(1)\`),"
+  echo "but for the row on 2 threads, whose extraction and matching use two (its speed-ups are against OpenCV on one);"
   echo "ratios are computed within the run, so they hold on a"
   echo "busy machine even when the absolute numbers move. Accuracy is against the renderer's exact truth:"
   echo "local p95 is the 95th percentile of the corner error of each frame's transform to its keyframe,"
@@ -59,6 +62,15 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "\`build/src/aeromosaic-bench-matcher $*\`: N x N ORB descriptors of rendered texture, build + search."
   echo
   cat "$tmp/matcher.md"
+  echo
+  echo "## Stitching a long survey"
+  echo
+  echo "\`build/src/aeromosaic-bench-stitch\`: 400 HD frames of the procedural terrain on a lawnmower grid"
+  echo "(half a frame of overlap each way) through the CPU canvas as mosaicstitch stitches them: each frame"
+  echo "warped and blended into its tiles, then the 1280x720 preview of the whole mosaic that leaves per"
+  echo "stitched frame. Medians per block of 100 frames, wall clock (OpenCV's warps on its own threads)."
+  echo
+  cat "$tmp/stitch.md"
   echo
   if [ -n "${brighton_json:-}" ]; then
     echo "## A real flight: the Brighton Beach survey"

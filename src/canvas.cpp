@@ -34,7 +34,8 @@ WorldRect WorldRect::united(const WorldRect& o) const {
 
 namespace {
 
-constexpr int kThumbDiv = 8;  // a spilled tile's thumbnail is 1/8 of its side
+// A spilled tile's thumbnail is its last preview level.
+constexpr int kThumbDiv = 8;
 
 // Where a frame can give weight, in world px: bilinear sampling with a
 // constant 0 border weighs the source points in (-1, width) x (-1, height),
@@ -91,11 +92,46 @@ std::size_t Canvas::tile_bytes() const {
 }
 
 std::size_t Canvas::thumb_bytes() const {
+  static_assert(1 << kMipLevels == kThumbDiv, "the thumbnail is the last preview level");
   const std::size_t side = static_cast<std::size_t>(options_.tile_size / kThumbDiv);
   return side * side * 3;
 }
 
-std::size_t Canvas::memory_bytes() const { return resident_ * tile_bytes() + spilled_ * thumb_bytes(); }
+int Canvas::mip_level(double scale) {
+  int level = 0;
+  while (level < kMipLevels && scale * double(2 << level) <= 1.0) ++level;
+  return level;
+}
+
+std::size_t Canvas::mip_bytes() const {
+  std::size_t bytes = 0;
+  for (int l = 1; l <= kMipLevels; ++l) {
+    const std::size_t side = static_cast<std::size_t>(options_.tile_size >> l);
+    bytes += side * side * 3;
+  }
+  return bytes;
+}
+
+std::size_t Canvas::resident_bytes() const { return tile_bytes() + mip_bytes(); }
+
+std::size_t Canvas::memory_bytes() const { return resident_ * resident_bytes() + spilled_ * thumb_bytes(); }
+
+// Brings the tile's previews up to `level` (1 .. kMipLevels), each from the
+// one before (the first from the tile), INTER_AREA halving each time.
+void Canvas::refresh_mips(const Tile& t, int level) const {
+  for (int l = t.mips_fresh; l < level; ++l) {
+    const cv::Mat& from = l == 0 ? t.color : t.mips[l - 1];
+    const int side = options_.tile_size >> (l + 1);
+    cv::resize(from, t.mips[l], cv::Size(side, side), 0, 0, cv::INTER_AREA);
+  }
+  if (level > t.mips_fresh) t.mips_fresh = level;
+}
+
+void Canvas::drop_mips(Tile& t, bool keep_thumb) {
+  for (int l = 0; l < kMipLevels; ++l)
+    if (!(keep_thumb && l == kMipLevels - 1)) t.mips[l].release();
+  t.mips_fresh = 0;
+}
 
 // Writes a resident tile to its slot of the spill file and frees its pixels.
 void Canvas::spill(Tile& t) {
@@ -117,10 +153,10 @@ void Canvas::spill(Tile& t) {
   if (::pwrite(spill_fd_, t.color.data, cbytes, at) != static_cast<ssize_t>(cbytes) ||
       ::pwrite(spill_fd_, t.weight.data, wbytes, at + static_cast<off_t>(cbytes)) != static_cast<ssize_t>(wbytes))
     throw std::runtime_error(std::string("cannot spill mosaic tiles to disk: ") + std::strerror(errno ? errno : ENOSPC));
-  cv::resize(t.color, t.thumb, cv::Size(options_.tile_size / kThumbDiv, options_.tile_size / kThumbDiv), 0, 0,
-             cv::INTER_AREA);
+  refresh_mips(t, kMipLevels);  // the last is the thumbnail kept
   t.color.release();
   t.weight.release();
+  drop_mips(t, true);
   --resident_;
   ++spilled_;
   ++spilled_total_;
@@ -165,7 +201,7 @@ Canvas::Tile* Canvas::least_recently_used(Eligible eligible) {
 }
 
 void Canvas::make_room(const Tile* keep, WarpStats& stats) {
-  while (resident_ > 0 && memory_bytes() + tile_bytes() > options_.memory_limit) {
+  while (resident_ > 0 && memory_bytes() + resident_bytes() > options_.memory_limit) {
     Tile* victim = least_recently_used([keep](const Tile& t) { return &t != keep && !t.color.empty(); });
     if (!victim) break;
     spill(*victim);
@@ -188,7 +224,7 @@ Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
     ++stats.tiles_created;
   } else {
     load(*t, t->color, t->weight);
-    t->thumb.release();
+    drop_mips(*t, false);
     --spilled_;
     ++stats.tiles_loaded;
   }
@@ -289,6 +325,7 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
           cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
           for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
         }
+        t->mips_fresh = 0;
       }
     }
   }
@@ -389,11 +426,12 @@ Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& s
       device_->upload(slot, {t->color.data, t->weight.ptr<float>()});
       t->color.release();
       t->weight.release();
+      drop_mips(*t, false);
       --resident_;
     } else {
       load(*t, read_color_, read_weight_);
       device_->upload(slot, {read_color_.data, read_weight_.ptr<float>()});
-      t->thumb.release();
+      drop_mips(*t, false);
       --spilled_;
       ++stats.tiles_loaded;
     }
@@ -414,6 +452,7 @@ void Canvas::evict_device_tile(WarpStats& stats) {
   victim->color.create(options_.tile_size, options_.tile_size, CV_8UC3);
   victim->weight.create(options_.tile_size, options_.tile_size, CV_32FC1);
   device_->download(victim->device_slot, {victim->color.data, victim->weight.ptr<float>()});
+  victim->mips_fresh = 0;
   ++resident_;
   free_device_slots_.push_back(victim->device_slot);
   victim->device_slot = -1;
@@ -457,7 +496,10 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
   CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
   if (region.empty() || out.empty() || !(scale > 0)) return;
   const std::int64_t T = options_.tile_size;
-  const bool thumbs = scale <= 1.0 / kThumbDiv;
+  // Resident tiles are drawn from the preview level of the scale, so a
+  // preview costs about its own size in pixels however large the mosaic;
+  // spilled ones from their thumbnail at 1/8 and below, else from disk.
+  const int level = mip_level(scale);
   if (on_device_ > 0) render_on_device(region, scale, at, out);
   cv::Mat small, small4;
   for (const auto& kv : tiles_) {
@@ -473,14 +515,15 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
     if (ix1 <= ix0 || iy1 <= iy0) continue;
     const Tile& t = kv.second;
-    const cv::Mat* color = &t.thumb;
+    const cv::Mat* color = &t.mips[kMipLevels - 1];
     int div = kThumbDiv;
-    if (t.color.empty() && !thumbs) {
+    if (!t.color.empty()) {
+      refresh_mips(t, level);
+      color = level == 0 ? &t.color : &t.mips[level - 1];
+      div = 1 << level;
+    } else if (level < kMipLevels) {
       const cv::Mat* weight = nullptr;
       pixels(t, color, weight);
-      div = 1;
-    } else if (!t.color.empty()) {
-      color = &t.color;
       div = 1;
     }
     // Source pixels (in the stored image) that land in [ix0, ix1) x [iy0, iy1).
@@ -492,7 +535,11 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int sx1 = std::clamp(int(std::ceil((ix1 - ox) / s)), sx0 + 1, side);
     const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
     const cv::Mat src = (*color)(cv::Rect(sx0, sy0, sx1 - sx0, sy1 - sy0));
-    cv::resize(src, small, cv::Size(ix1 - ix0, iy1 - iy0), 0, 0, cv::INTER_AREA);
+    // Down by at most 2 from the level drawn from: bilinear (a box filter of
+    // a non-integer ratio is several times slower, per tile); further down
+    // (a thumbnail below 1/16, or a tile's pixels read back from disk),
+    // the box filter, which leaves no stored pixel out.
+    cv::resize(src, small, cv::Size(ix1 - ix0, iy1 - iy0), 0, 0, s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA);
     cv::Mat dst = out(cv::Rect(ix0, iy0, ix1 - ix0, iy1 - iy0));
     if (out.type() == CV_8UC4) {
       cv::cvtColor(small, small4, cv::COLOR_BGR2BGRA);

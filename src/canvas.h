@@ -99,8 +99,9 @@ class Canvas {
   WorldRect bounds() const { return covered_; }
   std::size_t tiles() const { return tiles_.size(); }      // in memory and on disk
   std::size_t spilled_tiles() const { return spilled_; }   // on disk now
-  // Memory held: the resident tiles, plus a 1/8-scale thumbnail of each
-  // spilled tile (for the preview), at most memory_limit.
+  // Memory held, at most memory_limit: each resident tile with its preview
+  // levels (1/2, 1/4 and 1/8 of its side: a seventh more), and the 1/8-scale
+  // thumbnail of each spilled tile.
   std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
   bool limit_reached() const { return spilled_total_ > 0; }
@@ -112,7 +113,10 @@ class Canvas {
 
   // Draws `region` (world px) scaled by `scale` with its top-left at `at`
   // into `out` (CV_8UC3 or CV_8UC4 BGR(x)); uncovered pixels are left alone.
-  // Spilled tiles are drawn from their thumbnails when `scale` <= 1/8.
+  // Resident tiles are drawn from their preview level nearest above
+  // `scale` (1/2, 1/4 or 1/8 of full size, kept up to date as they are
+  // drawn), so the cost follows the size of `out`, not of the mosaic;
+  // spilled tiles from their thumbnails when `scale` <= 1/8, else from disk.
   void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
   // or CV_8UC4, already sized). Uncovered area is black.
@@ -124,10 +128,15 @@ class Canvas {
   cv::Mat compose(double scale = 1.0) const;
 
  private:
+  static constexpr int kMipLevels = 3;
   struct Tile {
     cv::Mat color;   // CV_8UC3, empty while spilled
     cv::Mat weight;  // CV_32FC1, 0 = empty
-    cv::Mat thumb;   // CV_8UC3 at 1/8 scale, kept while spilled
+    // Previews: colour at 1/2, 1/4 and 1/8 of the side, the first
+    // mips_fresh of them up to date (made when a render needs them); a
+    // spilled tile keeps only the last, its thumbnail.
+    mutable cv::Mat mips[kMipLevels];
+    mutable int mips_fresh = 0;
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
     int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
     std::uint64_t used = 0;  // last warp that touched it (LRU)
@@ -151,6 +160,14 @@ class Canvas {
   // The tile's pixels: resident, or read from the spill file into scratch.
   void pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight) const;
   std::size_t thumb_bytes() const;
+  std::size_t mip_bytes() const;       // a tile's preview levels
+  std::size_t resident_bytes() const;  // a resident tile: pixels, weights, previews
+  void refresh_mips(const Tile& t, int level) const;
+  // The preview level to draw from at `scale` (output px per world px): the
+  // smallest with a stored pixel per output pixel still, 0 the tile itself.
+  static int mip_level(double scale);
+  // Frees the previews (all, or all but the thumbnail) and marks them stale.
+  static void drop_mips(Tile& t, bool keep_thumb);
   const cv::Mat& feather_weights(cv::Size size);
 
   CanvasOptions options_;

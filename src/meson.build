@@ -70,3 +70,9 @@ if not get_option('benchmarks').disabled()
     dependencies: aeromosaic_dep,
     link_language: 'cpp')
 endif
+
+if not get_option('benchmarks').disabled()
+  executable('aeromosaic-bench-stitch', 'tools/bench_stitch.cpp',
+    dependencies: aeromosaic_dep,
+    link_language: 'cpp')
+endif

@@ -571,7 +571,8 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                           "with the full resolution in pieces", 1,
                           G_MAXUINT64 >> 20, DEFAULT_PROP_MEMORY_LIMIT, flags));
   g_object_class_install_property(gobject_class, PROP_TILE_SIZE,
-      g_param_spec_int("tile-size", "Tile size", "Side of one mosaic tile, pixels (7 bytes per pixel)", 16, 4096,
+      g_param_spec_int("tile-size", "Tile size",
+                       "Side of one mosaic tile, pixels (8 bytes per pixel, its preview copies included)", 16, 4096,
                        kDefaults.tile_size, flags));
   g_object_class_install_property(gobject_class, PROP_SPILL_LOCATION,
       g_param_spec_string("spill-location", "Spill location",

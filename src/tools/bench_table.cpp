@@ -367,6 +367,11 @@ void plot_tables(const std::vector<std::pair<int, Result>>& rs, const std::strin
 }  // namespace
 
 int main(int argc, char** argv) {
+  // OpenCV's own parallel loops (TBB: resizing in the ORB pyramid, the
+  // brute-force matcher's distances, warps) would otherwise take every core
+  // for some rows and stages: every row runs on one thread, but for the
+  // threaded row's own extraction and matching threads.
+  cv::setNumThreads(1);
   int frames = 80;
   bool quick = false;
   std::string csv, plots;

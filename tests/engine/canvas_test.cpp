@@ -196,6 +196,37 @@ TEST(Canvas, PreviewFitsTheWholeMosaic) {
   EXPECT_EQ(preview.at<cv::Vec4b>(180, 100)[1], 0);
 }
 
+// The preview is drawn from each tile's preview levels (1/2, 1/4, 1/8) at
+// small scales: at every scale it shows what cv::resize of the frame shows,
+// and a tile drawn over after a render shows its new pixels in the next one.
+TEST(Canvas, PreviewAtEveryScaleShowsTheMosaicAndWhatWasDrawnLast) {
+  Canvas c(opts(64, std::size_t(1) << 30, BlendMode::Overwrite));
+  const cv::Mat frame = testing::terrain()(cv::Rect(300, 200, 256, 192)).clone();
+  c.warp(frame, translation(0, 0));  // exactly 4 x 3 tiles
+  auto render = [&](double scale) {
+    cv::Mat out(int(std::floor(192 * scale)), int(std::floor(256 * scale)), CV_8UC3, cv::Scalar::all(0));
+    c.render_region(c.bounds(), scale, cv::Point2d(0, 0), out);
+    return out;
+  };
+  for (double scale : {0.75, 0.5, 0.3, 0.2, 0.125, 0.1, 0.05}) {
+    const cv::Mat out = render(scale);
+    cv::Mat expected;
+    cv::resize(frame, expected, out.size(), 0, 0, cv::INTER_AREA);
+    // Per-tile resizing leaves a level or so at the seams (as drawing from
+    // the full tiles does: 0 to 3.8 here).
+    EXPECT_LT(cv::norm(out, expected, cv::NORM_L1) / double(out.total() * 3), 4.0) << "scale " << scale;
+  }
+  // Drawn over after those renders: tile (1, 1) red, tile (2, 1) blue.
+  c.warp(cv::Mat(64, 64, CV_8UC3, cv::Scalar(0, 0, 255)), translation(64, 64));
+  c.warp(cv::Mat(64, 64, CV_8UC3, cv::Scalar(255, 0, 0)), translation(128, 64));
+  for (double scale : {0.3, 0.1}) {
+    const cv::Mat out = render(scale);
+    const cv::Point red(int(96 * scale), int(96 * scale)), blue(int(160 * scale), int(96 * scale));
+    EXPECT_EQ(out.at<cv::Vec3b>(red), cv::Vec3b(0, 0, 255)) << "scale " << scale;
+    EXPECT_EQ(out.at<cv::Vec3b>(blue), cv::Vec3b(255, 0, 0)) << "scale " << scale;
+  }
+}
+
 TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   Mosaic m(opts(128, std::size_t(1) << 30, BlendMode::Feather));
   const cv::Mat frame(100, 150, CV_8UC3, cv::Scalar(9, 9, 9));
