@@ -318,13 +318,17 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
         Tile* t = tile(tx, ty, stats);
         ++stats.tiles_touched;
         cv::warpPerspective(bgr, warped_, M, part, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-        for (int y = 0; y < part.height; ++y) {
-          const float* nw = warped_w_.ptr<float>(y);
-          const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
-          float* ow = t->weight.ptr<float>(y0 + y) + x0;
-          cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
-          for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
-        }
+        // Row by row on OpenCV's threads, as its warps run (each pixel on
+        // its own: the same pixels whatever the split).
+        cv::parallel_for_(cv::Range(0, part.height), [&](const cv::Range& rows) {
+          for (int y = rows.start; y < rows.end; ++y) {
+            const float* nw = warped_w_.ptr<float>(y);
+            const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
+            float* ow = t->weight.ptr<float>(y0 + y) + x0;
+            cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
+            for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
+          }
+        });
         t->mips_fresh = 0;
       }
     }
