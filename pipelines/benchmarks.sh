@@ -68,7 +68,7 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "\`build/src/aeromosaic-bench-stitch\`: 400 HD frames of the procedural terrain on a lawnmower grid"
   echo "(half a frame of overlap each way) through the CPU canvas as mosaicstitch stitches them: each frame"
   echo "warped and blended into its tiles, then the 1280x720 preview of the whole mosaic that leaves per"
-  echo "stitched frame. Medians per block of 100 frames, wall clock (OpenCV's warps on its own threads)."
+  echo "stitched frame. Medians per block of 100 frames, wall clock; warps and blends run on OpenCV's threads (every core)."
   echo
   cat "$tmp/stitch.md"
   echo
