@@ -9,11 +9,10 @@
 //   aeromosaic-bench-stitch [--frames N] [--size WxH] [--blocks K]
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
