@@ -65,10 +65,11 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo
   echo "## Stitching a long survey"
   echo
-  echo "\`build/src/aeromosaic-bench-stitch\`: 400 HD frames of the procedural terrain on a lawnmower grid"
+  echo "\`build/src/aeromosaic-bench-stitch\`: 2,000 HD frames of the procedural terrain on a lawnmower grid"
   echo "(half a frame of overlap each way) through the CPU canvas as mosaicstitch stitches them: each frame"
   echo "warped and blended into its tiles, then the 1280x720 preview of the whole mosaic that leaves per"
-  echo "stitched frame. Medians per block of 100 frames, wall clock; warps and blends run on OpenCV's threads (every core)."
+  echo "stitched frame. Medians per block of 400 frames, wall clock; warps and blends run on OpenCV's threads (every core)."
+  echo "Past memory-limit (2 GiB: about 1,000 tiles of 512 px) the oldest tiles spill to disk."
   echo
   cat "$tmp/stitch.md"
   echo

@@ -38,7 +38,7 @@ int usage(const char* argv0) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int frames = 400, width = 1280, height = 720, blocks = 4;
+  int frames = 2000, width = 1280, height = 720, blocks = 5;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--frames") && i + 1 < argc) {
       frames = std::atoi(argv[++i]);
