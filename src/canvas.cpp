@@ -34,9 +34,6 @@ WorldRect WorldRect::united(const WorldRect& o) const {
 
 namespace {
 
-// A spilled tile's thumbnail is its last preview level.
-constexpr int kThumbDiv = 8;
-
 // Where a frame can give weight, in world px: bilinear sampling with a
 // constant 0 border weighs the source points in (-1, width) x (-1, height),
 // the frame grown by one pixel, here shrunk by a hair so that a pixel
@@ -66,14 +63,26 @@ bool frame_reach(const Eigen::Matrix3d& H, int width, int height, Reach& r) {
 
 }  // namespace
 
-Canvas::Canvas(const CanvasOptions& options) : options_(options) {
+namespace {
+
+// Halvings of a tile side down to 2 px (16 px tiles: 1/2, 1/4, 1/8).
+int mip_levels_for(int tile_size, int most) {
+  int levels = 0;
+  while (levels < most && (tile_size >> (levels + 1)) >= 2) ++levels;
+  return levels;
+}
+
+}  // namespace
+
+Canvas::Canvas(const CanvasOptions& options)
+    : options_(options), mip_levels_(mip_levels_for(options.tile_size, kMaxMipLevels)) {
   validate(options_);
   if (resolve(options_.backend) == Backend::Cuda)
     device_ = make_cuda_tile_device(options_.tile_size, options_.device_memory_limit);
 }
 
 Canvas::Canvas(const CanvasOptions& options, std::unique_ptr<TileDevice> device)
-    : options_(options), device_(std::move(device)) {
+    : options_(options), mip_levels_(mip_levels_for(options.tile_size, kMaxMipLevels)), device_(std::move(device)) {
   validate(options_);
   if (!device_) throw std::invalid_argument("no tile device");
 }
@@ -91,32 +100,28 @@ std::size_t Canvas::tile_bytes() const {
   return px * (3 + sizeof(float));
 }
 
-std::size_t Canvas::thumb_bytes() const {
-  static_assert(1 << kMipLevels == kThumbDiv, "the thumbnail is the last preview level");
-  const std::size_t side = static_cast<std::size_t>(options_.tile_size / kThumbDiv);
-  return side * side * 3;
-}
-
-int Canvas::mip_level(double scale) {
+int Canvas::mip_level(double scale) const {
   int level = 0;
-  while (level < kMipLevels && scale * double(2 << level) <= 1.0) ++level;
+  while (level < mip_levels_ && scale * double(2 << level) <= 1.0) ++level;
   return level;
 }
 
-std::size_t Canvas::mip_bytes() const {
+std::size_t Canvas::mip_bytes(int from_level) const {
   std::size_t bytes = 0;
-  for (int l = 1; l <= kMipLevels; ++l) {
+  for (int l = from_level; l <= mip_levels_; ++l) {
     const std::size_t side = static_cast<std::size_t>(options_.tile_size >> l);
     bytes += side * side * 3;
   }
   return bytes;
 }
 
-std::size_t Canvas::resident_bytes() const { return tile_bytes() + mip_bytes(); }
+std::size_t Canvas::thumb_bytes() const { return mip_bytes(kThumbLevel); }
+
+std::size_t Canvas::resident_bytes() const { return tile_bytes() + mip_bytes(1); }
 
 std::size_t Canvas::memory_bytes() const { return resident_ * resident_bytes() + spilled_ * thumb_bytes(); }
 
-// Brings the tile's previews up to `level` (1 .. kMipLevels), each from the
+// Brings the tile's previews up to `level` (1 .. mip_levels_), each from the
 // one before (the first from the tile), INTER_AREA halving each time.
 void Canvas::refresh_mips(const Tile& t, int level) const {
   for (int l = t.mips_fresh; l < level; ++l) {
@@ -127,9 +132,8 @@ void Canvas::refresh_mips(const Tile& t, int level) const {
   if (level > t.mips_fresh) t.mips_fresh = level;
 }
 
-void Canvas::drop_mips(Tile& t, bool keep_thumb) {
-  for (int l = 0; l < kMipLevels; ++l)
-    if (!(keep_thumb && l == kMipLevels - 1)) t.mips[l].release();
+void Canvas::drop_mips(Tile& t, bool keep_thumbs) {
+  for (int l = 0; l < (keep_thumbs ? kThumbLevel - 1 : kMaxMipLevels); ++l) t.mips[l].release();
   t.mips_fresh = 0;
 }
 
@@ -153,7 +157,7 @@ void Canvas::spill(Tile& t) {
   if (::pwrite(spill_fd_, t.color.data, cbytes, at) != static_cast<ssize_t>(cbytes) ||
       ::pwrite(spill_fd_, t.weight.data, wbytes, at + static_cast<off_t>(cbytes)) != static_cast<ssize_t>(wbytes))
     throw std::runtime_error(std::string("cannot spill mosaic tiles to disk: ") + std::strerror(errno ? errno : ENOSPC));
-  refresh_mips(t, kMipLevels);  // the last is the thumbnail kept
+  refresh_mips(t, mip_levels_);  // those from kThumbLevel on stay
   t.color.release();
   t.weight.release();
   drop_mips(t, true);
@@ -501,8 +505,8 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
   if (region.empty() || out.empty() || !(scale > 0)) return;
   const std::int64_t T = options_.tile_size;
   // Resident tiles are drawn from the preview level of the scale, so a
-  // preview costs about its own size in pixels however large the mosaic;
-  // spilled ones from their thumbnail at 1/8 and below, else from disk.
+  // tile costs a few output pixels' work however large the mosaic; spilled
+  // ones from their thumbnails at 1/8 and below, else from disk.
   const int level = mip_level(scale);
   if (on_device_ > 0) render_on_device(region, scale, at, out);
   cv::Mat small, small4;
@@ -519,13 +523,11 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
     if (ix1 <= ix0 || iy1 <= iy0) continue;
     const Tile& t = kv.second;
-    const cv::Mat* color = &t.mips[kMipLevels - 1];
-    int div = kThumbDiv;
+    const cv::Mat* color = level == 0 ? &t.color : &t.mips[level - 1];
+    int div = 1 << level;
     if (!t.color.empty()) {
       refresh_mips(t, level);
-      color = level == 0 ? &t.color : &t.mips[level - 1];
-      div = 1 << level;
-    } else if (level < kMipLevels) {
+    } else if (level < kThumbLevel) {
       const cv::Mat* weight = nullptr;
       pixels(t, color, weight);
       div = 1;
@@ -540,9 +542,9 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
     const cv::Mat src = (*color)(cv::Rect(sx0, sy0, sx1 - sx0, sy1 - sy0));
     // Down by at most 2 from the level drawn from: bilinear (a box filter of
-    // a non-integer ratio is several times slower, per tile); further down
-    // (a thumbnail below 1/16, or a tile's pixels read back from disk),
-    // the box filter, which leaves no stored pixel out.
+    // a non-integer ratio costs ten times more, per tile); further down
+    // (below the last level), the box filter, which leaves no stored pixel
+    // out.
     cv::resize(src, small, cv::Size(ix1 - ix0, iy1 - iy0), 0, 0, s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA);
     cv::Mat dst = out(cv::Rect(ix0, iy0, ix1 - ix0, iy1 - iy0));
     if (out.type() == CV_8UC4) {

@@ -100,8 +100,8 @@ class Canvas {
   std::size_t tiles() const { return tiles_.size(); }      // in memory and on disk
   std::size_t spilled_tiles() const { return spilled_; }   // on disk now
   // Memory held, at most memory_limit: each resident tile with its preview
-  // levels (1/2, 1/4 and 1/8 of its side: a seventh more), and the 1/8-scale
-  // thumbnail of each spilled tile.
+  // levels (1/2 of its side down to 1/64: a seventh more), and each spilled
+  // tile's thumbnails (its levels from 1/8 down).
   std::size_t memory_bytes() const;
   std::size_t tile_bytes() const;
   bool limit_reached() const { return spilled_total_ > 0; }
@@ -114,9 +114,10 @@ class Canvas {
   // Draws `region` (world px) scaled by `scale` with its top-left at `at`
   // into `out` (CV_8UC3 or CV_8UC4 BGR(x)); uncovered pixels are left alone.
   // Resident tiles are drawn from their preview level nearest above
-  // `scale` (1/2, 1/4 or 1/8 of full size, kept up to date as they are
-  // drawn), so the cost follows the size of `out`, not of the mosaic;
-  // spilled tiles from their thumbnails when `scale` <= 1/8, else from disk.
+  // `scale` (halvings from 1/2 down to 1/64 of full size, as many as the
+  // tile size allows, remade as frames draw on them), so a tile costs a
+  // few output pixels' work, not its own size; spilled tiles from their
+  // thumbnails when `scale` <= 1/8, else from disk.
   void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
   // or CV_8UC4, already sized). Uncovered area is black.
@@ -128,14 +129,15 @@ class Canvas {
   cv::Mat compose(double scale = 1.0) const;
 
  private:
-  static constexpr int kMipLevels = 3;
+  static constexpr int kMaxMipLevels = 6;
+  static constexpr int kThumbLevel = 3;  // a spilled tile keeps its levels from 1/8 down
   struct Tile {
     cv::Mat color;   // CV_8UC3, empty while spilled
     cv::Mat weight;  // CV_32FC1, 0 = empty
-    // Previews: colour at 1/2, 1/4 and 1/8 of the side, the first
-    // mips_fresh of them up to date (made when a render needs them); a
-    // spilled tile keeps only the last, its thumbnail.
-    mutable cv::Mat mips[kMipLevels];
+    // Previews: colour at 1/2, 1/4, ... of the side (mip_levels_ of them),
+    // the first mips_fresh up to date (made when a render needs them); a
+    // spilled tile keeps those from kThumbLevel on, its thumbnails.
+    mutable cv::Mat mips[kMaxMipLevels];
     mutable int mips_fresh = 0;
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
     int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
@@ -159,18 +161,19 @@ class Canvas {
   void load(const Tile& t, cv::Mat& color, cv::Mat& weight) const;
   // The tile's pixels: resident, or read from the spill file into scratch.
   void pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight) const;
-  std::size_t thumb_bytes() const;
-  std::size_t mip_bytes() const;       // a tile's preview levels
+  std::size_t mip_bytes(int from_level) const;  // a tile's preview levels from `from_level` down
+  std::size_t thumb_bytes() const;             // a spilled tile's
   std::size_t resident_bytes() const;  // a resident tile: pixels, weights, previews
   void refresh_mips(const Tile& t, int level) const;
   // The preview level to draw from at `scale` (output px per world px): the
   // smallest with a stored pixel per output pixel still, 0 the tile itself.
-  static int mip_level(double scale);
-  // Frees the previews (all, or all but the thumbnail) and marks them stale.
-  static void drop_mips(Tile& t, bool keep_thumb);
+  int mip_level(double scale) const;
+  // Frees the previews (all, or all but the thumbnails) and marks them stale.
+  static void drop_mips(Tile& t, bool keep_thumbs);
   const cv::Mat& feather_weights(cv::Size size);
 
   CanvasOptions options_;
+  int mip_levels_;  // halvings down to a side of 2 px (at least kThumbLevel), at most kMaxMipLevels
   std::unordered_map<std::int64_t, Tile> tiles_;
   WorldRect covered_;
   std::size_t resident_ = 0, spilled_ = 0;

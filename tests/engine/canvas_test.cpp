@@ -155,7 +155,17 @@ TEST(Canvas, MemoryLimitSpillsToDiskAndLosesNothing) {
   cv::Mat pa(120, 160, CV_8UC3), pb(120, 160, CV_8UC3);
   full.render_preview(pa);
   small.render_preview(pb);
-  EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0) << "preview from thumbnails";
+  EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0) << "preview with tiles read back";
+  // At 1/10 and 1/40 the spilled tiles are drawn from the thumbnails they
+  // kept (1/8 of their side and below): the very levels a resident tile
+  // draws from.
+  for (double scale : {0.1, 0.025}) {
+    const cv::Size size(int(full.bounds().width() * scale), int(full.bounds().height() * scale));
+    cv::Mat ta(size, CV_8UC3, cv::Scalar::all(0)), tb(size, CV_8UC3, cv::Scalar::all(0));
+    full.render_region(full.bounds(), scale, cv::Point2d(0, 0), ta);
+    small.render_region(small.bounds(), scale, cv::Point2d(0, 0), tb);
+    EXPECT_EQ(cv::norm(ta, tb, cv::NORM_INF), 0.0) << "preview from thumbnails, " << scale;
+  }
 }
 
 TEST(Canvas, SpillToAnUnusableFolderIsAClearError) {
@@ -219,7 +229,7 @@ TEST(Canvas, PreviewAtEveryScaleShowsTheMosaicAndWhatWasDrawnLast) {
   // Drawn over after those renders: tile (1, 1) red, tile (2, 1) blue.
   c.warp(cv::Mat(64, 64, CV_8UC3, cv::Scalar(0, 0, 255)), translation(64, 64));
   c.warp(cv::Mat(64, 64, CV_8UC3, cv::Scalar(255, 0, 0)), translation(128, 64));
-  for (double scale : {0.3, 0.1}) {
+  for (double scale : {0.3, 0.1, 0.04}) {
     const cv::Mat out = render(scale);
     const cv::Point red(int(96 * scale), int(96 * scale)), blue(int(160 * scale), int(96 * scale));
     EXPECT_EQ(out.at<cv::Vec3b>(red), cv::Vec3b(0, 0, 255)) << "scale " << scale;
