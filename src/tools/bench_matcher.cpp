@@ -18,6 +18,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "backend.h"
+#include "bench_util.h"
 #include "flight.h"
 #include "hash_tables.h"
 #include "matcher.h"
@@ -31,11 +32,6 @@
 using namespace aeromosaic;
 
 namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
 
 double time_cpu_ms(const std::function<void()>& f, int reps) {
   std::vector<double> t;

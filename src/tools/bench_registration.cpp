@@ -45,6 +45,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "backend.h"
+#include "bench_util.h"
 #include "estimate.h"
 #include "flight.h"
 #include "matcher.h"
@@ -60,15 +61,6 @@
 using namespace aeromosaic;
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
 
 struct Resolution {
   const char* name;

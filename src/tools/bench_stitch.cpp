@@ -17,18 +17,13 @@
 
 #include <opencv2/core.hpp>
 
+#include "bench_util.h"
 #include "flight.h"
 #include "mosaic.h"
 
 using namespace aeromosaic;
 
 namespace {
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
 
 int usage(const char* argv0) {
   std::fprintf(stderr, "usage: %s [--frames N] [--size WxH] [--blocks K]\n", argv0);
@@ -63,8 +58,6 @@ int main(int argc, char** argv) {
   std::printf("| --- | --- | --- | --- | --- |\n");
   std::vector<double> warp, render;
   int block = 0;
-  using Clock = std::chrono::steady_clock;
-  auto ms_since = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };
   for (int i = 0; i < frames; ++i) {
     // Down one column and up the next, half a frame apart each way.
     const int col = i / columns, step = i % columns, row = col % 2 ? columns - 1 - step : step;

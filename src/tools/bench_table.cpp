@@ -25,6 +25,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "bench_util.h"
 #include "canvas.h"
 #include "flight.h"
 #include "matcher.h"
@@ -34,11 +35,8 @@
 #include "trajectory.h"
 
 using namespace aeromosaic;
-using Clock = std::chrono::steady_clock;
 
 namespace {
-
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 // OpenCV's matchers behind our Matcher interface: kNN (k = 2) with Lowe's
 // ratio test, as a user of OpenCV would match ORB descriptors.
