@@ -57,22 +57,12 @@ render_flight = executable('aeromosaic-render-flight', 'tools/render_flight.cpp'
   install: true)
 
 if not get_option('benchmarks').disabled()
-  executable('aeromosaic-bench-matcher', 'tools/bench_matcher.cpp',
-    dependencies: aeromosaic_dep,
-    link_language: 'cpp')
-endif
-
-if not get_option('benchmarks').disabled()
-  executable('aeromosaic-bench-registration', 'tools/bench_registration.cpp',
-    dependencies: aeromosaic_dep,
-    link_language: 'cpp')
-  executable('aeromosaic-bench', 'tools/bench_table.cpp',
-    dependencies: aeromosaic_dep,
-    link_language: 'cpp')
-endif
-
-if not get_option('benchmarks').disabled()
-  executable('aeromosaic-bench-stitch', 'tools/bench_stitch.cpp',
-    dependencies: aeromosaic_dep,
-    link_language: 'cpp')
+  foreach bench : [['aeromosaic-bench-matcher', 'tools/bench_matcher.cpp'],
+                   ['aeromosaic-bench-registration', 'tools/bench_registration.cpp'],
+                   ['aeromosaic-bench', 'tools/bench_table.cpp'],
+                   ['aeromosaic-bench-stitch', 'tools/bench_stitch.cpp']]
+    executable(bench[0], bench[1],
+      dependencies: aeromosaic_dep,
+      link_language: 'cpp')
+  endforeach
 endif

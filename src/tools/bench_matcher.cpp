@@ -8,7 +8,6 @@
 // median of wall-clock repeats; GPU times the median of CUDA-event timings
 // (kernels alone, and end to end with uploads and downloads).
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <functional>
@@ -36,9 +35,9 @@ namespace {
 double time_cpu_ms(const std::function<void()>& f, int reps) {
   std::vector<double> t;
   for (int i = 0; i < reps; ++i) {
-    const auto a = std::chrono::steady_clock::now();
+    const auto a = Clock::now();
     f();
-    t.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count());
+    t.push_back(ms_since(a));
   }
   return median(t);
 }
