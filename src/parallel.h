@@ -13,9 +13,12 @@ constexpr int kMaxThreads = 64;
 // (at most kMaxThreads).
 int resolve_threads(int threads);
 
-// Runs task(i, w) for every i in [0, n) on up to `threads` threads (w, in
-// [0, threads), says which; the caller's is 0), each taking the next task
-// when done with one; rethrows the first task's exception once all are done.
+// Runs task(i, w) for every i in [0, n) on up to `threads` threads: the
+// caller's (w 0) and helpers kept between calls (w in [1, threads), one
+// each), each taking the next task when done with one. Calls from several
+// threads at once each get their own helpers. After a task throws no new
+// task starts; the first exception (by w) is rethrown once the threads of
+// the call are done.
 void run_parallel(int n, int threads, const std::function<void(int, int)>& task);
 
 }  // namespace aeromosaic
