@@ -65,6 +65,15 @@ bool frame_reach(const Eigen::Matrix3d& H, int width, int height, Reach& r) {
 
 namespace {
 
+// Asks for the cache line at `p` ahead of its use (a hint: any address).
+inline void prefetch(const void* p) {
+#if defined(__GNUC__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
 // Halvings of a tile side down to 2 px (16 px tiles: 1/2, 1/4, 1/8).
 int mip_levels_for(int tile_size, int most) {
   int levels = 0;
@@ -213,6 +222,12 @@ void Canvas::make_room(const Tile* keep, WarpStats& stats) {
   }
 }
 
+Canvas::Tile& Canvas::add_tile(std::int64_t key) {
+  Tile& t = tiles_[key];
+  listed_.emplace_back(key, &t);  // a map's elements stay where they are
+  return t;
+}
+
 Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
   auto it = tiles_.find(tile_key(tx, ty));
   Tile* t = it == tiles_.end() ? nullptr : &it->second;
@@ -222,7 +237,7 @@ Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
   }
   make_room(t, stats);
   if (!t) {
-    t = &tiles_[tile_key(tx, ty)];
+    t = &add_tile(tile_key(tx, ty));
     t->color = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_8UC3);
     t->weight = cv::Mat::zeros(options_.tile_size, options_.tile_size, CV_32FC1);
     ++stats.tiles_created;
@@ -428,7 +443,7 @@ Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& s
   try {
     if (!t) {
       device_->clear(slot);
-      t = &tiles_[tile_key(tx, ty)];
+      t = &add_tile(tile_key(tx, ty));
       ++stats.tiles_created;
     } else if (!t->color.empty()) {
       device_->upload(slot, {t->color.data, t->weight.ptr<float>()});
@@ -509,10 +524,20 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
   // ones from their thumbnails at 1/8 and below, else from disk.
   const int level = mip_level(scale);
   if (on_device_ > 0) render_on_device(region, scale, at, out);
-  cv::Mat small, small4;
-  for (const auto& kv : tiles_) {
-    if (kv.second.device_slot >= 0) continue;  // drawn by the device
-    const std::int64_t tx = key_x(kv.first), ty = key_y(kv.first);
+  // The tiles from their list, not the map: the keys are read without
+  // touching the tiles, and the tiles a few places ahead are fetched while
+  // this one is drawn (each is a cache miss or two, most of a tile's cost
+  // when the mosaic has thousands).
+  constexpr std::size_t kAhead = 8;
+  for (std::size_t i = 0; i < listed_.size(); ++i) {
+    if (i + kAhead < listed_.size()) prefetch(listed_[i + kAhead].second);
+    if (i + kAhead / 2 < listed_.size()) {
+      // Its first line is here by now: its pixels at this level next.
+      const Tile& next = *listed_[i + kAhead / 2].second;
+      prefetch((level == 0 ? next.color : next.mips[level - 1]).data);
+    }
+    const std::int64_t key = listed_[i].first;
+    const std::int64_t tx = key_x(key), ty = key_y(key);
     // The part of the tile inside the region, in world px.
     const std::int64_t wx0 = std::max(tx * T, region.x0), wy0 = std::max(ty * T, region.y0);
     const std::int64_t wx1 = std::min((tx + 1) * T, region.x1), wy1 = std::min((ty + 1) * T, region.y1);
@@ -522,7 +547,8 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int ix0 = std::max(0, int(std::floor(x0))), iy0 = std::max(0, int(std::floor(y0)));
     const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
     if (ix1 <= ix0 || iy1 <= iy0) continue;
-    const Tile& t = kv.second;
+    const Tile& t = *listed_[i].second;
+    if (t.device_slot >= 0) continue;  // drawn by the device
     const cv::Mat* color = level == 0 ? &t.color : &t.mips[level - 1];
     int div = 1 << level;
     if (!t.color.empty()) {
@@ -540,18 +566,26 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const int sy0 = std::clamp(int((iy0 - oy) / s), 0, side - 1);
     const int sx1 = std::clamp(int(std::ceil((ix1 - ox) / s)), sx0 + 1, side);
     const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
-    const cv::Mat src = (*color)(cv::Rect(sx0, sy0, sx1 - sx0, sy1 - sy0));
+    // A header without a reference count (a counted one reads and writes
+    // the count's own cache line, per tile).
+    const cv::Mat src(sy1 - sy0, sx1 - sx0, CV_8UC3, const_cast<uchar*>(color->ptr(sy0, sx0)), color->step);
     // Down by at most 2 from the level drawn from: bilinear (a box filter of
     // a non-integer ratio costs ten times more, per tile); further down
     // (below the last level), the box filter, which leaves no stored pixel
     // out.
-    cv::resize(src, small, cv::Size(ix1 - ix0, iy1 - iy0), 0, 0, s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA);
-    cv::Mat dst = out(cv::Rect(ix0, iy0, ix1 - ix0, iy1 - iy0));
+    // Straight into the output (a part of it has the size and type asked
+    // for, so nothing is allocated), through a kept buffer for BGRx.
+    const int interpolation = s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA;
+    const cv::Size size(ix1 - ix0, iy1 - iy0);
+    cv::Mat dst = out(cv::Rect(ix0, iy0, size.width, size.height));
     if (out.type() == CV_8UC4) {
-      cv::cvtColor(small, small4, cv::COLOR_BGR2BGRA);
-      small4.copyTo(dst);
+      if (render_bgr_.cols < size.width || render_bgr_.rows < size.height)
+        render_bgr_.create(std::max(render_bgr_.rows, size.height), std::max(render_bgr_.cols, size.width), CV_8UC3);
+      cv::Mat bgr = render_bgr_(cv::Rect(0, 0, size.width, size.height));
+      cv::resize(src, bgr, size, 0, 0, interpolation);
+      cv::cvtColor(bgr, dst, cv::COLOR_BGR2BGRA);
     } else {
-      small.copyTo(dst);
+      cv::resize(src, dst, size, 0, 0, interpolation);
     }
   }
 }

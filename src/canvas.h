@@ -131,22 +131,25 @@ class Canvas {
  private:
   static constexpr int kMaxMipLevels = 6;
   static constexpr int kThumbLevel = 3;  // a spilled tile keeps its levels from 1/8 down
+  // The fields a render reads of every tile come first, in the cache line
+  // of the map node's key.
   struct Tile {
+    int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
+    mutable int mips_fresh = 0;
     cv::Mat color;   // CV_8UC3, empty while spilled
-    cv::Mat weight;  // CV_32FC1, 0 = empty
     // Previews: colour at 1/2, 1/4, ... of the side (mip_levels_ of them),
     // the first mips_fresh up to date (made when a render needs them); a
     // spilled tile keeps those from kThumbLevel on, its thumbnails.
     mutable cv::Mat mips[kMaxMipLevels];
-    mutable int mips_fresh = 0;
+    cv::Mat weight;  // CV_32FC1, 0 = empty
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
-    int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
     std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
   // tile_key() (tile_device.h) and back.
   static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
   static std::int64_t key_y(std::int64_t k) { return k >> 32; }
   Tile* tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
+  Tile& add_tile(std::int64_t key);  // a new tile, in the map and the list
   // The CUDA backend: the tile in device memory, brought or created there.
   Tile* device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
   // Moves the least recently used device tile not drawn by this warp to host memory.
@@ -175,6 +178,7 @@ class Canvas {
   CanvasOptions options_;
   int mip_levels_;  // halvings down to a side of 2 px (at least kThumbLevel), at most kMaxMipLevels
   std::unordered_map<std::int64_t, Tile> tiles_;
+  std::vector<std::pair<std::int64_t, Tile*>> listed_;  // every tile of tiles_, oldest first
   WorldRect covered_;
   std::size_t resident_ = 0, spilled_ = 0;
   std::int64_t spilled_total_ = 0;  // spills so far
@@ -184,6 +188,7 @@ class Canvas {
   cv::Mat weights_;              // feather weights of the last frame size
   cv::Mat warped_, warped_w_;    // per-tile scratch
   mutable cv::Mat read_color_, read_weight_;  // spilled tile read back for export
+  mutable cv::Mat render_bgr_;                  // a tile's part of a 4-channel render
   std::unique_ptr<TileDevice> device_;   // CUDA backend
   std::vector<int> free_device_slots_;
   int device_slots_used_ = 0;            // slots ever handed out
