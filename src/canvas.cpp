@@ -66,6 +66,8 @@ bool frame_reach(const Eigen::Matrix3d& H, int width, int height, Reach& r) {
 namespace {
 
 // Asks for the cache line at `p` ahead of its use (a hint: any address).
+// Loops over the tile list ask for the tile kPrefetchAhead places on.
+constexpr std::size_t kPrefetchAhead = 8;
 inline void prefetch(const void* p) {
 #if defined(__GNUC__)
   __builtin_prefetch(p);
@@ -130,14 +132,16 @@ std::size_t Canvas::resident_bytes() const { return tile_bytes() + mip_bytes(1);
 
 std::size_t Canvas::memory_bytes() const { return resident_ * resident_bytes() + spilled_ * thumb_bytes(); }
 
+// The next preview level of a tile's colour: half the side, each pixel the
+// mean of 2 x 2.
+void Canvas::halve(const cv::Mat& from, cv::Mat& to) {
+  cv::resize(from, to, cv::Size(from.cols / 2, from.rows / 2), 0, 0, cv::INTER_AREA);
+}
+
 // Brings the tile's previews up to `level` (1 .. mip_levels_), each from the
 // one before (the first from the tile), INTER_AREA halving each time.
 void Canvas::refresh_mips(const Tile& t, int level) const {
-  for (int l = t.mips_fresh; l < level; ++l) {
-    const cv::Mat& from = l == 0 ? t.color : t.mips[l - 1];
-    const int side = options_.tile_size >> (l + 1);
-    cv::resize(from, t.mips[l], cv::Size(side, side), 0, 0, cv::INTER_AREA);
-  }
+  for (int l = t.mips_fresh; l < level; ++l) halve(l == 0 ? t.color : t.mips[l - 1], t.mips[l]);
   if (level > t.mips_fresh) t.mips_fresh = level;
 }
 
@@ -206,8 +210,9 @@ void Canvas::pixels(const Tile& t, const cv::Mat*& color, const cv::Mat*& weight
 template <typename Eligible>
 Canvas::Tile* Canvas::least_recently_used(Eligible eligible) {
   Tile* oldest = nullptr;
-  for (auto& kv : tiles_) {
-    Tile& t = kv.second;
+  for (std::size_t i = 0; i < listed_.size(); ++i) {
+    if (i + kPrefetchAhead < listed_.size()) prefetch(listed_[i + kPrefetchAhead].second);
+    Tile& t = *listed_[i].second;
     if (eligible(t) && (!oldest || t.used < oldest->used)) oldest = &t;
   }
   return oldest;
@@ -528,12 +533,11 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
   // touching the tiles, and the tiles a few places ahead are fetched while
   // this one is drawn (each is a cache miss or two, most of a tile's cost
   // when the mosaic has thousands).
-  constexpr std::size_t kAhead = 8;
   for (std::size_t i = 0; i < listed_.size(); ++i) {
-    if (i + kAhead < listed_.size()) prefetch(listed_[i + kAhead].second);
-    if (i + kAhead / 2 < listed_.size()) {
+    if (i + kPrefetchAhead < listed_.size()) prefetch(listed_[i + kPrefetchAhead].second);
+    if (i + kPrefetchAhead / 2 < listed_.size()) {
       // Its first line is here by now: its pixels at this level next.
-      const Tile& next = *listed_[i + kAhead / 2].second;
+      const Tile& next = *listed_[i + kPrefetchAhead / 2].second;
       prefetch((level == 0 ? next.color : next.mips[level - 1]).data);
     }
     const std::int64_t key = listed_[i].first;
@@ -550,13 +554,18 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
     const Tile& t = *listed_[i].second;
     if (t.device_slot >= 0) continue;  // drawn by the device
     const cv::Mat* color = level == 0 ? &t.color : &t.mips[level - 1];
-    int div = 1 << level;
+    const int div = 1 << level;
     if (!t.color.empty()) {
       refresh_mips(t, level);
     } else if (level < kThumbLevel) {
+      // Spilled, above its thumbnails: read back and halved as a resident
+      // tile's levels are, so it draws the same.
       const cv::Mat* weight = nullptr;
       pixels(t, color, weight);
-      div = 1;
+      for (int l = 0; l < level; ++l) {
+        halve(*color, read_levels_[l & 1]);
+        color = &read_levels_[l & 1];
+      }
     }
     // Source pixels (in the stored image) that land in [ix0, ix1) x [iy0, iy1).
     const int side = int(T) / div;

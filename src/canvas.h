@@ -117,7 +117,8 @@ class Canvas {
   // `scale` (halvings from 1/2 down to 1/64 of full size, as many as the
   // tile size allows, remade as frames draw on them), so a tile costs a
   // few output pixels' work, not its own size; spilled tiles from their
-  // thumbnails when `scale` <= 1/8, else from disk.
+  // thumbnails when `scale` <= 1/8, else read back and halved as a
+  // resident tile's are: the same pixels either way.
   void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
   // or CV_8UC4, already sized). Uncovered area is black.
@@ -131,11 +132,12 @@ class Canvas {
  private:
   static constexpr int kMaxMipLevels = 6;
   static constexpr int kThumbLevel = 3;  // a spilled tile keeps its levels from 1/8 down
-  // The fields a render reads of every tile come first, in the cache line
-  // of the map node's key.
+  // The fields a render or a least-recently-used search reads of every
+  // tile come first, in the cache line of the map node's key.
   struct Tile {
     int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
     mutable int mips_fresh = 0;
+    std::uint64_t used = 0;  // last warp that touched it (LRU)
     cv::Mat color;   // CV_8UC3, empty while spilled
     // Previews: colour at 1/2, 1/4, ... of the side (mip_levels_ of them),
     // the first mips_fresh up to date (made when a render needs them); a
@@ -143,7 +145,6 @@ class Canvas {
     mutable cv::Mat mips[kMaxMipLevels];
     cv::Mat weight;  // CV_32FC1, 0 = empty
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
-    std::uint64_t used = 0;  // last warp that touched it (LRU)
   };
   // tile_key() (tile_device.h) and back.
   static std::int64_t key_x(std::int64_t k) { return static_cast<std::int32_t>(k & 0xffffffff); }
@@ -168,6 +169,7 @@ class Canvas {
   std::size_t thumb_bytes() const;             // a spilled tile's
   std::size_t resident_bytes() const;  // a resident tile: pixels, weights, previews
   void refresh_mips(const Tile& t, int level) const;
+  static void halve(const cv::Mat& from, cv::Mat& to);
   // The preview level to draw from at `scale` (output px per world px): the
   // smallest with a stored pixel per output pixel still, 0 the tile itself.
   int mip_level(double scale) const;
@@ -189,6 +191,7 @@ class Canvas {
   cv::Mat warped_, warped_w_;    // per-tile scratch
   mutable cv::Mat read_color_, read_weight_;  // spilled tile read back for export
   mutable cv::Mat render_bgr_;                  // a tile's part of a 4-channel render
+  mutable cv::Mat read_levels_[2];              // a spilled tile's levels above its thumbnails, for a render
   std::unique_ptr<TileDevice> device_;   // CUDA backend
   std::vector<int> free_device_slots_;
   int device_slots_used_ = 0;            // slots ever handed out

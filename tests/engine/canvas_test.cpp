@@ -155,16 +155,17 @@ TEST(Canvas, MemoryLimitSpillsToDiskAndLosesNothing) {
   cv::Mat pa(120, 160, CV_8UC3), pb(120, 160, CV_8UC3);
   full.render_preview(pa);
   small.render_preview(pb);
-  EXPECT_LT(cv::norm(pa, pb, cv::NORM_L1) / double(pa.total() * 3), 8.0) << "preview with tiles read back";
+  EXPECT_EQ(cv::norm(pa, pb, cv::NORM_INF), 0.0) << "preview with tiles read back";
   // At 1/10 and 1/40 the spilled tiles are drawn from the thumbnails they
-  // kept (1/8 of their side and below): the very levels a resident tile
-  // draws from.
-  for (double scale : {0.1, 0.025}) {
+  // kept (1/8 of their side and below), at 1/3 and 0.6 from their pixels
+  // read back and halved: either way the very levels a resident tile draws
+  // from.
+  for (double scale : {0.6, 0.3, 0.1, 0.025}) {
     const cv::Size size(int(full.bounds().width() * scale), int(full.bounds().height() * scale));
     cv::Mat ta(size, CV_8UC3, cv::Scalar::all(0)), tb(size, CV_8UC3, cv::Scalar::all(0));
     full.render_region(full.bounds(), scale, cv::Point2d(0, 0), ta);
     small.render_region(small.bounds(), scale, cv::Point2d(0, 0), tb);
-    EXPECT_EQ(cv::norm(ta, tb, cv::NORM_INF), 0.0) << "preview from thumbnails, " << scale;
+    EXPECT_EQ(cv::norm(ta, tb, cv::NORM_INF), 0.0) << "preview of spilled tiles, " << scale;
   }
 }
 
