@@ -139,15 +139,35 @@ void Canvas::halve(const cv::Mat& from, cv::Mat& to) {
 }
 
 // Brings the tile's previews up to `level` (1 .. mip_levels_), each from the
-// one before (the first from the tile), INTER_AREA halving each time.
+// one before (the first from the tile), INTER_AREA halving each time. The
+// levels made already are remade inside the stale rectangle only: a 2 x 2
+// mean does not depend on the pixels around it, so the part of a level
+// over whole pixels of it is what halving the whole gives there.
 void Canvas::refresh_mips(const Tile& t, int level) const {
-  for (int l = t.mips_fresh; l < level; ++l) halve(l == 0 ? t.color : t.mips[l - 1], t.mips[l]);
-  if (level > t.mips_fresh) t.mips_fresh = level;
+  if (t.stale.empty()) {
+    for (int l = t.mips_fresh; l < level; ++l) halve(l == 0 ? t.color : t.mips[l - 1], t.mips[l]);
+    t.mips_fresh = std::max(t.mips_fresh, level);
+    return;
+  }
+  const int kept = std::min(t.mips_fresh, level);
+  for (int l = 1; l <= kept; ++l) {
+    // The stale rectangle at level l, out to whole pixels, from twice it at l - 1.
+    const int x0 = t.stale.x >> l, y0 = t.stale.y >> l;
+    const int x1 = (t.stale.br().x + (1 << l) - 1) >> l, y1 = (t.stale.br().y + (1 << l) - 1) >> l;
+    const cv::Mat& from = l == 1 ? t.color : t.mips[l - 2];
+    cv::Mat to = t.mips[l - 1](cv::Rect(x0, y0, x1 - x0, y1 - y0));
+    halve(from(cv::Rect(2 * x0, 2 * y0, 2 * (x1 - x0), 2 * (y1 - y0))), to);
+  }
+  for (int l = kept; l < level; ++l) halve(l == 0 ? t.color : t.mips[l - 1], t.mips[l]);
+  // Levels made past `level` stay older inside the rectangle: remade whole when needed.
+  t.mips_fresh = level;
+  t.stale = cv::Rect();
 }
 
 void Canvas::drop_mips(Tile& t, bool keep_thumbs) {
   for (int l = 0; l < (keep_thumbs ? kThumbLevel - 1 : kMaxMipLevels); ++l) t.mips[l].release();
   t.mips_fresh = 0;
+  t.stale = cv::Rect();
 }
 
 // Writes a resident tile to its slot of the spill file and frees its pixels.
@@ -353,7 +373,9 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
             for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
           }
         });
-        t->mips_fresh = 0;
+        // The part drawn: its previews are remade there only.
+        const cv::Rect drawn(x0, y0, part.width, part.height);
+        t->stale = t->stale.empty() ? drawn : (t->stale | drawn);
       }
     }
   }
@@ -480,7 +502,7 @@ void Canvas::evict_device_tile(WarpStats& stats) {
   victim->color.create(options_.tile_size, options_.tile_size, CV_8UC3);
   victim->weight.create(options_.tile_size, options_.tile_size, CV_32FC1);
   device_->download(victim->device_slot, {victim->color.data, victim->weight.ptr<float>()});
-  victim->mips_fresh = 0;
+  drop_mips(*victim, false);
   ++resident_;
   free_device_slots_.push_back(victim->device_slot);
   victim->device_slot = -1;

@@ -136,13 +136,14 @@ class Canvas {
   // tile come first, in the cache line of the map node's key.
   struct Tile {
     int device_slot = -1;    // slot in device memory (CUDA), -1 = not there
-    mutable int mips_fresh = 0;
+    mutable int mips_fresh = 0;  // levels made: 1 .. mips_fresh, but for `stale`
     std::uint64_t used = 0;  // last warp that touched it (LRU)
     cv::Mat color;   // CV_8UC3, empty while spilled
     // Previews: colour at 1/2, 1/4, ... of the side (mip_levels_ of them),
     // the first mips_fresh up to date (made when a render needs them); a
     // spilled tile keeps those from kThumbLevel on, its thumbnails.
     mutable cv::Mat mips[kMaxMipLevels];
+    mutable cv::Rect stale;  // drawn on since its levels were made (tile px); empty: none
     cv::Mat weight;  // CV_32FC1, 0 = empty
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
   };

@@ -238,6 +238,39 @@ TEST(Canvas, PreviewAtEveryScaleShowsTheMosaicAndWhatWasDrawnLast) {
   }
 }
 
+// Previews between frames remake the levels only where a frame drew since:
+// after every frame the renders at every scale are the very pixels of a
+// canvas that drew the same frames and renders only once, at the end (its
+// levels made whole). Turned frames at odd offsets cover tiles in part;
+// coarse scales come before fine ones so that a level made is left older
+// and remade later.
+TEST(Canvas, LevelsRemadeWhereFramesDrewAreTheLevelsMadeWhole) {
+  Canvas live(opts(128, std::size_t(1) << 30, BlendMode::Feather));
+  Canvas fresh(opts(128, std::size_t(1) << 30, BlendMode::Feather));
+  const cv::Mat terrain = testing::terrain();
+  auto render = [](const Canvas& c, double scale) {
+    const WorldRect b = c.bounds();
+    cv::Mat out(int(double(b.height()) * scale) + 1, int(double(b.width()) * scale) + 1, CV_8UC3, cv::Scalar::all(0));
+    c.render_region(b, scale, cv::Point2d(0, 0), out);
+    return out;
+  };
+  const double scales[] = {0.03, 0.2, 0.1, 0.3, 0.05, 0.13};
+  for (int i = 0; i < 12; ++i) {
+    const double a = 0.07 * i;
+    Eigen::Matrix3d H;
+    H << std::cos(a), -std::sin(a), 37.3 * i + 5.5, std::sin(a), std::cos(a), 19.1 * (i % 4) + 3.25, 0, 0, 1;
+    const cv::Mat f = terrain(cv::Rect(40 * i, 30 * (i % 5), 150 + 7 * i, 110)).clone();
+    live.warp(f, H);
+    fresh.warp(f, H);
+    // Two of the scales after each frame, in turn.
+    for (int k = 0; k < 2; ++k) render(live, scales[(2 * i + k) % 6]);
+  }
+  for (double scale : scales) {
+    const cv::Mat a = render(live, scale), b = render(fresh, scale);
+    EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "scale " << scale;
+  }
+}
+
 TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   Mosaic m(opts(128, std::size_t(1) << 30, BlendMode::Feather));
   const cv::Mat frame(100, 150, CV_8UC3, cv::Scalar(9, 9, 9));
