@@ -29,22 +29,27 @@ struct Seats {
   std::atomic<int> clashes{0}, out_of_range{0};
 };
 
+// One call of n tasks on `threads`: how many tasks did not run exactly
+// once, plus the seat clashes and seats out of range.
+int faults_of_one_call(int n, int threads) {
+  std::vector<std::atomic<int>> ran(static_cast<std::size_t>(n));
+  Seats seats(threads);
+  run_parallel(n, threads, [&](int i, int w) {
+    seats.enter(w);
+    ++ran[static_cast<std::size_t>(i)];
+    seats.leave(w);
+  });
+  int faults = seats.clashes + seats.out_of_range;
+  for (int i = 0; i < n; ++i) faults += ran[static_cast<std::size_t>(i)] != 1;
+  return faults;
+}
+
 TEST(Parallel, EveryTaskRunsOnceOnASeatOfItsOwn) {
-  for (const int threads : {1, 2, 3, 8}) {
+  for (const int threads : {1, 2, 3, 8})
     for (int call = 0; call < 50; ++call) {
       const int n = 1 + call * 7;
-      std::vector<std::atomic<int>> ran(static_cast<std::size_t>(n));
-      Seats seats(threads);
-      run_parallel(n, threads, [&](int i, int w) {
-        seats.enter(w);
-        ++ran[static_cast<std::size_t>(i)];
-        seats.leave(w);
-      });
-      for (int i = 0; i < n; ++i) ASSERT_EQ(ran[static_cast<std::size_t>(i)], 1) << "task " << i << " of " << n;
-      EXPECT_EQ(seats.clashes, 0);
-      EXPECT_EQ(seats.out_of_range, 0);
+      EXPECT_EQ(faults_of_one_call(n, threads), 0) << n << " tasks on " << threads << " threads";
     }
-  }
 }
 
 TEST(Parallel, OneThreadRunsOnTheCaller) {
@@ -83,18 +88,7 @@ TEST(Parallel, CallsFromSeveralThreadsAtOnce) {
   std::vector<std::thread> callers;
   for (int c = 0; c < kCallers; ++c)
     callers.emplace_back([&, c] {
-      for (int k = 0; k < kCalls; ++k) {
-        const int n = 5 + (c * 13 + k) % 40;
-        std::vector<std::atomic<int>> ran(static_cast<std::size_t>(n));
-        Seats seats(kThreads);
-        run_parallel(n, kThreads, [&](int i, int w) {
-          seats.enter(w);
-          ++ran[static_cast<std::size_t>(i)];
-          seats.leave(w);
-        });
-        for (int i = 0; i < n; ++i) wrong += ran[static_cast<std::size_t>(i)] != 1;
-        wrong += seats.clashes + seats.out_of_range;
-      }
+      for (int k = 0; k < kCalls; ++k) wrong += faults_of_one_call(5 + (c * 13 + k) % 40, kThreads);
     });
   for (std::thread& t : callers) t.join();
   EXPECT_EQ(wrong, 0);
