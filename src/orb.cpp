@@ -10,6 +10,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "orb_core.h"
 #include "parallel.h"
 
 namespace aeromosaic {
@@ -46,9 +47,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
     if (options_.grid) {
       const int cells = options_.grid_cols * options_.grid_rows;
       const int per_cell = std::max(4, options_.max_features / cells);
-      // One retry detector per thread: the cells are searched in parallel.
-      for (int t = 0; t < threads_; ++t)
-        retries_.push_back(make_detector(per_cell * 2, options_.min_fast_threshold, options_.n_levels));
+      retry_quota_ = level_quotas(per_cell * 2)[0];
+      patch_rows_.resize(static_cast<std::size_t>(options_.edge_threshold / 2) + 2);
+      orb::circle_half_widths(options_.edge_threshold / 2, patch_rows_.data());
+      retry_scratch_.resize(static_cast<std::size_t>(threads_));  // the cells are searched in parallel
     }
   }
 
@@ -59,9 +61,8 @@ class CpuOrbExtractor final : public FeatureExtractor {
     const cv::Mat gray(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.data),
                        image.stride);
     keypoints_.clear();
-    build_pyramid(gray);
-    plan_bands();
-    detect_in_bands();
+    plan_bands(gray);
+    detect_in_bands(gray);
     if (options_.grid) {
       distribute(gray);
     } else if (keypoints_.size() > static_cast<std::size_t>(options_.max_features)) {
@@ -114,15 +115,16 @@ class CpuOrbExtractor final : public FeatureExtractor {
   float scale_of(int level) const {
     return static_cast<float>(std::pow(static_cast<double>(options_.scale_factor), static_cast<double>(level)));
   }
-  void build_pyramid(const cv::Mat& gray) {
-    pyramid_.resize(static_cast<std::size_t>(options_.n_levels));
-    pyramid_[0] = gray;
-    for (int l = 1; l < options_.n_levels; ++l) {
-      const float s = scales_[static_cast<std::size_t>(l)];
-      const cv::Size size(cvRound(static_cast<float>(gray.cols) / s), cvRound(static_cast<float>(gray.rows) / s));
-      cv::resize(pyramid_[static_cast<std::size_t>(l - 1)], pyramid_[static_cast<std::size_t>(l)], size, 0, 0,
-                 cv::INTER_LINEAR_EXACT);
-    }
+  cv::Size level_size(const cv::Mat& gray, int level) const {
+    if (level == 0) return gray.size();
+    const float s = scales_[static_cast<std::size_t>(level)];
+    return cv::Size(cvRound(static_cast<float>(gray.cols) / s), cvRound(static_cast<float>(gray.rows) / s));
+  }
+  // Levels 1 and on (level 0 is the frame, pyramid_[0]).
+  void resample_levels(const cv::Mat& gray) {
+    for (int l = 1; l < options_.n_levels; ++l)
+      cv::resize(pyramid_[static_cast<std::size_t>(l - 1)], pyramid_[static_cast<std::size_t>(l)], level_size(gray, l), 0,
+                 0, cv::INTER_LINEAR_EXACT);
   }
   std::vector<int> level_quotas(int features) const {
     const int n = options_.n_levels;
@@ -140,13 +142,13 @@ class CpuOrbExtractor final : public FeatureExtractor {
   }
 
   // Every level cut into up to threads_ bands of at least twice the margin.
-  void plan_bands() {
+  void plan_bands(const cv::Mat& gray) {
     const int margin = options_.edge_threshold;
     std::size_t n = 0;
     first_band_.resize(static_cast<std::size_t>(options_.n_levels) + 1);
     for (int l = 0; l < options_.n_levels; ++l) {
       first_band_[static_cast<std::size_t>(l)] = n;
-      const int rows = pyramid_[static_cast<std::size_t>(l)].rows;
+      const int rows = level_size(gray, l).height;
       const int count = std::max(1, std::min(threads_, rows / (2 * margin)));
       for (int b = 0; b < count; ++b, ++n) {
         if (bands_.size() <= n) bands_.push_back(Band{});
@@ -171,24 +173,36 @@ class CpuOrbExtractor final : public FeatureExtractor {
   }
 
   // Every band's corners in its rows, placed in the frame as cv::ORB places
-  // a level's corners (level pixel times the level's scale); by level, then band.
-  void detect_in_bands() {
-    run_parallel(static_cast<int>(bands_.size()), threads_, [&](int i, int) {
-      Band& band = bands_[static_cast<std::size_t>(i)];
-      band.detector->detect(band_rows(band), band.keypoints);
-      const float s = scales_[static_cast<std::size_t>(band.level)];
-      std::size_t w = 0;
-      for (cv::KeyPoint k : band.keypoints) {
-        const float y = k.pt.y + static_cast<float>(band.r0);
-        if (y < static_cast<float>(band.y0) || y >= static_cast<float>(band.y1)) continue;
-        k.pt = cv::Point2f(k.pt.x, y) * s;
-        k.octave = band.level;
-        k.size = static_cast<float>(options_.edge_threshold) * s;
-        band.keypoints[w++] = k;
-      }
-      band.keypoints.resize(w);
+  // a level's corners (level pixel times the level's scale); by level, then
+  // band. Level 0 is the frame itself: its bands are searched while the
+  // other levels are resampled (a fifth of the time on one thread).
+  void detect_in_bands(const cv::Mat& gray) {
+    pyramid_.resize(static_cast<std::size_t>(options_.n_levels));
+    pyramid_[0] = gray;
+    const int frame_bands = static_cast<int>(first_band_[1]);
+    run_parallel(1 + frame_bands, threads_, [&](int i, int) {
+      if (i == 0)
+        resample_levels(gray);
+      else
+        detect_band(bands_[static_cast<std::size_t>(i - 1)]);
     });
+    run_parallel(static_cast<int>(bands_.size()) - frame_bands, threads_,
+                 [&](int i, int) { detect_band(bands_[static_cast<std::size_t>(frame_bands + i)]); });
     for (const Band& band : bands_) keypoints_.insert(keypoints_.end(), band.keypoints.begin(), band.keypoints.end());
+  }
+  void detect_band(Band& band) const {
+    band.detector->detect(band_rows(band), band.keypoints);
+    const float s = scales_[static_cast<std::size_t>(band.level)];
+    std::size_t w = 0;
+    for (cv::KeyPoint k : band.keypoints) {
+      const float y = k.pt.y + static_cast<float>(band.r0);
+      if (y < static_cast<float>(band.y0) || y >= static_cast<float>(band.y1)) continue;
+      k.pt = cv::Point2f(k.pt.x, y) * s;
+      k.octave = band.level;
+      k.size = static_cast<float>(options_.edge_threshold) * s;
+      band.keypoints[w++] = k;
+    }
+    band.keypoints.resize(w);
   }
 
   // The band of `level` that owns level row y.
@@ -232,6 +246,64 @@ class CpuOrbExtractor final : public FeatureExtractor {
     keypoints_.swap(described_);
   }
 
+  // A cell searched again: the first pass's corners in it, and the others
+  // the search finds.
+  struct ShortCell {
+    std::vector<cv::KeyPoint> known, found;
+  };
+
+  // A cell's corners at min_fast_threshold, at full resolution, found as
+  // cv::ORB finds a level's corners: FAST, edge_threshold from the frame's
+  // edges, of those the strongest 2 retry_quota_ by FAST score, of those the
+  // retry_quota_ strongest by Harris, and their orientation. FAST sees the
+  // 4 px round the cell that its circle and the suppression look at, so the
+  // corners are those a search of the whole frame finds in the cell
+  // (`cell`, frame pixels).
+  void retry_cell(const cv::Rect& cell, ShortCell& short_cell, std::vector<cv::KeyPoint>& corners) const {
+    std::vector<cv::KeyPoint>& found = short_cell.found;
+    found.clear();
+    constexpr int kFastReach = 4;
+    const cv::Mat& frame = pyramid_[0];
+    const int border = std::max(options_.edge_threshold, kFastReach);
+    const cv::Rect inside = cell & cv::Rect(border, border, frame.cols - 2 * border, frame.rows - 2 * border);
+    if (retry_quota_ == 0 || inside.empty()) return;
+    const cv::Rect roi(inside.x - kFastReach, inside.y - kFastReach, inside.width + 2 * kFastReach,
+                       inside.height + 2 * kFastReach);
+    cv::FAST(frame(roi), corners, options_.min_fast_threshold, true);
+    std::size_t w = 0;
+    for (cv::KeyPoint k : corners) {
+      k.pt += cv::Point2f(static_cast<float>(roi.x), static_cast<float>(roi.y));
+      if (inside.contains(cv::Point(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)))) corners[w++] = k;
+    }
+    corners.resize(w);
+    const std::size_t quota = static_cast<std::size_t>(retry_quota_);
+    keep_strongest(corners, 2 * quota);
+    const orb::Plane plane{frame.data, frame.cols, frame.rows, static_cast<int>(frame.step)};
+    for (cv::KeyPoint& k : corners)
+      k.response = orb::harris_response(plane, static_cast<int>(k.pt.x), static_cast<int>(k.pt.y));
+    keep_strongest(corners, quota);
+    const int half_patch = options_.edge_threshold / 2;
+    for (cv::KeyPoint k : corners) {
+      const int x = static_cast<int>(k.pt.x), y = static_cast<int>(k.pt.y);
+      int m10 = 0, m01 = 0;
+      for (int v = 0; v <= half_patch; ++v) orb::ic_moments_row(plane, x, y, patch_rows_.data(), v, m10, m01);
+      k.angle = cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10));  // as cv::ORB rounds it
+      k.octave = 0;
+      k.size = static_cast<float>(options_.edge_threshold);
+      // The first pass's own corners stay as it found them.
+      if (std::none_of(short_cell.known.begin(), short_cell.known.end(),
+                       [&](const cv::KeyPoint& q) { return q.octave == 0 && q.pt == k.pt; }))
+        found.push_back(k);
+    }
+  }
+
+  // The n strongest of `v` (ties by position), in no particular order.
+  static void keep_strongest(std::vector<cv::KeyPoint>& v, std::size_t n) {
+    if (v.size() <= n) return;
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(n), v.end(), stronger);
+    v.resize(n);
+  }
+
   // Keeps at most max_features keypoints spread over the grid.
   void distribute(const cv::Mat& gray) {
     const int cols = options_.grid_cols, rows = options_.grid_rows;
@@ -247,44 +319,33 @@ class CpuOrbExtractor final : public FeatureExtractor {
     counts_.assign(cells, 0);
     for (const cv::KeyPoint& k : keypoints_) ++counts_[cell_of(k)];
 
-    // Cells short of a quarter of their quota are searched again with the
-    // lower FAST threshold (aerial frames have water, fields and roofs), on
-    // the threads; what they find is added in cell order.
-    if (!retries_.empty() && options_.min_fast_threshold < options_.fast_threshold) {
-      const int margin = options_.edge_threshold;
+    // Cells short of a quarter of their quota are searched again at
+    // min_fast_threshold (aerial frames have water, fields and roofs), on the
+    // threads; what they find that the first pass did not is added in cell
+    // order.
+    if (options_.min_fast_threshold < options_.fast_threshold) {
       short_.clear();
-      for (int c = 0; c < cells; ++c)
-        if (counts_[c] * 4 < quota) short_.push_back(c);
-      extra_.resize(short_.size());
+      slot_.assign(cells, -1);
+      for (int c = 0; c < cells; ++c) {
+        if (counts_[c] * 4 >= quota) continue;
+        slot_[c] = static_cast<int>(short_.size());
+        if (short_.size() == short_cells_.size()) short_cells_.emplace_back();
+        short_cells_[short_.size()].known.clear();
+        short_.push_back(c);
+      }
+      for (const cv::KeyPoint& k : keypoints_)
+        if (slot_[cell_of(k)] >= 0) short_cells_[static_cast<std::size_t>(slot_[cell_of(k)])].known.push_back(k);
       run_parallel(static_cast<int>(short_.size()), threads_, [&](int i, int worker) {
         const int c = short_[static_cast<std::size_t>(i)];
-        std::vector<cv::KeyPoint>& found = extra_[static_cast<std::size_t>(i)];
-        found.clear();
         const int x0 = static_cast<int>((c % cols) * cw), y0 = static_cast<int>((c / cols) * ch);
         const int x1 = static_cast<int>(((c % cols) + 1) * cw), y1 = static_cast<int>(((c / cols) + 1) * ch);
-        const cv::Rect cell(x0, y0, x1 - x0, y1 - y0);
-        const cv::Rect roi = (cell + cv::Size(2 * margin, 2 * margin) - cv::Point(margin, margin)) &
-                             cv::Rect(0, 0, gray.cols, gray.rows);
-        if (roi.width <= 2 * margin || roi.height <= 2 * margin) return;
-        retries_[static_cast<std::size_t>(worker)]->detect(gray(roi), found);
-        std::size_t w = 0;
-        for (cv::KeyPoint k : found) {
-          k.pt.x += static_cast<float>(roi.x);
-          k.pt.y += static_cast<float>(roi.y);
-          if (cell.contains(cv::Point(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)))) found[w++] = k;
-        }
-        found.resize(w);
+        retry_cell(cv::Rect(x0, y0, x1 - x0, y1 - y0), short_cells_[static_cast<std::size_t>(i)],
+                   retry_scratch_[static_cast<std::size_t>(worker)]);
       });
-      for (const std::vector<cv::KeyPoint>& found : extra_) keypoints_.insert(keypoints_.end(), found.begin(), found.end());
+      for (std::size_t i = 0; i < short_.size(); ++i)
+        keypoints_.insert(keypoints_.end(), short_cells_[i].found.begin(), short_cells_[i].found.end());
     }
-
     std::sort(keypoints_.begin(), keypoints_.end(), stronger);
-    // Drop duplicates (the retry can find what the first pass found).
-    keypoints_.erase(std::unique(keypoints_.begin(), keypoints_.end(),
-                                 [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
-                                   return a.pt == b.pt && a.octave == b.octave;
-                                 }),
-                     keypoints_.end());
 
     // First pass: up to the quota in every cell; second: the rest by strength.
     counts_.assign(cells, 0);
@@ -324,13 +385,16 @@ class CpuOrbExtractor final : public FeatureExtractor {
   int threads_;
   std::vector<float> scales_;      // each level's scale, as cv::ORB has it
   std::vector<int> level_quota_;   // each level's share of the corners kept
-  std::vector<cv::Ptr<cv::ORB>> retries_;
+  int retry_quota_ = 0;           // corners a short cell's retry keeps
+  std::vector<int> patch_rows_;   // half-widths of the rows of the orientation's patch
+  std::vector<std::vector<cv::KeyPoint>> retry_scratch_;  // per thread
   std::vector<cv::Mat> pyramid_;
   std::vector<Band> bands_;
   std::vector<std::size_t> first_band_;  // level l's bands: [first_band_[l], first_band_[l + 1])
   std::vector<cv::KeyPoint> keypoints_, described_;
-  std::vector<int> short_;
-  std::vector<std::vector<cv::KeyPoint>> extra_;
+  std::vector<int> short_;  // the cells searched again
+  std::vector<int> slot_;   // per cell: its place in short_, or -1
+  std::vector<ShortCell> short_cells_;
   std::vector<Row> rows_;
   std::vector<int> counts_;
   std::vector<char> taken_;

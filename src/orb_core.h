@@ -118,27 +118,34 @@ struct CircleRows {
   int u[kRadius + 1];
 };
 
-inline CircleRows make_circle_rows() {
-  CircleRows c{};
-  const int R = CircleRows::kRadius;
+// The half-widths u[0..radius] of the rows of a circular patch of `radius`,
+// symmetric in x and y (cv::ORB's rule for its patch of radius patchSize / 2).
+inline void circle_half_widths(int radius, int* u) {
+  const int R = radius;
   const int vmax = static_cast<int>(std::floor(R * std::sqrt(2.0) / 2 + 1));
   const int vmin = static_cast<int>(std::ceil(R * std::sqrt(2.0) / 2));
-  for (int v = 0; v <= vmax && v <= R; ++v) c.u[v] = static_cast<int>(std::lround(std::sqrt(double(R * R - v * v))));
+  for (int v = 0; v <= vmax && v <= R; ++v) u[v] = static_cast<int>(std::lround(std::sqrt(double(R * R - v * v))));
   // The rows past 45 degrees mirror the columns below it.
   for (int v = R, v0 = 0; v >= vmin; --v) {
-    while (c.u[v0] == c.u[v0 + 1]) ++v0;
-    c.u[v] = v0;
+    while (u[v0] == u[v0 + 1]) ++v0;
+    u[v] = v0;
     ++v0;
   }
+}
+
+inline CircleRows make_circle_rows() {
+  CircleRows c{};
+  circle_half_widths(CircleRows::kRadius, c.u);
   return c;
 }
 
-// One row of the intensity-centroid moments: row v (0 the centre row, else
-// rows +v and -v together) adds to m10 (sum of u I) and m01 (sum of v I).
-// Integer sums, so rows may be added in any order.
-AEROMOSAIC_HOST_DEVICE inline void ic_moments_row(const Plane& p, int x, int y, const CircleRows& rows, int v,
+// One row of the intensity-centroid moments over the patch of half-widths
+// u: row v (0 the centre row, else rows +v and -v together) adds to m10
+// (sum of u I) and m01 (sum of v I). Integer sums, so rows may be added in
+// any order.
+AEROMOSAIC_HOST_DEVICE inline void ic_moments_row(const Plane& p, int x, int y, const int* half_widths, int v,
                                                   int& m10, int& m01) {
-  const int d = rows.u[v];
+  const int d = half_widths[v];
   if (v == 0) {
     for (int u = -d; u <= d; ++u) m10 += u * p.at(x + u, y);
     return;
@@ -150,6 +157,10 @@ AEROMOSAIC_HOST_DEVICE inline void ic_moments_row(const Plane& p, int x, int y, 
     m10 += u * (plus + minus);
   }
   m01 += v * vsum;
+}
+AEROMOSAIC_HOST_DEVICE inline void ic_moments_row(const Plane& p, int x, int y, const CircleRows& rows, int v,
+                                                  int& m10, int& m01) {
+  ic_moments_row(p, x, y, rows.u, v, m10, m01);
 }
 
 // The centroid's direction in degrees [0, 360).

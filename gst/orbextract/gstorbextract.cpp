@@ -19,8 +19,9 @@
  *
  * With `grid` on (the default), the frame is cut into `grid-cols` x
  * `grid-rows` cells with an equal share of `max-features` each, and cells left
- * short are searched again with `min-fast-threshold`: aerial frames have wide
- * textureless areas (water, fields, roofs) and registration needs spread.
+ * short are searched again at full resolution with `min-fast-threshold`:
+ * aerial frames have wide textureless areas (water, fields, roofs) and
+ * registration needs spread.
  *
  * On the CPU (cv::ORB, its pyramid built once), `n-threads` above 1 cuts
  * each pyramid level into up to that many horizontal bands, each detected

@@ -72,6 +72,65 @@ TEST(Orb, GridSpreadsKeypointsOverTexturelessAreas) {
   EXPECT_GE(b, 36);
 }
 
+// Cells left short are searched again at min_fast_threshold at full
+// resolution: every corner kept, first pass or retry, is a corner that
+// cv::ORB over its whole level at that threshold finds at the same place,
+// with the same orientation and Harris response. (A retry with a pyramid of
+// its own, cut from the frame, placed and oriented its coarse corners on
+// levels resampled from the cut, not the frame's.)
+TEST(Orb, ShortCellsGetTheCornersOfTheWholeLevelAtTheLowThreshold) {
+  // Strong texture in the left third, faint texture elsewhere: short cells.
+  cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(200, 200, 1280, 720)));
+  cv::Mat right = g(cv::Rect(420, 0, 860, 720));
+  right.convertTo(right, CV_8U, 0.12, 100);
+  OrbOptions o;
+  o.max_features = 1500;
+  Features f;
+  make_feature_extractor(o, Backend::Cpu)->extract(testing::gray_view(g), f);
+  ASSERT_GT(f.size(), 1000u);
+
+  // Each level as cv::ORB builds it, its corners at the low threshold (all
+  // kept) and their FAST scores.
+  struct Corner {
+    float angle = 0, response = 0, fast = 0;
+  };
+  std::vector<std::map<std::pair<int, int>, Corner>> levels(static_cast<std::size_t>(o.n_levels));
+  cv::Mat level = g;
+  for (int l = 0; l < o.n_levels; ++l) {
+    const float s = static_cast<float>(std::pow(static_cast<double>(o.scale_factor), static_cast<double>(l)));
+    if (l > 0) {
+      cv::Mat next;
+      cv::resize(level, next, cv::Size(cvRound(g.cols / s), cvRound(g.rows / s)), 0, 0, cv::INTER_LINEAR_EXACT);
+      level = next;
+    }
+    auto orb = cv::ORB::create(100000, o.scale_factor, 1, o.edge_threshold, 0, 2, cv::ORB::HARRIS_SCORE,
+                               o.edge_threshold, o.min_fast_threshold);
+    std::vector<cv::KeyPoint> corners, fast;
+    orb->detect(level, corners);
+    cv::FAST(level, fast, o.min_fast_threshold, true);
+    auto& m = levels[static_cast<std::size_t>(l)];
+    for (const cv::KeyPoint& k : corners) m[{int(k.pt.x), int(k.pt.y)}] = Corner{k.angle, k.response, 0};
+    for (const cv::KeyPoint& k : fast) {
+      auto it = m.find({int(k.pt.x), int(k.pt.y)});
+      if (it != m.end()) it->second.fast = k.response;
+    }
+  }
+
+  std::size_t weak = 0;
+  for (const Keypoint& k : f.keypoints) {
+    const float s = static_cast<float>(std::pow(static_cast<double>(o.scale_factor), static_cast<double>(k.octave)));
+    const int x = static_cast<int>(std::lround(k.x / s)), y = static_cast<int>(std::lround(k.y / s));
+    const auto& m = levels[static_cast<std::size_t>(k.octave)];
+    const auto it = m.find({x, y});
+    ASSERT_NE(it, m.end()) << "level " << k.octave << " (" << x << ", " << y << ") is no corner of the level";
+    EXPECT_EQ(k.angle, it->second.angle) << "level " << k.octave << " (" << x << ", " << y << ")";
+    EXPECT_NEAR(k.response, it->second.response, 1e-4 * std::abs(it->second.response) + 1e-12);
+    weak += it->second.fast < static_cast<float>(o.fast_threshold);
+  }
+  std::printf("[ retry ] %zu of %zu corners weaker than fast_threshold (the faint part's)\n", weak, f.size());
+  EXPECT_GT(weak, 60u);
+}
+
 TEST(Orb, HonoursStrideAndOddWidth) {
   // Width 1277 (not a multiple of 4) inside a padded buffer of pitch 1344.
   const cv::Mat src = testing::to_gray(testing::terrain()(cv::Rect(0, 0, 1277, 700)));
