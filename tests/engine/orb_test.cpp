@@ -55,11 +55,17 @@ TEST(Orb, FlatOutputWithAlignedContiguousDescriptors) {
   EXPECT_EQ(f.descriptor_words, f2.descriptor_words);
 }
 
-TEST(Orb, GridSpreadsKeypointsOverTexturelessAreas) {
-  // Strong texture in the left third, faint texture elsewhere (water, fields).
+// An HD frame with strong texture in the left third and faint texture
+// elsewhere (water, fields): most grid cells are short.
+cv::Mat mostly_faint_frame() {
   cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(200, 200, 1280, 720)));
   cv::Mat right = g(cv::Rect(420, 0, 860, 720));
   right.convertTo(right, CV_8U, 0.12, 100);
+  return g;
+}
+
+TEST(Orb, GridSpreadsKeypointsOverTexturelessAreas) {
+  const cv::Mat g = mostly_faint_frame();
   OrbOptions o;
   o.max_features = 1200;
   o.grid = false;
@@ -79,10 +85,7 @@ TEST(Orb, GridSpreadsKeypointsOverTexturelessAreas) {
 // its own, cut from the frame, placed and oriented its coarse corners on
 // levels resampled from the cut, not the frame's.)
 TEST(Orb, ShortCellsGetTheCornersOfTheWholeLevelAtTheLowThreshold) {
-  // Strong texture in the left third, faint texture elsewhere: short cells.
-  cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(200, 200, 1280, 720)));
-  cv::Mat right = g(cv::Rect(420, 0, 860, 720));
-  right.convertTo(right, CV_8U, 0.12, 100);
+  const cv::Mat g = mostly_faint_frame();
   OrbOptions o;
   o.max_features = 1500;
   Features f;
