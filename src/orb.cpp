@@ -102,9 +102,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
     cv::Mat descriptors;
   };
 
-  cv::Ptr<cv::ORB> make_detector(int features, int fast_threshold, int levels) const {
-    return cv::ORB::create(features, options_.scale_factor, levels, options_.edge_threshold, 0, 2,
-                           cv::ORB::HARRIS_SCORE, options_.edge_threshold, fast_threshold);
+  // A band's detector: one level, Harris score, patch edge_threshold.
+  cv::Ptr<cv::ORB> make_detector(int features) const {
+    return cv::ORB::create(features, options_.scale_factor, 1, options_.edge_threshold, 0, 2, cv::ORB::HARRIS_SCORE,
+                           options_.edge_threshold, options_.fast_threshold);
   }
 
   // The pyramid as cv::ORB builds it (OpenCV 4.6, modules/features2d/src/orb.cpp):
@@ -160,7 +161,7 @@ class CpuOrbExtractor final : public FeatureExtractor {
         band.r1 = std::min(rows, band.y1 + margin);
         const int share = std::max(1, static_cast<int>(static_cast<long long>(level_quota_[static_cast<std::size_t>(l)]) *
                                                        (band.y1 - band.y0) / std::max(1, rows)));
-        if (!band.detector) band.detector = make_detector(share, options_.fast_threshold, 1);
+        if (!band.detector) band.detector = make_detector(share);
         band.detector->setMaxFeatures(share);
       }
     }
