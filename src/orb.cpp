@@ -334,8 +334,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
         short_cells_[short_.size()].known.clear();
         short_.push_back(c);
       }
-      for (const cv::KeyPoint& k : keypoints_)
-        if (slot_[cell_of(k)] >= 0) short_cells_[static_cast<std::size_t>(slot_[cell_of(k)])].known.push_back(k);
+      for (const cv::KeyPoint& k : keypoints_) {
+        const int slot = slot_[cell_of(k)];
+        if (slot >= 0) short_cells_[static_cast<std::size_t>(slot)].known.push_back(k);
+      }
       run_parallel(static_cast<int>(short_.size()), threads_, [&](int i, int worker) {
         const int c = short_[static_cast<std::size_t>(i)];
         const int x0 = static_cast<int>((c % cols) * cw), y0 = static_cast<int>((c / cols) * ch);
