@@ -418,6 +418,21 @@ void validate(const OrbOptions& o) {
   check_range("n-threads", o.threads, 0, kMaxThreads);
 }
 
+double detectable_fraction(int edge_threshold, int width, int height) {
+  if (width <= 0 || height <= 0) return 0.0;
+  const double w = std::max(0, width - 2 * edge_threshold), h = std::max(0, height - 2 * edge_threshold);
+  return w * h / (static_cast<double>(width) * height);
+}
+
+int suggested_edge_threshold(const OrbOptions& o, int width, int height) {
+  if (width <= 0 || height <= 0 || o.edge_threshold <= 3 ||
+      detectable_fraction(o.edge_threshold, width, height) >= 0.5)
+    return 0;
+  int edge = o.edge_threshold - 1;
+  while (edge > 3 && detectable_fraction(edge, width, height) < 0.6) --edge;
+  return edge;
+}
+
 void FeatureExtractor::extract_device(const GrayView&, const void*, Features&) {
   throw std::logic_error(std::string("a frame in CUDA memory needs the CUDA extractor, not the ") + to_string(backend()) +
                          " one");

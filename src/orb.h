@@ -79,6 +79,19 @@ struct OrbOptions {
 // Throws std::invalid_argument with a readable message when an option is out of range.
 void validate(const OrbOptions& options);
 
+// The edge threshold to suggest for width x height frames when
+// options.edge_threshold leaves too little of them to find corners in, 0
+// when it leaves enough. No corner lies within edge_threshold pixels of an
+// edge, so small frames lose most of their area to the border: a 240x135
+// frame keeps 40 % of it at the default 31 (docs/elements.md, "Small
+// frames", has what that does to registration). Too little is under half;
+// the suggestion is the largest threshold, below the one set, that leaves
+// at least 60 % (19 for 240x135), and at least 3 pixels (none below 3).
+int suggested_edge_threshold(const OrbOptions& options, int width, int height);
+// The share of a width x height frame's area farther than edge_threshold
+// pixels from every edge: where corners can be found.
+double detectable_fraction(int edge_threshold, int width, int height);
+
 // Starts `out` for a frame of `image`: its size set, no features. Returns
 // false when the image has no pixels (nothing to extract).
 inline bool begin_features(const GrayView& image, Features& out) {

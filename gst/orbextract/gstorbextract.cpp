@@ -29,6 +29,10 @@
  * it, but the strongest are kept per band, so the features are close to,
  * not identical with, one thread's (the same on every run).
  *
+ * No corner lies within `edge-threshold` pixels of an edge: frames so small
+ * that this border takes more than half of them (240x135 at the default 31)
+ * get one warning naming the largest threshold that leaves 60 %.
+ *
  * Reads: nothing. Writes: #GstAeroFeaturesMeta (frame id = 0-based count of
  * frames this element has seen since it started).
  *
@@ -39,7 +43,9 @@
  */
 #include "gstorbextract.h"
 
+#include <algorithm>
 #include <exception>
+#include <iterator>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -90,6 +96,7 @@ struct State {
   aeromosaic::gst::FrameConverter converter;
   guint64 frame_id = 0;
   bool cuda_input = false;                   // the caps say memory:CUDAMemory
+  int warned_small[3] = {0, 0, 0};           // width, height, edge threshold last warned about
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   std::mutex cuda_context_lock;              // (GStreamer's debug log takes the object lock)
   GstCudaContext* cuda_context = nullptr;    // shared with CUDA neighbours, under cuda_context_lock
@@ -174,6 +181,27 @@ static bool wants_cuda(GstOrbExtract* self) {
 }
 #endif
 
+// Posts a warning when the negotiated frames are so small that
+// edge-threshold leaves too little of them to find corners in (once per
+// size and threshold).
+static void warn_if_frames_small(GstOrbExtract* self, const aeromosaic::OrbOptions& options, const GstVideoInfo& info) {
+  const int w = GST_VIDEO_INFO_WIDTH(&info), h = GST_VIDEO_INFO_HEIGHT(&info);
+  const int suggested = aeromosaic::suggested_edge_threshold(options, w, h);
+  int* warned = self->state->warned_small;
+  if (suggested == 0 || (warned[0] == w && warned[1] == h && warned[2] == options.edge_threshold)) return;
+  warned[0] = w;
+  warned[1] = h;
+  warned[2] = options.edge_threshold;
+  const int e = options.edge_threshold;
+  const double left = 100.0 * aeromosaic::detectable_fraction(e, w, h);
+  GST_ELEMENT_WARNING(self, STREAM, FORMAT,
+                      ("%dx%d frames are small for edge-threshold=%d: corners are found in only %.0f %% of each "
+                       "frame, too few to register reliably; set edge-threshold=%d",
+                       w, h, e, left, suggested),
+                      ("no corner lies within edge-threshold pixels of an edge (docs/elements.md, \"Small "
+                       "frames\")"));
+}
+
 // (Re)creates the extractor when the options changed. Posts the error and
 // returns FALSE when they are refused.
 static gboolean gst_orb_extract_update(GstOrbExtract* self) {
@@ -189,6 +217,7 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
     GST_INFO_OBJECT(self, "ORB on %s: %d features, %d levels x %.2f, FAST %d, grid %s, %d threads",
                     aeromosaic::to_string(self->state->extractor->backend()), options.max_features, options.n_levels,
                     options.scale_factor, options.fast_threshold, options.grid ? "on" : "off", options.threads);
+    warn_if_frames_small(self, options, GST_VIDEO_FILTER(self)->in_info);
     return TRUE;
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid orbextract settings: %s", e.what()), (nullptr));
@@ -201,6 +230,7 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
 static gboolean gst_orb_extract_start(GstBaseTransform* trans) {
   GstOrbExtract* self = GST_ORB_EXTRACT(trans);
   self->state->frame_id = 0;
+  std::fill(std::begin(self->state->warned_small), std::end(self->state->warned_small), 0);
   GST_OBJECT_LOCK(self);
   self->state->need_update = true;
   GST_OBJECT_UNLOCK(self);
@@ -214,10 +244,14 @@ static gboolean gst_orb_extract_stop(GstBaseTransform* trans) {
   return TRUE;
 }
 
-static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps, GstVideoInfo*, GstCaps*,
+static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps, GstVideoInfo* in_info, GstCaps*,
                                          GstVideoInfo*) {
   GstOrbExtract* self = GST_ORB_EXTRACT(filter);
   self->state->cuda_input = gst_aero_caps_have_cuda_memory(incaps);
+  GST_OBJECT_LOCK(self);
+  const aeromosaic::OrbOptions options = self->state->options;
+  GST_OBJECT_UNLOCK(self);
+  warn_if_frames_small(self, options, *in_info);  // (the filter's in_info is set after this returns)
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (self->state->cuda_input) {
     gst_cuda_memory_init_once();
@@ -400,7 +434,8 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                        kDefaults.fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_EDGE_THRESHOLD,
       g_param_spec_int("edge-threshold", "Edge threshold",
-                       "Border in pixels where no features are detected (also the descriptor patch size)",
+                       "Border in pixels where no features are detected (also the descriptor patch size); frames it "
+                       "leaves less than half of get a warning with a smaller value to set",
                        1, 255, kDefaults.edge_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_GRID,
       g_param_spec_boolean("grid", "Grid distribution",

@@ -349,6 +349,31 @@ TEST(Orb, BandsRegisterAFlightAsWellAsOneBand) {
   testing::expect_as_good(three, one);
 }
 
+// The border without corners takes most of a small frame; the suggestion
+// leaves 60 % of it and only comes when less than half is left.
+TEST(Orb, SmallFramesGetASmallerEdgeThresholdSuggested) {
+  const OrbOptions o;
+  EXPECT_EQ(suggested_edge_threshold(o, 1920, 1080), 0);
+  EXPECT_EQ(suggested_edge_threshold(o, 320, 180), 0);  // 53 % left
+  EXPECT_EQ(suggested_edge_threshold(o, 240, 135), 19);  // 40 % left; 60 % at 19
+  EXPECT_EQ(suggested_edge_threshold(o, 160, 90), 12);
+  EXPECT_EQ(suggested_edge_threshold(o, 40, 30), 3);  // never below 3
+  EXPECT_EQ(suggested_edge_threshold(o, 0, 0), 0);
+  OrbOptions small = o;
+  small.edge_threshold = 19;
+  EXPECT_EQ(suggested_edge_threshold(small, 240, 135), 0);
+  small.edge_threshold = 3;
+  EXPECT_EQ(suggested_edge_threshold(small, 10, 10), 0);  // nothing smaller to suggest
+}
+
+// A flight of 240x135 frames registers whole with the suggested threshold.
+TEST(Orb, SmallFramesRegisterWithTheSuggestedEdgeThreshold) {
+  OrbOptions o = testing::flight_orb_options();
+  o.edge_threshold = suggested_edge_threshold(o, 240, 135);
+  ASSERT_GT(o.edge_threshold, 0);
+  testing::score_flight(make_feature_extractor(o, Backend::Cpu), "240x135", 20, 240, 135);
+}
+
 TEST(Orb, BrightonFrameSpreadsOverTheFrame) {
   const std::string p = testing::shared_data("brighton-2.7k/DJI_0024.jpg");
   if (p.empty()) GTEST_SKIP() << "../shared/data/brighton-2.7k not present";

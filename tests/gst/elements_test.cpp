@@ -136,6 +136,42 @@ TEST(OrbExtract, NThreadsGivesTheEnginesBandedFeatures) {
   expect_features_of_i420("orbextract backend=cpu n-threads=3", img, banded);
 }
 
+// Frames so small that edge-threshold leaves under half of them get one
+// warning naming the threshold to set (once per size and threshold); the
+// frames still get their features. Larger frames, or a smaller threshold,
+// get none.
+TEST(OrbExtract, WarnsOnceWhenFramesAreSmallForTheEdgeThreshold) {
+  const cv::Mat small = texture(240, 135), large = texture(640, 360);
+  auto warnings_for = [](const char* launch, const cv::Mat& img, int frames, std::vector<std::string>& texts) {
+    GstHarness* h = harness_with_bus(launch);
+    gst_harness_set_src_caps_str(h, caps_string("BGR", img.cols, img.rows).c_str());
+    for (int i = 0; i < frames; ++i) {
+      GstBuffer* out = push_pull(h, img, "BGR");
+      ASSERT_NE(out, nullptr);
+      EXPECT_NE(gst_buffer_get_aero_features_meta(out), nullptr);
+      gst_buffer_unref(out);
+      if (i == 1) {  // 25: still too big for 240x135
+        GstElement* e = gst_harness_find_element(h, "orbextract");
+        g_object_set(e, "edge-threshold", 25, nullptr);
+        gst_object_unref(e);
+      }
+    }
+    for (std::string w; !(w = pop_error(h->element, GST_MESSAGE_WARNING)).empty();) texts.push_back(w);
+    gst_harness_teardown(h);
+  };
+  std::vector<std::string> texts;
+  warnings_for("orbextract backend=cpu", small, 4, texts);
+  ASSERT_EQ(texts.size(), 2u);  // at 31, then at 25
+  EXPECT_NE(texts[0].find("240x135 frames are small for edge-threshold=31"), std::string::npos) << texts[0];
+  EXPECT_NE(texts[0].find("set edge-threshold=19"), std::string::npos) << texts[0];
+  EXPECT_NE(texts[1].find("edge-threshold=25"), std::string::npos) << texts[1];
+  EXPECT_NE(texts[1].find("set edge-threshold=19"), std::string::npos) << texts[1];
+  texts.clear();
+  warnings_for("orbextract backend=cpu edge-threshold=19", small, 1, texts);
+  warnings_for("orbextract backend=cpu", large, 1, texts);
+  EXPECT_TRUE(texts.empty()) << texts.front();
+}
+
 TEST(OrbExtract, RefusesUnsupportedCaps) {
   GstHarness* h = gst_harness_new("orbextract");
   gst_harness_set_src_caps_str(h, "video/x-raw,format=GRAY16_LE,width=64,height=64,framerate=30/1");
