@@ -32,11 +32,12 @@ bool stronger(const cv::KeyPoint& a, const cv::KeyPoint& b) {
   return a.pt.x < b.pt.x;
 }
 
-// ORB on cv::ORB. The pyramid is built once, as cv::ORB builds it, and each
-// level is cut into up to `threads` horizontal bands (one with one thread),
-// each a one-level cv::ORB that detects, and later describes, in its rows.
-// With the grid on, short cells are searched again at a lower FAST threshold
-// and the selection is made per cell before the survivors are described.
+// ORB as cv::ORB makes it. The pyramid is built once, as cv::ORB builds it,
+// and each level is cut into up to `threads` horizontal bands (one with one
+// thread); each band finds its corners with cv::ORB's steps and is
+// described by a one-level cv::ORB over its rows. With the grid on, short
+// cells are searched again at a lower FAST threshold and the selection is
+// made per cell; only the survivors are oriented and described.
 class CpuOrbExtractor final : public FeatureExtractor {
  public:
   explicit CpuOrbExtractor(const OrbOptions& o)
@@ -44,12 +45,12 @@ class CpuOrbExtractor final : public FeatureExtractor {
         threads_(resolve_threads(o.threads)) {
     for (int l = 0; l < options_.n_levels; ++l) scales_.push_back(scale_of(l));
     level_quota_ = level_quotas(options_.max_features * (options_.grid ? kGridSpares : 1));
+    patch_rows_.resize(static_cast<std::size_t>(options_.edge_threshold / 2) + 2);
+    orb::circle_half_widths(options_.edge_threshold / 2, patch_rows_.data());
     if (options_.grid) {
       const int cells = options_.grid_cols * options_.grid_rows;
       const int per_cell = std::max(4, options_.max_features / cells);
       retry_quota_ = level_quotas(per_cell * 2)[0];
-      patch_rows_.resize(static_cast<std::size_t>(options_.edge_threshold / 2) + 2);
-      orb::circle_half_widths(options_.edge_threshold / 2, patch_rows_.data());
       retry_scratch_.resize(static_cast<std::size_t>(threads_));  // the cells are searched in parallel
     }
   }
@@ -93,19 +94,20 @@ class CpuOrbExtractor final : public FeatureExtractor {
 
  private:
   // One band of one pyramid level: the level rows it owns, [y0, y1), and the
-  // rows its detector sees, [r0, r1), edge_threshold more each way, so the
+  // rows it reads, [r0, r1), edge_threshold more each way, so the
   // band finds and describes its corners as a detector over the whole level.
   struct Band {
     int level, y0, y1, r0, r1;
-    cv::Ptr<cv::ORB> detector;  // one level, the band's share of the level's quota
+    int share;                  // the band's share of the level's quota
+    cv::Ptr<cv::ORB> describer;  // one level: describes the band's corners
     std::vector<cv::KeyPoint> keypoints;
     cv::Mat descriptors;
   };
 
-  // A band's detector: one level, Harris score, patch edge_threshold.
-  cv::Ptr<cv::ORB> make_detector(int features) const {
-    return cv::ORB::create(features, options_.scale_factor, 1, options_.edge_threshold, 0, 2, cv::ORB::HARRIS_SCORE,
-                           options_.edge_threshold, options_.fast_threshold);
+  // A band's describer: one level, patch edge_threshold.
+  cv::Ptr<cv::ORB> make_describer() const {
+    return cv::ORB::create(options_.max_features, options_.scale_factor, 1, options_.edge_threshold, 0, 2,
+                           cv::ORB::HARRIS_SCORE, options_.edge_threshold, options_.fast_threshold);
   }
 
   // The pyramid as cv::ORB builds it (OpenCV 4.6, modules/features2d/src/orb.cpp):
@@ -159,10 +161,9 @@ class CpuOrbExtractor final : public FeatureExtractor {
         band.y1 = static_cast<int>(static_cast<long long>(rows) * (b + 1) / count);
         band.r0 = std::max(0, band.y0 - margin);
         band.r1 = std::min(rows, band.y1 + margin);
-        const int share = std::max(1, static_cast<int>(static_cast<long long>(level_quota_[static_cast<std::size_t>(l)]) *
-                                                       (band.y1 - band.y0) / std::max(1, rows)));
-        if (!band.detector) band.detector = make_detector(share);
-        band.detector->setMaxFeatures(share);
+        band.share = std::max(1, static_cast<int>(static_cast<long long>(level_quota_[static_cast<std::size_t>(l)]) *
+                                                  (band.y1 - band.y0) / std::max(1, rows)));
+        if (!band.describer) band.describer = make_describer();
       }
     }
     bands_.resize(n);
@@ -191,8 +192,27 @@ class CpuOrbExtractor final : public FeatureExtractor {
                  [&](int i, int) { detect_band(bands_[static_cast<std::size_t>(frame_bands + i)]); });
     for (const Band& band : bands_) keypoints_.insert(keypoints_.end(), band.keypoints.begin(), band.keypoints.end());
   }
+  // Of FAST's corners, those cv::ORB (OpenCV 4.6, computeKeyPoints) keeps
+  // of a level's: the 2 n strongest by FAST score, then of those, by their
+  // Harris response on `plane`, the n strongest (KeyPointsFilter::retainBest
+  // both times, which also keeps every corner tied with the last).
+  static void keep_by_harris(std::vector<cv::KeyPoint>& corners, const orb::Plane& plane, int n) {
+    cv::KeyPointsFilter::retainBest(corners, 2 * n);
+    for (cv::KeyPoint& k : corners)
+      k.response = orb::harris_response(plane, static_cast<int>(k.pt.x), static_cast<int>(k.pt.y));
+    cv::KeyPointsFilter::retainBest(corners, n);
+  }
+  static orb::Plane plane_of(const cv::Mat& m) { return orb::Plane{m.data, m.cols, m.rows, static_cast<int>(m.step)}; }
+
+  // A band's corners as cv::ORB finds a level's: FAST with suppression,
+  // none within edge_threshold of the rows' edges, the band's share kept by
+  // Harris. Not yet oriented: only the selection's survivors are
+  // (describe_in_bands).
   void detect_band(Band& band) const {
-    band.detector->detect(band_rows(band), band.keypoints);
+    const cv::Mat rows = band_rows(band);
+    cv::FAST(rows, band.keypoints, options_.fast_threshold, true);
+    cv::KeyPointsFilter::runByImageBorder(band.keypoints, rows.size(), options_.edge_threshold);
+    keep_by_harris(band.keypoints, plane_of(rows), band.share);
     const float s = scales_[static_cast<std::size_t>(band.level)];
     std::size_t w = 0;
     for (cv::KeyPoint k : band.keypoints) {
@@ -213,9 +233,10 @@ class CpuOrbExtractor final : public FeatureExtractor {
     return i;
   }
 
-  // Each kept keypoint described by the band of its level that owns its row
-  // (on the band's rows, smoothed as cv::ORB smooths the level); the result
-  // in strength order.
+  // Each kept keypoint oriented and described by the band of its level that
+  // owns its row (on the band's rows: the orientation as cv::ORB's
+  // ICAngles, on the unsmoothed level; the descriptor smoothed as cv::ORB
+  // smooths the level); the result in strength order.
   void describe_in_bands() {
     for (Band& band : bands_) band.keypoints.clear();
     for (std::size_t i = 0; i < keypoints_.size(); ++i) {
@@ -223,14 +244,26 @@ class CpuOrbExtractor final : public FeatureExtractor {
       const float s = scales_[static_cast<std::size_t>(k.octave)];
       const float y = k.pt.y / s;
       Band& band = bands_[band_of(k.octave, y)];
-      k.pt = cv::Point2f(k.pt.x / s, y - static_cast<float>(band.r0));
+      // Level pixels (FAST's, an integer before the scaling) in the band's rows.
+      k.pt = cv::Point2f(static_cast<float>(cvRound(k.pt.x / s)), static_cast<float>(cvRound(y) - band.r0));
       k.octave = 0;
       k.class_id = static_cast<int>(i);  // which keypoint it is, through the compute
       band.keypoints.push_back(k);
     }
     run_parallel(static_cast<int>(bands_.size()), threads_, [&](int i, int) {
       Band& band = bands_[static_cast<std::size_t>(i)];
-      if (!band.keypoints.empty()) band.detector->compute(band_rows(band), band.keypoints, band.descriptors);
+      if (band.keypoints.empty()) return;
+      const cv::Mat rows = band_rows(band);
+      const orb::Plane plane = plane_of(rows);
+      const int half_patch = options_.edge_threshold / 2;
+      for (cv::KeyPoint& k : band.keypoints) {
+        int m10 = 0, m01 = 0;
+        for (int v = 0; v <= half_patch; ++v)
+          orb::ic_moments_row(plane, static_cast<int>(k.pt.x), static_cast<int>(k.pt.y), patch_rows_.data(), v, m10, m01);
+        k.angle = cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10));  // as cv::ORB rounds it
+        keypoints_[static_cast<std::size_t>(k.class_id)].angle = k.angle;
+      }
+      band.describer->compute(rows, band.keypoints, band.descriptors);
     });
     rows_.clear();
     for (const Band& band : bands_)
@@ -255,8 +288,8 @@ class CpuOrbExtractor final : public FeatureExtractor {
 
   // A cell's corners at min_fast_threshold, at full resolution, found as
   // cv::ORB finds a level's corners: FAST, edge_threshold from the frame's
-  // edges, of those the strongest 2 retry_quota_ by FAST score, of those the
-  // retry_quota_ strongest by Harris, and their orientation. FAST sees the
+  // edges, retry_quota_ of them kept by Harris (keep_by_harris); oriented
+  // with the other survivors of the selection. FAST sees the
   // 4 px round the cell that its circle and the suppression look at, so the
   // corners are those a search of the whole frame finds in the cell
   // (`cell`, frame pixels).
@@ -277,18 +310,8 @@ class CpuOrbExtractor final : public FeatureExtractor {
       if (inside.contains(cv::Point(static_cast<int>(k.pt.x), static_cast<int>(k.pt.y)))) corners[w++] = k;
     }
     corners.resize(w);
-    const std::size_t quota = static_cast<std::size_t>(retry_quota_);
-    keep_strongest(corners, 2 * quota);
-    const orb::Plane plane{frame.data, frame.cols, frame.rows, static_cast<int>(frame.step)};
-    for (cv::KeyPoint& k : corners)
-      k.response = orb::harris_response(plane, static_cast<int>(k.pt.x), static_cast<int>(k.pt.y));
-    keep_strongest(corners, quota);
-    const int half_patch = options_.edge_threshold / 2;
+    keep_by_harris(corners, plane_of(frame), retry_quota_);
     for (cv::KeyPoint k : corners) {
-      const int x = static_cast<int>(k.pt.x), y = static_cast<int>(k.pt.y);
-      int m10 = 0, m01 = 0;
-      for (int v = 0; v <= half_patch; ++v) orb::ic_moments_row(plane, x, y, patch_rows_.data(), v, m10, m01);
-      k.angle = cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10));  // as cv::ORB rounds it
       k.octave = 0;
       k.size = static_cast<float>(options_.edge_threshold);
       // The first pass's own corners stay as it found them.
@@ -296,13 +319,6 @@ class CpuOrbExtractor final : public FeatureExtractor {
                        [&](const cv::KeyPoint& q) { return q.octave == 0 && q.pt == k.pt; }))
         found.push_back(k);
     }
-  }
-
-  // The n strongest of `v` (ties by position), in no particular order.
-  static void keep_strongest(std::vector<cv::KeyPoint>& v, std::size_t n) {
-    if (v.size() <= n) return;
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(n), v.end(), stronger);
-    v.resize(n);
   }
 
   // Keeps at most max_features keypoints spread over the grid.
