@@ -3,7 +3,8 @@
 #
 #   pipelines/image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]
 #
-# Writes OUT_DIR/mosaic.png (+ .json) and OUT_DIR/trajectory.jsonl.
+# Writes OUT_DIR/mosaic.png (+ .json) and OUT_DIR/trajectory.jsonl; every 5 s
+# a line says how many seconds of the sequence (frames / FPS) are done.
 set -euo pipefail
 . "$(dirname "$0")/env.sh"
 pattern=${1:?usage: image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]}
@@ -15,5 +16,6 @@ case "$pattern" in
 esac
 mkdir -p "$out"
 run gst-launch-1.0 -e multifilesrc location="$pattern" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
+  ! progressreport update-freq=5 \
   ! orbextract ! hashmatch trajectory-location="$out/trajectory.jsonl" \
   ! mosaicstitch location="$out/mosaic.png" ! fakesink

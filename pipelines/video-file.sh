@@ -3,7 +3,8 @@
 #
 #   pipelines/video-file.sh FILE [OUT_DIR] [--preview]
 #
-# With --preview the live mosaic is shown in a window while it grows.
+# With --preview the live mosaic is shown in a window while it grows. Every
+# 5 s a line says how far into the file the pipeline is (progressreport).
 set -euo pipefail
 . "$(dirname "$0")/env.sh"
 file=${1:?usage: video-file.sh FILE [OUT_DIR] [--preview]}
@@ -12,5 +13,6 @@ sink="fakesink"
 [ "${3:-}" = "--preview" ] && sink="videoconvert ! autovideosink sync=false"
 mkdir -p "$out"
 run gst-launch-1.0 -e filesrc location="$file" ! decodebin ! videoconvert \
+  ! progressreport update-freq=5 \
   ! orbextract ! hashmatch trajectory-location="$out/trajectory.jsonl" \
   ! mosaicstitch location="$out/mosaic.png" ! $sink
