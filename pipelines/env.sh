@@ -1,13 +1,19 @@
-# Sourced by the pipeline scripts: finds the plugin in ./build when it was
-# built here and not installed.
+# Sourced by the pipeline scripts: finds the plugin and the tools in the
+# build folder, ./build unless AEROMOSAIC_BUILD names another, when they
+# were built there and not installed.
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-if [ -f "$root/build/gst/libgstaeromosaic.so" ]; then
-  export GST_PLUGIN_PATH="$root/build/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
+build=${AEROMOSAIC_BUILD:-$root/build}
+if [ -f "$build/gst/libgstaeromosaic.so" ]; then
+  export GST_PLUGIN_PATH="$build/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
 fi
 if ! gst-inspect-1.0 aeromosaic >/dev/null 2>&1; then
   echo "the aeromosaic plugin is not found: run pipelines/build.sh first" >&2
   exit 1
 fi
+# A tool of the build folder, else the installed one of that name.
+tool() {
+  if [ -x "$build/src/$1" ]; then echo "$build/src/$1"; else echo "$1"; fi
+}
 run() {
   echo "$*" >&2
   "$@"

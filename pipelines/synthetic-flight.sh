@@ -10,7 +10,7 @@ set -euo pipefail
 . "$(dirname "$0")/env.sh"
 out=${1:?usage: synthetic-flight.sh OUT_DIR [aeromosaic-render-flight options]}
 shift
-rendered=$("$root/build/src/aeromosaic-render-flight" --out "$out/flight" "$@")
+rendered=$("$(tool aeromosaic-render-flight)" --out "$out/flight" "$@")
 echo "$rendered"
 size=$(sed -n 's/.* frames of \([0-9]*x[0-9]*\),.*/\1/p' <<<"$rendered")
 read -r -a props <<<"${ORBEXTRACT_PROPS:-}"
@@ -18,4 +18,4 @@ run gst-launch-1.0 -e multifilesrc location="$out/flight/frame_%05d.jpg" caps=im
   ! jpegdec ! videoconvert ! orbextract "${props[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
   ! mosaicstitch location="$out/mosaic.png" ! fakesink
 echo "== accuracy against the rendered truth:"
-"$root/build/src/aeromosaic-metrics" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"
+"$(tool aeromosaic-metrics)" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"

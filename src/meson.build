@@ -46,7 +46,7 @@ aeromosaic_dep = declare_dependency(
   dependencies: engine_deps,
   compile_args: engine_args)
 
-executable('aeromosaic-metrics', 'tools/metrics.cpp',
+metrics_tool = executable('aeromosaic-metrics', 'tools/metrics.cpp',
   dependencies: aeromosaic_dep,
   link_language: 'cpp',
   install: true)

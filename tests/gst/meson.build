@@ -63,6 +63,19 @@ if get_option('b_sanitize') == 'none'
     env: times_env, timeout: 300, depends: gst_plugin)
 endif
 
+# The pipeline scripts (synthetic-flight, image-sequence, video-file) through
+# gst-launch-1.0, as element-times: the system's plugins, not in sanitizer
+# builds.
+if get_option('b_sanitize') == 'none'
+  scripts_env = environment()
+  scripts_env.set('GST_PLUGIN_PATH_1_0', plugin_dir)
+  scripts_env.set('GST_REGISTRY_1_0', meson.current_build_dir() / 'registry-pipelines.bin')
+  scripts_env.set('AEROMOSAIC_BUILD', meson.project_build_root())
+  test('pipelines', find_program('bash'),
+    args: [meson.current_source_dir() / 'pipelines_test.sh', meson.project_source_root() / 'pipelines'],
+    env: scripts_env, timeout: 300, depends: [gst_plugin, render_flight, metrics_tool])
+endif
+
 # The soak: 10,000 rendered frames with memory sampled through the run
 # (docs/reliability.md has its figures, pipelines/soak.sh makes them).
 soak = executable('aeromosaic-soak', 'soak.cpp',

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The pipeline scripts users run first, end to end through gst-launch-1.0:
+# synthetic-flight.sh renders a flight, mosaics it and scores it against
+# its truth; image-sequence.sh mosaics the same stills and video-file.sh
+# the same frames as a WebM file, each with its progress line.
+#   pipelines_test.sh PIPELINES_DIR   (AEROMOSAIC_BUILD: the build folder)
+set -uo pipefail
+dir=$1
+fail() { echo "FAIL: $*" >&2; exit 1; }
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+
+bash "$dir/synthetic-flight.sh" "$out/s" --frames 40 --size 320x180 > "$out/s.log" 2>&1 ||
+  { cat "$out/s.log"; fail "synthetic-flight.sh failed"; }
+score=$(tail -1 "$out/s.log")
+echo "synthetic-flight: $score"
+grep -q '"registered_fraction":1,' <<<"$score" || fail "the synthetic flight is not all registered"
+[ -s "$out/s/mosaic.png" ] && [ -s "$out/s/mosaic.png.json" ] || fail "no mosaic from synthetic-flight.sh"
+
+bash "$dir/image-sequence.sh" "$out/s/flight/frame_%05d.jpg" "$out/i" > "$out/i.log" 2>&1 ||
+  { cat "$out/i.log"; fail "image-sequence.sh failed"; }
+[ "$(wc -l < "$out/i/trajectory.jsonl")" -eq 40 ] || fail "image-sequence.sh: not 40 trajectory lines"
+[ -s "$out/i/mosaic.png" ] || fail "image-sequence.sh wrote no mosaic"
+grep -q "^progressreport0 (" "$out/i.log" || fail "image-sequence.sh printed no progress"
+
+if gst-inspect-1.0 vp8enc >/dev/null 2>&1 && gst-inspect-1.0 webmmux >/dev/null 2>&1; then
+  gst-launch-1.0 -q multifilesrc location="$out/s/flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1 \
+    ! jpegdec ! videoconvert ! vp8enc deadline=1 ! webmmux ! filesink location="$out/f.webm" ||
+    fail "cannot encode the test video"
+  bash "$dir/video-file.sh" "$out/f.webm" "$out/v" > "$out/v.log" 2>&1 || { cat "$out/v.log"; fail "video-file.sh failed"; }
+  [ "$(wc -l < "$out/v/trajectory.jsonl")" -eq 40 ] || fail "video-file.sh: not 40 trajectory lines"
+  [ -s "$out/v/mosaic.png" ] || fail "video-file.sh wrote no mosaic"
+  grep -q "^progressreport0 (.*100.0 %)" "$out/v.log" || fail "video-file.sh printed no progress to 100 %"
+else
+  echo "video-file.sh: not run (no vp8enc / webmmux to make its input)"
+fi
+
+if bash "$dir/video-file.sh" "$out/missing.webm" "$out/m" > "$out/m.log" 2>&1; then
+  fail "a missing file passed"
+fi
+echo "pipelines: ok"
