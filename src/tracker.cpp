@@ -161,6 +161,7 @@ void Tracker::reset() {
   ref_ = nullptr;
   lost_ = 0;
   place_dirty_ = true;
+  last_.valid = false;
 }
 
 Tracker::Keyframe* Tracker::make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world) {
@@ -421,6 +422,7 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
     result_.lost_run = lost_;
     lost_ = 0;
     ref_ = make_keyframe(frame, f, Eigen::Matrix3d::Identity());
+    last_.valid = false;
     result_.status = FrameStatus::NewSegment;
     result_.keyframe = true;
     result_.segment = segment_;
@@ -444,9 +446,16 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
   if (usable) {
     tried_.push_back(ref_);
     if (register_to(*ref_, f)) hit = ref_;
+    if (!hit) {
+      // The last registered frame is the nearest ground the flight has seen.
+      if (Keyframe* last = promote_last_frame()) {
+        tried_.push_back(last);
+        if (register_to(*last, f)) hit = last;
+      }
+    }
     for (auto it = keyframes_.rbegin();
          !hit && it != keyframes_.rend() && static_cast<int>(tried_.size()) <= options_.recent_keyframes; ++it) {
-      if (it->get() == ref_ || (*it)->segment != segment_) continue;
+      if ((*it)->segment != segment_ || std::find(tried_.begin(), tried_.end(), it->get()) != tried_.end()) continue;
       tried_.push_back(it->get());
       if (register_to(**it, f)) hit = it->get();
     }
@@ -497,8 +506,31 @@ const FrameResult& Tracker::process(std::int64_t frame, const Features& f) {
     result_.keyframe = true;
     refine_keyframe(*kf, f);
     ref_ = kf;
+    last_.valid = false;  // the reference is this frame now
+  } else {
+    keep_last_frame(f);
   }
   return result_;
+}
+
+void Tracker::keep_last_frame(const Features& f) {
+  if (!options_.fall_back_to_last_frame) return;
+  last_.valid = true;
+  last_.frame = result_.frame;
+  last_.segment = segment_;
+  last_.features.width = f.width;
+  last_.features.height = f.height;
+  last_.features.keypoints.assign(f.keypoints.begin(), f.keypoints.end());
+  last_.features.descriptor_words.assign(f.descriptor_words.begin(), f.descriptor_words.end());
+  last_.H_world = result_.H_world;
+}
+
+// The last registered frame as a keyframe of its segment, once; null when
+// there is none to promote.
+Tracker::Keyframe* Tracker::promote_last_frame() {
+  if (!last_.valid || last_.segment != segment_) return nullptr;
+  last_.valid = false;
+  return make_keyframe(last_.frame, last_.features, last_.H_world);
 }
 
 }  // namespace aeromosaic

@@ -53,6 +53,12 @@ struct TrackerOptions {
   double keyframe_overlap = 0.6;
   // ... or when its inliers fall below this (tracking is getting thin).
   int keyframe_min_inliers = 60;
+  // A frame the reference cannot register is next tried against the last
+  // frame registered since the reference was made (kept for this, never a
+  // keyframe until then): it is made a keyframe, at the place it was
+  // registered. Stills with 60 % overlap register frame to frame but not to
+  // the frame before that.
+  bool fall_back_to_last_frame = true;
   int recent_keyframes = 4;      // keyframes tried after the reference fails, [1, 64]
   // Keyframes kept over all segments (oldest dropped), [1, 100000]: their
   // keypoints, descriptors and tables, never pixels (about 100 KB each).
@@ -130,6 +136,8 @@ class Tracker {
   RansacEstimator& estimator_for(Model model);
   bool plausible_step(const Eigen::Matrix3d& H, const Features& f) const;
   Keyframe* make_keyframe(std::int64_t frame, const Features& f, const Eigen::Matrix3d& H_world);
+  Keyframe* promote_last_frame();
+  void keep_last_frame(const Features& f);
   void refine_keyframe(Keyframe& kf, const Features& f);
   std::unique_ptr<Matcher> new_matcher() const;
   Keyframe* relocalise(const Features& f);
@@ -159,6 +167,16 @@ class Tracker {
   std::vector<int> votes_;
   std::vector<const Keyframe*> tried_;
   bool place_dirty_ = true;
+  // The last frame registered since the reference keyframe was made (not a
+  // keyframe), for fall_back_to_last_frame: its features (host copies) and
+  // world placement.
+  struct LastFrame {
+    bool valid = false;
+    std::int64_t frame = -1;
+    int segment = -1;
+    Features features;
+    Eigen::Matrix3d H_world = Eigen::Matrix3d::Identity();
+  } last_;
 };
 
 // Fraction of the `ref_w` x `ref_h` reference covered by a `w` x `h` frame

@@ -130,6 +130,41 @@ TEST(Tracker, NadirFramesKeepTheSimilarityTiltedOnesGetTheHomography) {
   }
 }
 
+// Stills (a survey camera's 60 % forward overlap): each frame overlaps its
+// neighbour enough to stay off the keyframes (62 %), the frame after that too
+// little to register (24 %). The last registered frame is then made a
+// keyframe and the flight registers frame to frame; without it frames are
+// lost and the flight breaks into segments.
+TEST(Tracker, StillsThatOverlapOnlyTheirNeighboursRegisterFrameToFrame) {
+  const int w = 640, h = 360;
+  const Flight f = fly(FlightPath::Lawnmower, 30, w, h, 0.38);
+  for (const bool fall_back : {false, true}) {
+    SCOPED_TRACE(fall_back ? "falling back to the last frame" : "keyframes only");
+    TrackerOptions o;
+    o.fall_back_to_last_frame = fall_back;
+    Tracker tracker(o);
+    std::vector<TrajectoryRecord> records;
+    for (std::size_t i = 0; i < f.features.size(); ++i)
+      records.push_back(make_record(tracker.process(static_cast<std::int64_t>(i), f.features[i]), std::nullopt));
+    const AccuracyReport a = evaluate(records, f.truth, w, h);
+    std::printf("[ stills, fall back %d ] %s\n", int(fall_back), to_json(a).c_str());
+    if (!fall_back) {
+      EXPECT_LT(a.registered_fraction, 0.9);
+      EXPECT_GT(a.segments, 1);
+      continue;
+    }
+    EXPECT_DOUBLE_EQ(a.registered_fraction, 1.0);
+    EXPECT_EQ(a.segments, 1);
+    EXPECT_LT(a.local_p95, 1.5);
+    EXPECT_LT(a.drift_final_percent, 1.0);
+    // A frame registered to a promoted frame names it as its reference.
+    std::size_t to_non_keyframe = 0;
+    for (const TrajectoryRecord& r : records)
+      if (r.ref >= 0 && !records[static_cast<std::size_t>(r.ref)].keyframe) ++to_non_keyframe;
+    EXPECT_GT(to_non_keyframe, 0u);
+  }
+}
+
 TEST(Tracker, FeaturelessFramesAreLostThenTrackingResumes) {
   const Flight f = fly(FlightPath::Line, 12, 640, 360, 0.05);
   TrackerOptions o;
