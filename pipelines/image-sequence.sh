@@ -1,8 +1,16 @@
 #!/usr/bin/env bash
 # Mosaics a numbered image sequence (JPEG or PNG), e.g. a drone's stills.
 #
-#   pipelines/image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]
+#   [ORBEXTRACT_PROPS=...] [MOSAICSTITCH_PROPS=...] pipelines/image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]
 #
+# Stills overlap their neighbours less than video frames do, and every one
+# belongs in the mosaic: orbextract keeps 5,000 features (ORBEXTRACT_PROPS,
+# default "max-features=5000"; 2,000 is the element's default, for video)
+# and mosaicstitch stitches every registered frame (MOSAICSTITCH_PROPS,
+# default "stitch-mode=all").
+# The numbering may start anywhere (a camera's DJI_0018.jpg, say): the
+# first file found from 0 up is the first frame, and the sequence ends at
+# the first number missing after it.
 # Writes OUT_DIR/mosaic.png (+ .json) and OUT_DIR/trajectory.jsonl; every 5 s
 # a line says how many seconds of the sequence (frames / FPS) are done.
 set -euo pipefail
@@ -14,8 +22,20 @@ case "$pattern" in
   *.png|*.PNG) caps=image/png; dec=pngdec ;;
   *) caps=image/jpeg; dec=jpegdec ;;
 esac
+first=0
+printf -v name "$pattern" "$first"
+while [ ! -f "$name" ]; do
+  first=$((first + 1))
+  if [ "$first" -gt 99999 ]; then
+    echo "no file matches $pattern (numbers 0 to 99999 tried)" >&2
+    exit 1
+  fi
+  printf -v name "$pattern" "$first"
+done
+read -r -a extract_props <<<"${ORBEXTRACT_PROPS-max-features=5000}"
+read -r -a stitch_props <<<"${MOSAICSTITCH_PROPS-stitch-mode=all}"
 mkdir -p "$out"
-run gst-launch-1.0 -e multifilesrc location="$pattern" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
+run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
   ! progressreport update-freq=5 \
-  ! orbextract ! hashmatch trajectory-location="$out/trajectory.jsonl" \
-  ! mosaicstitch location="$out/mosaic.png" ! fakesink
+  ! orbextract "${extract_props[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
+  ! mosaicstitch "${stitch_props[@]}" location="$out/mosaic.png" ! fakesink

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The pipeline scripts users run first, end to end through gst-launch-1.0:
 # synthetic-flight.sh renders a flight, mosaics it and scores it against
-# its truth; image-sequence.sh mosaics the same stills and video-file.sh
-# the same frames as a WebM file, each with its progress line.
+# its truth; image-sequence.sh mosaics the same stills (numbered from 0,
+# and from 18) and video-file.sh the same frames as a WebM file, each with
+# its progress line.
 #   pipelines_test.sh PIPELINES_DIR   (AEROMOSAIC_BUILD: the build folder)
 set -uo pipefail
 dir=$1
@@ -22,6 +23,18 @@ bash "$dir/image-sequence.sh" "$out/s/flight/frame_%05d.jpg" "$out/i" > "$out/i.
 [ "$(wc -l < "$out/i/trajectory.jsonl")" -eq 40 ] || fail "image-sequence.sh: not 40 trajectory lines"
 [ -s "$out/i/mosaic.png" ] || fail "image-sequence.sh wrote no mosaic"
 grep -q "^progressreport0 (" "$out/i.log" || fail "image-sequence.sh printed no progress"
+# A camera's numbering starts anywhere: DJI_0018.jpg to DJI_0027.jpg.
+mkdir "$out/n"
+for i in $(seq 0 9); do
+  ln -s "$out/s/flight/$(printf frame_%05d.jpg "$i")" "$out/n/$(printf DJI_%04d.jpg $((i + 18)))"
+done
+bash "$dir/image-sequence.sh" "$out/n/DJI_%04d.jpg" "$out/n-out" > "$out/n.log" 2>&1 ||
+  { cat "$out/n.log"; fail "image-sequence.sh failed on numbers from 18"; }
+[ "$(wc -l < "$out/n-out/trajectory.jsonl")" -eq 10 ] || fail "image-sequence.sh: not 10 trajectory lines from DJI_0018"
+if bash "$dir/image-sequence.sh" "$out/n/none_%04d.jpg" "$out/none" > "$out/none.log" 2>&1; then
+  fail "a pattern that matches no file passed"
+fi
+grep -q "no file matches" "$out/none.log" || { cat "$out/none.log"; fail "no clear message for a pattern that matches nothing"; }
 
 if gst-inspect-1.0 vp8enc >/dev/null 2>&1 && gst-inspect-1.0 webmmux >/dev/null 2>&1; then
   gst-launch-1.0 -q multifilesrc location="$out/s/flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1 \
