@@ -9,8 +9,10 @@
  * as a #GstAeroTransformMeta. A frame becomes the new keyframe when it covers
  * less than `keyframe-overlap` of the reference or its inliers run low.
  *
- * A frame the reference cannot register is tried against the most recent
- * keyframes, then re-localised among all kept keyframes (their descriptors
+ * A frame the reference cannot register is tried against the last frame
+ * registered since the reference (which becomes a keyframe: stills that
+ * overlap only their neighbours register frame to frame), then the most
+ * recent keyframes, then re-localised among all kept keyframes (their descriptors
  * and hash tables, not pixels): a hit, even in an earlier segment, rejoins
  * that segment in its own world frame. After several frames that fail, a new
  * segment starts. Loss, recovery and new segments are posted on the bus as
