@@ -4,9 +4,13 @@
 # something is missing. Needs root (or sudo).
 set -euo pipefail
 
+# The decoders a drone's files need come with gstreamer1.0-libav (H.264,
+# H.265 and most else) and gstreamer1.0-plugins-bad (also the NVIDIA
+# decoders and cudaupload for CUDA-memory input).
 packages=(meson ninja-build pkg-config g++ libopencv-dev libeigen3-dev
   libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev libgstreamer-plugins-bad1.0-dev
-  gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good)
+  gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
+  gstreamer1.0-plugins-bad gstreamer1.0-libav)
 if [ "${1:-}" = "--tests" ]; then
   # GoogleTest; valgrind for the state-cycle test; clang with its runtime
   # (libFuzzer, sanitizers) for the fuzzing build; python3 for the summary.

@@ -2,8 +2,8 @@
 # The pipeline scripts users run first, end to end through gst-launch-1.0:
 # synthetic-flight.sh renders a flight, mosaics it and scores it against
 # its truth; image-sequence.sh mosaics the same stills (numbered from 0,
-# and from 18) and video-file.sh the same frames as a WebM file, each with
-# its progress line.
+# and from 18) and video-file.sh the same frames as WebM (VP8) and as MP4
+# (H.264, H.265: what drones record), each with its progress line.
 #   pipelines_test.sh PIPELINES_DIR   (AEROMOSAIC_BUILD: the build folder)
 set -uo pipefail
 dir=$1
@@ -47,6 +47,22 @@ if gst-inspect-1.0 vp8enc >/dev/null 2>&1 && gst-inspect-1.0 webmmux >/dev/null 
 else
   echo "video-file.sh: not run (no vp8enc / webmmux to make its input)"
 fi
+
+# A drone's own files: H.264 and H.265 in MP4.
+for codec in "openh264enc:h264" "x265enc:h265"; do
+  enc=${codec%%:*} name=${codec##*:}
+  if ! gst-inspect-1.0 "$enc" >/dev/null 2>&1 || ! gst-inspect-1.0 mp4mux >/dev/null 2>&1; then
+    echo "video-file.sh on $name: not run (no $enc / mp4mux to make its input)"
+    continue
+  fi
+  gst-launch-1.0 -q multifilesrc location="$out/s/flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1 \
+    ! jpegdec ! videoconvert ! video/x-raw,format=I420 ! "$enc" ! "$name"parse ! mp4mux \
+    ! filesink location="$out/f-$name.mp4" || fail "cannot encode the $name test video"
+  bash "$dir/video-file.sh" "$out/f-$name.mp4" "$out/v-$name" > "$out/v-$name.log" 2>&1 ||
+    { cat "$out/v-$name.log"; fail "video-file.sh failed on $name in MP4"; }
+  [ "$(wc -l < "$out/v-$name/trajectory.jsonl")" -eq 40 ] || fail "video-file.sh on $name: not 40 trajectory lines"
+  echo "video-file.sh on $name in MP4: ok"
+done
 
 if bash "$dir/video-file.sh" "$out/missing.webm" "$out/m" > "$out/m.log" 2>&1; then
   fail "a missing file passed"
