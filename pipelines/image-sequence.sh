@@ -4,8 +4,8 @@
 #   [ORBEXTRACT_PROPS=...] [MOSAICSTITCH_PROPS=...] pipelines/image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]
 #
 # Stills overlap their neighbours less than video frames do, and every one
-# belongs in the mosaic: orbextract keeps 5,000 features (ORBEXTRACT_PROPS,
-# default "max-features=5000"; 2,000 is the element's default, for video)
+# belongs in the mosaic: orbextract keeps 10,000 features (ORBEXTRACT_PROPS,
+# default "max-features=10000"; 2,000 is the element's default, for video)
 # and mosaicstitch stitches every registered frame (MOSAICSTITCH_PROPS,
 # default "stitch-mode=all").
 # The numbering may start anywhere (a camera's DJI_0018.jpg, say): the
@@ -32,7 +32,7 @@ while [ ! -f "$name" ]; do
   fi
   printf -v name "$pattern" "$first"
 done
-read -r -a extract_props <<<"${ORBEXTRACT_PROPS-max-features=5000}"
+read -r -a extract_props <<<"${ORBEXTRACT_PROPS-max-features=10000}"
 read -r -a stitch_props <<<"${MOSAICSTITCH_PROPS-stitch-mode=all}"
 mkdir -p "$out"
 run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
