@@ -3,15 +3,17 @@
 # pipeline once under GStreamer's latency tracer (flags=element: for each
 # buffer, the time from entering an element to leaving it) and prints a
 # Markdown table per element: buffers, mean, median, 95th percentile and
-# maximum in ms, and the share of the sum of the means.
+# maximum in ms, its time per frame (its total over the frames of the
+# busiest element) and that time's share of the whole.
 #
 #   pipelines/element-times.sh [--skip N] 'PIPELINE DESCRIPTION'
 #
 # --skip N leaves out each element's first N buffers (default 5: the start
 # allocates, and a CUDA backend creates its context on the first frame).
 # In a chain without queues one thread carries a buffer through every
-# element, so an element's time is its own work and the sum of the means
-# is the time per frame; behind a queue the time includes waiting there.
+# element, so an element's time is its own work and the sum of the times
+# per frame is the time per frame; behind a queue the time includes waiting
+# there.
 # Sinks push nothing on, so they have no row, nor has a buffer an element
 # drops (mosaicstitch's unstitched frames). Example:
 #   pipelines/element-times.sh 'videotestsrc num-buffers=100 ! video/x-raw,width=1280,height=720
@@ -22,7 +24,7 @@ if [ "${1:-}" = "--skip" ]; then
   skip=${2:?--skip needs a number}
   shift 2
 fi
-[ $# -ge 1 ] || { sed -n '2,18s/^# \{0,1\}//p' "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,20s/^# \{0,1\}//p' "$0" >&2; exit 2; }
 case $skip in '' | *[!0-9]*) echo "--skip takes a whole number, not '$skip'" >&2; exit 2 ;; esac
 # shellcheck source=env.sh
 . "$(dirname "$0")/env.sh"
@@ -53,13 +55,17 @@ printf '%s\n' "$records" | awk -v skip="$skip" '
   { name = $2; k = ++n[name]; t[name, k] = $3; sum[name] += $3 }
   END {
     if (!elements) { print "no element had more buffers than --skip leaves out" > "/dev/stderr"; exit 1 }
-    for (e = 1; e <= elements; ++e) total += sum[order[e]] / n[order[e]]
-    print "| element | buffers | mean ms | median ms | p95 ms | max ms | share of the sum |"
-    print "| --- | --- | --- | --- | --- | --- | --- |"
+    # Per frame: an element that handles fewer buffers than the busiest
+    # (mosaicstitch stitching keyframes only) spreads its time over them all.
+    for (e = 1; e <= elements; ++e) if (n[order[e]] > frames) frames = n[order[e]]
+    for (e = 1; e <= elements; ++e) total += sum[order[e]] / frames
+    print "| element | buffers | mean ms | median ms | p95 ms | max ms | ms per frame | share |"
+    print "| --- | --- | --- | --- | --- | --- | --- | --- |"
     for (e = 1; e <= elements; ++e) {
-      name = order[e]; k = n[name]; mean = sum[name] / k
-      printf "| %s | %d | %.3f | %.3f | %.3f | %.3f | %.1f %% |\n", name, k, mean, t[name, int((k + 1) / 2)],
-        t[name, int(0.95 * (k - 1) + 0.5) + 1], t[name, k], (total > 0 ? 100 * mean / total : 0)
+      name = order[e]; k = n[name]; mean = sum[name] / k; per_frame = sum[name] / frames
+      printf "| %s | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.1f %% |\n", name, k, mean, t[name, int((k + 1) / 2)],
+        t[name, int(0.95 * (k - 1) + 0.5) + 1], t[name, k], per_frame, (total > 0 ? 100 * per_frame / total : 0)
     }
-    printf "\nSum of the means: %.3f ms per buffer.\n", total
+    printf "\nTime per frame: %.3f ms over %d frames (each element'"'"'s time summed, over the frames of the busiest).\n", total, frames
   }'
+

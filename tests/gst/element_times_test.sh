@@ -14,9 +14,13 @@ cat "$out/table.md"
 for e in orbextract0 hashmatch0; do
   grep -Eq "^\| $e \| 20 \| [0-9.]+ \|" "$out/table.md" || fail "no row of 20 buffers for $e"
 done
-grep -q "^Sum of the means: [0-9.]* ms per buffer.$" "$out/table.md" || fail "no sum line"
-# A row's share is its mean over the sum of the means: the shares add to 100.
-awk -F'|' '/^\| [a-z]/ { s += $8 } END { exit !(s > 99.5 && s < 100.5) }' "$out/table.md" || fail "shares do not add to 100 %"
+grep -Eq "^Time per frame: [0-9.]+ ms over 20 frames " "$out/table.md" || fail "no time-per-frame line"
+# A row's time per frame is its mean times its buffers over the frames; the
+# rows add up to the total, and their shares to 100.
+awk -F'|' '/^\| [a-z]/ { if ($8 - $4 * $3 / 20 > 0.002 || $4 * $3 / 20 - $8 > 0.002) bad = 1; s += $8; sh += $9 }
+  /^Time per frame/ { total = $0; sub(/^Time per frame: /, "", total); total += 0 }
+  END { exit !(!bad && sh > 99.5 && sh < 100.5 && s - total < 0.005 && total - s < 0.005) }' "$out/table.md" ||
+  fail "times per frame do not add up"
 if bash "$script" "videotestsrc num-buffers=3 ! no-such-element ! fakesink" > /dev/null 2> "$out/err"; then
   fail "a broken pipeline passed"
 fi
