@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <Eigen/LU>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -24,6 +25,55 @@ const char* to_string(BlendMode mode) { return mode == BlendMode::Overwrite ? "o
 void validate(const CanvasOptions& o) {
   if (o.tile_size < 16 || o.tile_size > 4096)
     throw std::invalid_argument("tile size " + std::to_string(o.tile_size) + " is outside [16, 4096]");
+}
+
+void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite) {
+  int x = 0;
+#if CV_SIMD128
+  using namespace cv;
+  const v_float32x4 half = v_setall_f32(0.5f), zero = v_setzero_f32(), one = v_setall_f32(1.f);
+  const v_float32x4 least = v_setall_f32(1e-3f), most = v_setall_f32(1e6f);
+  const v_float32x4 all = v_reinterpret_as_f32(v_setall_s32(-1));
+  for (; x + 16 <= n; x += 16) {
+    v_uint8x16 c[3], s[3];
+    v_load_deinterleave(colour + 3 * x, c[0], c[1], c[2]);
+    v_load_deinterleave(sample + 3 * x, s[0], s[1], s[2]);
+    // Per pixel: the sample's share (1 where the tile pixel is empty or
+    // overwritten), the new weight, and whether the sample counts at all.
+    v_float32x4 share[4];
+    v_int32x4 use[4];
+    for (int q = 0; q < 4; ++q) {
+      const v_float32x4 aq = v_load(a + x + 4 * q), wq = v_load(weight + x + 4 * q);
+      const v_float32x4 counts = aq >= half;
+      const v_float32x4 fresh = overwrite ? all : (wq <= zero);
+      share[q] = v_select(fresh, one, aq / (aq + wq));
+      v_store(weight + x + 4 * q, v_select(counts, v_select(fresh, v_max(aq, least), v_min(wq + aq, most)), wq));
+      use[q] = v_reinterpret_as_s32(counts);
+    }
+    const v_uint8x16 use8 = v_reinterpret_as_u8(v_pack(v_pack(use[0], use[1]), v_pack(use[2], use[3])));
+    for (int ch = 0; ch < 3; ++ch) {
+      v_uint16x8 c16[2], s16[2];
+      v_expand(c[ch], c16[0], c16[1]);
+      v_expand(s[ch], s16[0], s16[1]);
+      v_int32x4 r[4];
+      for (int h = 0; h < 2; ++h) {
+        v_uint32x4 c32[2], s32[2];
+        v_expand(c16[h], c32[0], c32[1]);
+        v_expand(s16[h], s32[0], s32[1]);
+        for (int j = 0; j < 2; ++j) {
+          const v_float32x4 cf = v_cvt_f32(v_reinterpret_as_s32(c32[j]));
+          const v_float32x4 sf = v_cvt_f32(v_reinterpret_as_s32(s32[j]));
+          // A share of 1 gives the sample exactly; rounding to nearest even
+          // is rintf's in the default rounding mode.
+          r[2 * h + j] = v_round(cf + share[2 * h + j] * (sf - cf));
+        }
+      }
+      c[ch] = v_select(use8, v_pack_u(v_pack(r[0], r[1]), v_pack(r[2], r[3])), c[ch]);
+    }
+    v_store_interleave(colour + 3 * x, c[0], c[1], c[2]);
+  }
+#endif
+  for (; x < n; ++x) blend_pixel(colour + 3 * x, weight[x], sample + 3 * x, a[x], overwrite);
 }
 
 WorldRect WorldRect::united(const WorldRect& o) const {
@@ -370,7 +420,7 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
             const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
             float* ow = t->weight.ptr<float>(y0 + y) + x0;
             cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
-            for (int x = 0; x < part.width; ++x) blend_pixel(op[x].val, ow[x], np[x].val, nw[x], overwrite);
+            blend_row(op[0].val, ow, np[0].val, nw, part.width, overwrite);
           }
         });
         // The part drawn: its previews are remade there only.

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include <unistd.h>
@@ -15,6 +17,7 @@
 #include "json.h"
 #include "mosaic.h"
 #include "test_util.h"
+#include "tile_device.h"
 
 namespace aeromosaic {
 namespace {
@@ -192,6 +195,36 @@ TEST(Canvas, FeatherBlendsAndOverwriteReplaces) {
     c.warp(b, translation(0, 0));
     const int v = c.compose().at<cv::Vec4b>(50, 50)[0];
     EXPECT_NEAR(v, m == BlendMode::Overwrite ? 200 : 100, 2) << to_string(m);
+  }
+}
+
+// The row blend the CPU canvas uses (16 pixels at a time where it can) is
+// blend_pixel to the bit: every byte and weight alike, on rows of every
+// length around the vector width, with empty pixels, samples under the 0.5
+// cut, exactly at it, and weights at the cap.
+TEST(Canvas, RowBlendIsBlendPixelToTheBit) {
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> byte(0, 255), pick(0, 9);
+  std::uniform_real_distribution<float> real(0.f, 400.f);
+  for (const bool overwrite : {false, true}) {
+    for (int n = 0; n <= 70; ++n) {
+      std::vector<std::uint8_t> colour(3 * n), sample(3 * n);
+      std::vector<float> weight(n), a(n);
+      for (auto& c : colour) c = static_cast<std::uint8_t>(byte(rng));
+      for (auto& c : sample) c = static_cast<std::uint8_t>(byte(rng));
+      for (int i = 0; i < n; ++i) {
+        const int w = pick(rng), k = pick(rng);
+        weight[i] = w < 3 ? 0.f : w == 3 ? 1e6f : w == 4 ? 1e-3f : real(rng);
+        a[i] = k == 0 ? 0.f : k == 1 ? 0.49999f : k == 2 ? 0.5f : k == 3 ? 1.f : real(rng);
+      }
+      std::vector<std::uint8_t> c_row = colour, c_px = colour;
+      std::vector<float> w_row = weight, w_px = weight;
+      blend_row(c_row.data(), w_row.data(), sample.data(), a.data(), n, overwrite);
+      for (int i = 0; i < n; ++i) blend_pixel(&c_px[3 * i], w_px[i], &sample[3 * i], a[i], overwrite);
+      ASSERT_EQ(c_row, c_px) << "row of " << n << (overwrite ? ", overwrite" : ", feather");
+      for (int i = 0; i < n; ++i)
+        ASSERT_EQ(std::memcmp(&w_row[i], &w_px[i], sizeof(float)), 0) << "weight " << i << " of a row of " << n;
+    }
   }
 }
 
