@@ -47,7 +47,7 @@ GType gst_aero_blend_get_type(void) {
 GType gst_aero_stitch_mode_get_type(void) {
   static GType type = 0;
   static const GEnumValue values[] = {
-      {GST_AERO_STITCH_KEYFRAMES, "Stitch keyframes only", "keyframes"},
+      {GST_AERO_STITCH_KEYFRAMES, "Stitch keyframes, and frames made keyframes later", "keyframes"},
       {GST_AERO_STITCH_ALL, "Stitch every registered frame", "all"},
       {0, nullptr, nullptr}};
   if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroStitchMode", values));

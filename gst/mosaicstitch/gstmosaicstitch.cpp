@@ -4,6 +4,9 @@
  *
  * Composites frames into the mosaic by the transform that hashmatch attached,
  * keyframes only by default (`stitch-mode=all` for every registered frame).
+ * A frame that hashmatch makes a keyframe only later (the last registered
+ * frame, when the reference fails) is held, by reference, until a later
+ * frame names it as its reference, and then stitched too.
  * The mosaic lives in fixed-size tiles allocated where frames land, so memory
  * follows the area covered. Each segment (tracking lost and restarted) has a
  * region of its own and is written right of the segments before it, never
@@ -120,6 +123,9 @@ struct State {
   bool warned_limit = false;
   bool warned_device_limit = false;
   bool dirty = false;  // stitched since the last write
+  // stitch-mode=keyframes: the last registered frame that was not a
+  // keyframe (a reference), in case a later frame names it as its reference.
+  GstBuffer* held = nullptr;
 };
 
 }  // namespace
@@ -128,6 +134,12 @@ struct _GstMosaicStitch {
   GstBaseTransform parent;
   State* state;
 };
+
+// Drops the frame held for a later promotion (stitch-mode=keyframes).
+static void drop_held(State& st) {
+  if (st.held) gst_buffer_unref(st.held);
+  st.held = nullptr;
+}
 
 #define SINK_FORMATS "{ BGR, RGB, BGRx, RGBx, BGRA, RGBA, xRGB, xBGR, ARGB, ABGR, GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, YUY2, UYVY }"
 #define SRC_FORMATS "{ BGRx, RGBx, BGRA, RGBA, BGR, RGB }"
@@ -313,11 +325,13 @@ static gboolean gst_mosaic_stitch_stop(GstBaseTransform* trans) {
   // application setting NULL): what was stitched is still written.
   gst_mosaic_stitch_write(self, false);
   self->state->converter.reset();
+  drop_held(*self->state);
   return TRUE;
 }
 
 static gboolean gst_mosaic_stitch_sink_event(GstBaseTransform* trans, GstEvent* event) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  if (GST_EVENT_TYPE(event) == GST_EVENT_FLUSH_STOP) drop_held(*self->state);  // a seek: no promotion spans it
   if (GST_EVENT_TYPE(event) == GST_EVENT_EOS && !gst_mosaic_stitch_write(self, true)) {
     gst_event_unref(event);
     return FALSE;
@@ -372,6 +386,7 @@ static gboolean gst_mosaic_stitch_set_caps(GstBaseTransform* trans, GstCaps* inc
     return FALSE;
   }
   State& st = *self->state;
+  drop_held(st);  // held under the old caps
   st.cuda_input = gst_aero_caps_have_cuda_memory(incaps);
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (st.cuda_input) {
@@ -421,22 +436,9 @@ static void render_preview(const aeromosaic::Mosaic& mosaic, GstVideoFrame* out)
   }
 }
 
-static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuffer* inbuf, GstBuffer* outbuf) {
-  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+// Warps one registered frame into the mosaic; false after posting an error.
+static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroTransformMeta* tm, bool post) {
   State& st = *self->state;
-  const GstAeroTransformMeta* tm = gst_buffer_get_aero_transform_meta(inbuf);
-  if (!tm) {
-    GST_ELEMENT_ERROR(self, STREAM, FORMAT,
-                      ("mosaicstitch received a frame without a transform: put orbextract ! hashmatch upstream"),
-                      ("buffer %" GST_PTR_FORMAT " has no GstAeroTransformMeta", inbuf));
-    return GST_FLOW_ERROR;
-  }
-  GST_OBJECT_LOCK(self);
-  const bool all = st.mode == GST_AERO_STITCH_ALL;
-  const bool post = st.post_messages;
-  GST_OBJECT_UNLOCK(self);
-  if (tm->status == GST_AERO_TRANSFORM_LOST || !(all || tm->is_keyframe)) return GST_BASE_TRANSFORM_FLOW_DROPPED;
-
   Eigen::Matrix3d H;
   for (int i = 0; i < 9; ++i) H(i / 3, i % 3) = tm->H_world[i];
   // A frame in CUDA memory is read where it is by a device canvas; mapped
@@ -453,7 +455,7 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   GstVideoFrame in;
   if (!gst_video_frame_map(&in, &st.in_info, inbuf, map)) {
     GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), (nullptr));
-    return GST_FLOW_ERROR;
+    return false;
   }
   aeromosaic::WarpStats stats;
   try {
@@ -482,7 +484,7 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   } catch (const std::exception& e) {
     gst_video_frame_unmap(&in);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));
-    return GST_FLOW_ERROR;
+    return false;
   }
   gst_video_frame_unmap(&in);
   if (stats.tiles_touched > 0) st.dirty = true;
@@ -501,20 +503,6 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
                       canvas.options().memory_limit >> 20, st.options.spill_dir.empty() ? "$TMPDIR" : st.options.spill_dir.c_str()),
                      ("%zu tiles of %d px; nothing is left out", canvas.tiles(), canvas.options().tile_size));
   }
-
-  GstVideoFrame out;
-  if (!gst_video_frame_map(&out, &st.out_info, outbuf, GST_MAP_WRITE)) {
-    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot map the preview buffer"), (nullptr));
-    return GST_FLOW_ERROR;
-  }
-  try {
-    render_preview(*st.mosaic, &out);
-  } catch (const std::exception& e) {
-    gst_video_frame_unmap(&out);
-    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Preview rendering failed: %s", e.what()), (nullptr));
-    return GST_FLOW_ERROR;
-  }
-  gst_video_frame_unmap(&out);
   GST_DEBUG_OBJECT(self, "stitched frame %" G_GUINT64_FORMAT ": %" G_GINT64_FORMAT " frames, %zu tiles, %zu MiB",
                    tm->frame_id, static_cast<gint64>(st.mosaic->frames()), canvas.tiles(), canvas.memory_bytes() >> 20);
   if (post) {
@@ -533,11 +521,72 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
                                                   "device-bytes", G_TYPE_UINT64, static_cast<guint64>(canvas.device_bytes()),
                                                   nullptr)));
   }
+  return true;
+}
+
+static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuffer* inbuf, GstBuffer* outbuf) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
+  State& st = *self->state;
+  const GstAeroTransformMeta* tm = gst_buffer_get_aero_transform_meta(inbuf);
+  if (!tm) {
+    GST_ELEMENT_ERROR(self, STREAM, FORMAT,
+                      ("mosaicstitch received a frame without a transform: put orbextract ! hashmatch upstream"),
+                      ("buffer %" GST_PTR_FORMAT " has no GstAeroTransformMeta", inbuf));
+    return GST_FLOW_ERROR;
+  }
+  GST_OBJECT_LOCK(self);
+  const bool all = st.mode == GST_AERO_STITCH_ALL;
+  const bool post = st.post_messages;
+  GST_OBJECT_UNLOCK(self);
+  if (tm->status == GST_AERO_TRANSFORM_LOST) return GST_BASE_TRANSFORM_FLOW_DROPPED;
+  bool drew = false;
+  if (all) {
+    drop_held(st);  // the mode changed while playing
+  } else {
+    // hashmatch makes the last registered frame a keyframe when its
+    // reference fails (hashmatch's rules in docs/elements.md): its own
+    // record said it was none, so it is held until a later frame names it
+    // as its reference, and then stitched where it was registered.
+    if (st.held) {
+      const GstAeroTransformMeta* hm = gst_buffer_get_aero_transform_meta(st.held);
+      if (hm->frame_id == tm->ref_frame_id) {
+        GstBuffer* promoted = st.held;
+        st.held = nullptr;
+        const bool ok = stitch_frame(self, promoted, hm, post);
+        gst_buffer_unref(promoted);
+        if (!ok) return GST_FLOW_ERROR;
+        drew = true;
+      }
+    }
+    // A keyframe is the reference now, and nothing before it is promoted.
+    drop_held(st);
+    if (!tm->is_keyframe) st.held = gst_buffer_ref(inbuf);
+  }
+  if (all || tm->is_keyframe) {
+    if (!stitch_frame(self, inbuf, tm, post)) return GST_FLOW_ERROR;
+    drew = true;
+  }
+  if (!drew) return GST_BASE_TRANSFORM_FLOW_DROPPED;
+
+  GstVideoFrame out;
+  if (!gst_video_frame_map(&out, &st.out_info, outbuf, GST_MAP_WRITE)) {
+    GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot map the preview buffer"), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  try {
+    render_preview(*st.mosaic, &out);
+  } catch (const std::exception& e) {
+    gst_video_frame_unmap(&out);
+    GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Preview rendering failed: %s", e.what()), (nullptr));
+    return GST_FLOW_ERROR;
+  }
+  gst_video_frame_unmap(&out);
   return GST_FLOW_OK;
 }
 
 static void gst_mosaic_stitch_finalize(GObject* object) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(object);
+  drop_held(*self->state);
   delete self->state;
   self->state = nullptr;
   G_OBJECT_CLASS(gst_mosaic_stitch_parent_class)->finalize(object);
@@ -558,7 +607,9 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                           ".jpg, plus <location>.json with the segment layout (none when unset)",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
-      g_param_spec_enum("stitch-mode", "Stitch mode", "Which registered frames go into the mosaic",
+      g_param_spec_enum("stitch-mode", "Stitch mode",
+                        "Which registered frames go into the mosaic: keyframes (and frames hashmatch makes keyframes later, "
+                        "held until a later frame names them), or all",
                         GST_TYPE_AERO_STITCH_MODE, DEFAULT_PROP_STITCH_MODE,
                         static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
   g_object_class_install_property(gobject_class, PROP_BLEND,

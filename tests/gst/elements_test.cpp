@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <functional>
 #include <fstream>
+#include <iterator>
+#include <set>
 #include <string>
 
 #include <gst/check/gstharness.h>
@@ -488,6 +490,75 @@ TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
   EXPECT_EQ(m.rows, 480);
   EXPECT_TRUE(std::filesystem::exists(loc + ".json"));
   gst_harness_teardown(h);
+  std::filesystem::remove_all(dir);
+}
+
+// Stills that overlap only their neighbour: hashmatch makes the last
+// registered frame a keyframe when the reference fails, after that frame's
+// own record said it was none. With stitch-mode=keyframes mosaicstitch holds
+// that frame and stitches it once a later frame names it as its reference:
+// every reference is in the mosaic, so there is no gap between keyframes.
+TEST(MosaicStitch, KeyframesModeStitchesFramesMadeKeyframesLater) {
+  const std::string dir = temp_dir("promoted");
+  GstHarness* h = harness_with_bus(("orbextract max-features=1500 ! hashmatch post-messages=true ! mosaicstitch "
+                                    "post-messages=true location=" + dir + "/m.png").c_str());
+  const int w = 640, hh = 360;
+  gst_harness_set_src_caps_str(h, caps_string("BGR", w, hh).c_str());
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  FlightOptions fo;
+  fo.path = FlightPath::Lawnmower;
+  fo.frames = 30;
+  fo.width = w;
+  fo.height = hh;
+  fo.step = 0.38;
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, w, hh);
+  cv::Mat frame;
+  guint previews = 0;
+  for (const Eigen::Matrix3d& H : plan_flight(fo, terrain().cols, terrain().rows)) {
+    render_frame(terrain(), H, w, hh, frame);
+    ASSERT_EQ(gst_harness_push(h, buffer_from(frame, &info)), GST_FLOW_OK);
+    while (GstBuffer* b = gst_harness_try_pull(h)) {
+      ++previews;
+      gst_buffer_unref(b);
+    }
+  }
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  std::set<gint64> keyframes, refs, stitched;
+  GstBus* bus = gst_element_get_bus(h->element);
+  while (GstMessage* m = gst_bus_pop_filtered(bus, GST_MESSAGE_ELEMENT)) {
+    const GstStructure* s = gst_message_get_structure(m);
+    guint64 frame_id = 0;
+    if (gst_structure_has_name(s, "aeromosaic-transform") && gst_structure_get_uint64(s, "frame", &frame_id) &&
+        std::string(gst_structure_get_string(s, "status")) != "lost") {
+      gboolean keyframe = FALSE;
+      gint64 ref = -1;
+      gst_structure_get_boolean(s, "keyframe", &keyframe);
+      gst_structure_get_int64(s, "ref", &ref);
+      if (keyframe) keyframes.insert(static_cast<gint64>(frame_id));
+      if (ref != static_cast<gint64>(frame_id)) refs.insert(ref);
+    } else if (gst_structure_has_name(s, "aeromosaic-stitch") && gst_structure_get_uint64(s, "frame", &frame_id)) {
+      stitched.insert(static_cast<gint64>(frame_id));
+    }
+    gst_message_unref(m);
+  }
+  gst_object_unref(bus);
+  gst_harness_teardown(h);
+  std::size_t promoted = 0;
+  for (gint64 r : refs) {
+    EXPECT_EQ(stitched.count(r), 1u) << "frame " << r << " is a reference but not in the mosaic";
+    promoted += keyframes.count(r) == 0;
+  }
+  EXPECT_GT(promoted, 0u) << "no frame was made a keyframe later: the flight does not test this";
+  for (gint64 k : keyframes) EXPECT_EQ(stitched.count(k), 1u) << "keyframe " << k;
+  EXPECT_EQ(stitched.size(), keyframes.size() + promoted) << "stitched: the keyframes and the promoted frames";
+  // One preview per buffer that drew: a frame naming a promoted frame draws
+  // both in one.
+  EXPECT_GE(previews, keyframes.size());
+  EXPECT_LE(previews, stitched.size());
+  std::ifstream sidecar(dir + "/m.png.json");
+  const std::string json((std::istreambuf_iterator<char>(sidecar)), std::istreambuf_iterator<char>());
+  EXPECT_NE(json.find("\"frames_stitched\":" + std::to_string(stitched.size())), std::string::npos) << json;
   std::filesystem::remove_all(dir);
 }
 
