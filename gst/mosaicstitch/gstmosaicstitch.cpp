@@ -287,7 +287,16 @@ static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, Gs
   GST_OBJECT_LOCK(self);
   const GstAeroBackend backend = self->state->backend;
   GST_OBJECT_UNLOCK(self);
-  return gst_aero_offer_pinned_memory(query, backend) || answered;
+  const gboolean pinned = gst_aero_offer_pinned_memory(query, backend);
+  // stitch-mode=keyframes holds one frame for a later promotion: a pool
+  // upstream keeps one buffer more for it (a camera's fixed pool does not
+  // run dry).
+  GstVideoInfo info;
+  if (caps && gst_video_info_from_caps(&info, caps) && gst_query_get_n_allocation_pools(query) == 0) {
+    gst_query_add_allocation_pool(query, nullptr, static_cast<guint>(GST_VIDEO_INFO_SIZE(&info)), 1, 0);
+    return TRUE;
+  }
+  return pinned || answered;
 }
 
 // Writes the mosaic at EOS, and at stop when frames came since then.

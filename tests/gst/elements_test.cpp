@@ -786,6 +786,25 @@ TEST(MosaicStitch, CudaBackendOffersPinnedMemoryUpstream) {
   }
 }
 
+// The frame held for a later promotion is one buffer more than upstream
+// would otherwise keep: the allocation answer asks its pool for it.
+TEST(MosaicStitch, AsksUpstreamPoolsForTheFrameItHolds) {
+  GstHarness* h = gst_harness_new_parse("mosaicstitch backend=cpu");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 320, 240).c_str());
+  GstCaps* caps = gst_caps_from_string(caps_string("BGR", 320, 240).c_str());
+  GstQuery* q = gst_query_new_allocation(caps, TRUE);
+  ASSERT_TRUE(gst_pad_peer_query(h->srcpad, q));
+  ASSERT_GE(gst_query_get_n_allocation_pools(q), 1u);
+  guint size = 0, min = 0, max = 0;
+  gst_query_parse_nth_allocation_pool(q, 0, nullptr, &size, &min, &max);
+  EXPECT_EQ(size, 320u * 240u * 3u);
+  EXPECT_GE(min, 1u);
+  EXPECT_EQ(max, 0u) << "no cap on the pool";
+  gst_query_unref(q);
+  gst_caps_unref(caps);
+  gst_harness_teardown(h);
+}
+
 TEST(MosaicStitch, EosWithoutFramesWarnsAndWritesNothing) {
   const std::string dir = temp_dir("empty");
   const std::string loc = dir + "/m.png";
