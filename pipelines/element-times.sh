@@ -68,4 +68,3 @@ printf '%s\n' "$records" | awk -v skip="$skip" '
     }
     printf "\nTime per frame: %.3f ms over %d frames (each element'"'"'s time summed, over the frames of the busiest).\n", total, frames
   }'
-

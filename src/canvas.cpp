@@ -29,7 +29,9 @@ void validate(const CanvasOptions& o) {
 
 void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite) {
   int x = 0;
-#if CV_SIMD128
+  // Where 128-bit vectors divide as IEEE does (x86-64's SSE2, AArch64's
+  // NEON; 32-bit NEON only estimates a quotient).
+#if CV_SIMD128 && CV_SIMD128_64F
   using namespace cv;
   const v_float32x4 half = v_setall_f32(0.5f), zero = v_setzero_f32(), one = v_setall_f32(1.f);
   const v_float32x4 least = v_setall_f32(1e-3f), most = v_setall_f32(1e6f);

@@ -71,8 +71,8 @@ struct WarpStats {
 // blend_pixel() (tile_device.h) over a row of n pixels: `colour` n BGR
 // triples and `weight` n floats of a tile, `sample` and `a` the warped
 // frame's. The CPU canvas blends rows with it, 16 pixels at a time where
-// the CPU has 128-bit vectors (SSE2, NEON), with blend_pixel's arithmetic
-// in its order: the same bytes and weights.
+// the CPU has 128-bit vectors that divide exactly (x86-64, AArch64), with
+// blend_pixel's arithmetic in its order: the same bytes and weights.
 void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite);
 
 class Canvas {

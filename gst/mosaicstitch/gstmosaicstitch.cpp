@@ -567,7 +567,8 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
         drew = true;
       }
     }
-    // A keyframe is the reference now, and nothing before it is promoted.
+    // Only the last registered frame can be promoted; a keyframe is the
+    // reference itself.
     drop_held(st);
     if (!tm->is_keyframe) st.held = gst_buffer_ref(inbuf);
   }
