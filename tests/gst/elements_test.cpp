@@ -3,7 +3,6 @@
 #include <filesystem>
 #include <functional>
 #include <fstream>
-#include <iterator>
 #include <set>
 #include <string>
 
@@ -20,6 +19,7 @@
 
 #include "backend.h"
 #include "flight.h"
+#include "json.h"
 #include "metrics.h"
 #include "meta/aeromosaicmeta.h"
 #include "orb.h"
@@ -556,9 +556,10 @@ TEST(MosaicStitch, KeyframesModeStitchesFramesMadeKeyframesLater) {
   // both in one.
   EXPECT_GE(previews, keyframes.size());
   EXPECT_LE(previews, stitched.size());
-  std::ifstream sidecar(dir + "/m.png.json");
-  const std::string json((std::istreambuf_iterator<char>(sidecar)), std::istreambuf_iterator<char>());
-  EXPECT_NE(json.find("\"frames_stitched\":" + std::to_string(stitched.size())), std::string::npos) << json;
+  JsonValue side;
+  ASSERT_TRUE(parse_json(read_text(dir + "/m.png.json"), side));
+  ASSERT_NE(side.find("frames_stitched"), nullptr);
+  EXPECT_EQ(side.find("frames_stitched")->number, static_cast<double>(stitched.size()));
   std::filesystem::remove_all(dir);
 }
 

@@ -57,13 +57,6 @@ const Flight& flight() {
   return f;
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // The closing check of every row: `lines` trajectory lines numbered from 0,
 // the text before `checkpoint` unchanged, and a mosaic whose first segment
 // starts with the flight's frame 0 where its sidecar puts it.

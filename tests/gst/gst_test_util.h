@@ -4,6 +4,8 @@
 
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 
 #include <gst/check/gstharness.h>
@@ -15,6 +17,14 @@
 #include "flight.h"
 
 namespace aeromosaic::gsttest {
+
+// A file's whole text; empty where it cannot be read.
+inline std::string read_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
 
 inline const cv::Mat& terrain() {
   static const cv::Mat map = make_terrain(TerrainOptions{2048, 2048, 3});
