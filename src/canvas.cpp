@@ -78,6 +78,84 @@ void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, 
   for (; x < n; ++x) blend_pixel(colour + 3 * x, weight[x], sample + 3 * x, a[x], overwrite);
 }
 
+bool map_row(const double* m, int x, int y, int n, int w, int h, std::int16_t* xy, std::uint16_t* a, float* weight) {
+  int i = 0;
+  bool counts = false;
+#if CV_SIMD128 && CV_SIMD128_64F
+  using namespace cv;
+  // The terms of the row's y once; per pixel (m[0] x + m[1] y) + m[2], in
+  // warp_point()'s order, so the sums round as its do.
+  const v_float64x2 m0 = v_setall_f64(m[0]), m3 = v_setall_f64(m[3]), m6 = v_setall_f64(m[6]);
+  const v_float64x2 m1y = v_setall_f64(m[1] * y), m4y = v_setall_f64(m[4] * y), m7y = v_setall_f64(m[7] * y);
+  const v_float64x2 m2 = v_setall_f64(m[2]), m5 = v_setall_f64(m[5]), m8 = v_setall_f64(m[8]);
+  const v_float64x2 zero = v_setzero_f64(), q32 = v_setall_f64(32.0), lo = v_setall_f64(-32.0),
+                    wq = v_setall_f64(32.0 * w), hq32 = v_setall_f64(32.0 * h), off = v_setall_f64(-64.0);
+  const v_int32x4 i31 = v_setall_s32(31);
+  const v_float32x4 one = v_setall_f32(1.f), two = v_setall_f32(2.f), inv32 = v_setall_f32(1.f / 32.f),
+                    fzero = v_setzero_f32(), half = v_setall_f32(0.5f), wf = v_setall_f32(float(w)),
+                    hf = v_setall_f32(float(h));
+  const bool flat = m[6] == 0.0;
+  const v_float64x2 flat_z = v_setall_f64(0.0 * x + m[7] * y + m[8]), flat_k = q32 / flat_z;
+  v_float32x4 most = fzero;
+  for (; i + 8 <= n; i += 8) {
+    v_int32x4 qx[2], qy[2];
+    for (int hq = 0; hq < 2; ++hq) {
+      v_float64x2 px[2], py[2];
+      for (int d = 0; d < 2; ++d) {
+        const int xi = x + i + 4 * hq + 2 * d;
+        const v_float64x2 X = v_float64x2(double(xi), double(xi + 1));
+        // Z the same along the row where m[6] is 0 (affine maps: the
+        // default similarity model's): one division a row.
+        const v_float64x2 Z = flat ? flat_z : (m6 * X + m7y) + m8;
+        const v_float64x2 k = flat ? flat_k : q32 / Z;
+        const v_float64x2 sx = ((m0 * X + m1y) + m2) * k, sy = ((m3 * X + m4y) + m5) * k;
+        // No point: a point two pixels outside, whose taps all weigh 0.
+        const v_float64x2 in = (Z > zero) & (sx > lo) & (sy > lo) & (sx < wq) & (sy < hq32);
+        px[d] = v_select(in, sx, off);
+        py[d] = v_select(in, sy, off);
+      }
+      qx[hq] = v_round(px[0], px[1]);
+      qy[hq] = v_round(py[0], py[1]);
+    }
+    v_int32x4 packed[2], index[2];
+    for (int hq = 0; hq < 2; ++hq) {
+      const v_int32x4 x0 = qx[hq] >> 5, y0 = qy[hq] >> 5, fxi = qx[hq] & i31, fyi = qy[hq] & i31;
+      // (x0, y0) as two int16 in one int32, x first (little-endian).
+      packed[hq] = (x0 & v_setall_s32(0xffff)) | (y0 << 16);
+      index[hq] = (fyi << 5) | fxi;
+      const v_float32x4 fx = v_cvt_f32(fxi) * inv32, fy = v_cvt_f32(fyi) * inv32;
+      const v_float32x4 w4[4] = {(one - fx) * (one - fy), fx * (one - fy), (one - fx) * fy, fx * fy};
+      // feather_weight() of a tap as max(0, min(g(x), g(y))), g(t) = min(t + 1, side - t) per axis
+      // (at most 0 outside the frame), in floats: small integers, exact.
+      const v_float32x4 xf = v_cvt_f32(x0), yf = v_cvt_f32(y0);
+      const v_float32x4 gx[2] = {v_min(xf + one, wf - xf), v_min(xf + two, wf - one - xf)};
+      const v_float32x4 gy[2] = {v_min(yf + one, hf - yf), v_min(yf + two, hf - one - yf)};
+      v_float32x4 sum = fzero;
+      for (int k = 0; k < 4; ++k) sum = sum + w4[k] * v_max(fzero, v_min(gx[k & 1], gy[k >> 1]));
+      v_store(weight + i + 4 * hq, sum);
+      most = v_max(most, sum);
+    }
+    v_store(reinterpret_cast<std::int32_t*>(xy + 2 * i), packed[0]);
+    v_store(reinterpret_cast<std::int32_t*>(xy + 2 * i + 8), packed[1]);
+    v_store(a + i, v_pack_u(index[0], index[1]));
+  }
+  counts = v_check_any(most >= half);
+#endif
+  for (; i < n; ++i) {
+    long long qx, qy;
+    if (!warp_point(m, x + i, y, w, h, qx, qy)) qx = qy = -64;
+    int x0, y0;
+    float w4[4];
+    bilinear_taps(qx, qy, x0, y0, w4);
+    xy[2 * i] = std::int16_t(x0);
+    xy[2 * i + 1] = std::int16_t(y0);
+    a[i] = std::uint16_t(((qy & 31) << 5) | (qx & 31));
+    weight[i] = feather_sample(x0, y0, w4, w, h);
+    counts = counts || weight[i] >= 0.5f;
+  }
+  return counts;
+}
+
 WorldRect WorldRect::united(const WorldRect& o) const {
   if (o.empty()) return *this;
   if (empty()) return o;
@@ -329,19 +407,6 @@ Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
   return t;
 }
 
-// Distance to the nearest frame edge, in pixels, at least 1 inside the frame.
-const cv::Mat& Canvas::feather_weights(cv::Size size) {
-  if (weights_.size() != size) {
-    weights_.create(size, CV_32FC1);
-    for (int y = 0; y < size.height; ++y) {
-      float* row = weights_.ptr<float>(y);
-      const int dy = std::min(y, size.height - 1 - y);
-      for (int x = 0; x < size.width; ++x) row[x] = 1.0f + static_cast<float>(std::min(dy, std::min(x, size.width - 1 - x)));
-    }
-  }
-  return weights_;
-}
-
 bool Canvas::takes(FrameLayout layout) const { return device_ || layout == FrameLayout::Bgr; }
 bool Canvas::takes_device_memory() const { return device_ && device_->takes_device_memory(); }
 
@@ -376,61 +441,10 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
   if (maxx - minx > 1e6 || maxy - miny > 1e6 || std::abs(minx) > reach || std::abs(maxx) > reach ||
       std::abs(miny) > reach || std::abs(maxy) > reach)
     return stats;
-  if (device_) {
+  if (device_)
     warp_on_device(frame, H, stats);
-  } else {
-    const cv::Mat bgr(frame.height, frame.width, CV_8UC3, const_cast<std::uint8_t*>(frame.plane[0]), frame.pitch[0]);
-    const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(minx)), T);
-    const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::ceil(maxx)), T);
-    const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(miny)), T);
-    const std::int64_t ty1 = floor_div_i64(static_cast<std::int64_t>(std::ceil(maxy)), T);
-    const cv::Mat& w = feather_weights(bgr.size());
-    cv::Mat Hcv(3, 3, CV_64F);
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
-    const bool overwrite = options_.blend == BlendMode::Overwrite;
-    // Each tile is warped and blended over its part of the box of the
-    // frame's reach only (the whole box of tiles where the reach crosses
-    // the horizon).
-    Reach grown;
-    if (!frame_reach(H, frame.width, frame.height, grown))
-      grown = Reach{{}, {}, double(tx0 * T), double(ty0 * T), double((tx1 + 1) * T), double((ty1 + 1) * T)};
-    for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
-      for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
-        // The tile's pixels [x0, x1) x [y0, y1) that can get weight.
-        const int x0 = int(std::clamp(std::floor(grown.x0) - double(tx * T), 0.0, double(T)));
-        const int x1 = int(std::clamp(std::ceil(grown.x1) + 1.0 - double(tx * T), 0.0, double(T)));
-        const int y0 = int(std::clamp(std::floor(grown.y0) - double(ty * T), 0.0, double(T)));
-        const int y1 = int(std::clamp(std::ceil(grown.y1) + 1.0 - double(ty * T), 0.0, double(T)));
-        if (x1 <= x0 || y1 <= y0) continue;
-        // Frame -> those pixels: translate world by their origin.
-        cv::Mat shift = (cv::Mat_<double>(3, 3) << 1, 0, -double(tx * T + x0), 0, 1, -double(ty * T + y0), 0, 0, 1);
-        const cv::Mat M = shift * Hcv;
-        const cv::Size part(x1 - x0, y1 - y0);
-        cv::warpPerspective(w, warped_w_, M, part, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-        double maxw = 0;
-        cv::minMaxLoc(warped_w_, nullptr, &maxw);
-        if (maxw <= 0.0) continue;  // the frame's box touches the tile, the frame does not
-        Tile* t = tile(tx, ty, stats);
-        ++stats.tiles_touched;
-        cv::warpPerspective(bgr, warped_, M, part, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-        // Row by row on OpenCV's threads, as its warps run (each pixel on
-        // its own: the same pixels whatever the split).
-        cv::parallel_for_(cv::Range(0, part.height), [&](const cv::Range& rows) {
-          for (int y = rows.start; y < rows.end; ++y) {
-            const float* nw = warped_w_.ptr<float>(y);
-            const cv::Vec3b* np = warped_.ptr<cv::Vec3b>(y);
-            float* ow = t->weight.ptr<float>(y0 + y) + x0;
-            cv::Vec3b* op = t->color.ptr<cv::Vec3b>(y0 + y) + x0;
-            blend_row(op[0].val, ow, np[0].val, nw, part.width, overwrite);
-          }
-        });
-        // The part drawn: its previews are remade there only.
-        const cv::Rect drawn(x0, y0, part.width, part.height);
-        t->stale = t->stale.empty() ? drawn : (t->stale | drawn);
-      }
-    }
-  }
+  else
+    warp_on_host(frame, H, stats);
   if (stats.tiles_touched > 0) {
     stats.covered = WorldRect{static_cast<std::int64_t>(std::floor(minx)), static_cast<std::int64_t>(std::floor(miny)),
                               static_cast<std::int64_t>(std::ceil(maxx)), static_cast<std::int64_t>(std::ceil(maxy))};
@@ -461,45 +475,115 @@ bool quad_meets_rect(const double qx[4], const double qy[4], double x0, double y
   return true;
 }
 
-}  // namespace
+// A tile a frame reaches: its indices, tile px -> frame px (row-major),
+// and the tile's pixels [x0, x1) x [y0, y1) inside the reach's box.
+struct ReachedTile {
+  std::int64_t tx, ty;
+  double to_frame[9];
+  int x0, y0, x1, y1;
+};
 
-// With a tile device: the tiles the frame reaches are found on the host (a
-// tile pixel gets weight where its source point lies within a pixel of the
-// frame: the quad of the frame grown by one pixel meets the tile's pixel
-// centres), brought to the device, and drawn in one launch.
-void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
-  const std::int64_t T = options_.tile_size;
-  Reach reach;
-  if (!frame_reach(H, frame.width, frame.height, reach)) return;
-  const double *qx = reach.qx, *qy = reach.qy;
-  const double bx0 = reach.x0, bx1 = reach.x1, by0 = reach.y0, by1 = reach.y1;
+// The tiles where a frame can give weight: those whose pixel centres the
+// quad of the frame grown by one pixel meets (frame_reach()). None where
+// the grown frame crosses the horizon.
+std::vector<ReachedTile> reached_tiles(const Eigen::Matrix3d& H, int width, int height, std::int64_t T) {
+  std::vector<ReachedTile> out;
+  Reach r;
+  if (!frame_reach(H, width, height, r)) return out;
   const Eigen::Matrix3d Hinv = H.inverse();
-  std::vector<TileDevice::WarpJob> jobs;
-  const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(bx0)), T);
-  const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(by0)), T);
-  const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::floor(bx1)), T);
-  const std::int64_t ty1 = floor_div_i64(static_cast<std::int64_t>(std::floor(by1)), T);
+  const std::int64_t tx0 = floor_div_i64(static_cast<std::int64_t>(std::floor(r.x0)), T);
+  const std::int64_t ty0 = floor_div_i64(static_cast<std::int64_t>(std::floor(r.y0)), T);
+  const std::int64_t tx1 = floor_div_i64(static_cast<std::int64_t>(std::floor(r.x1)), T);
+  const std::int64_t ty1 = floor_div_i64(static_cast<std::int64_t>(std::floor(r.y1)), T);
   for (std::int64_t ty = ty0; ty <= ty1; ++ty) {
     for (std::int64_t tx = tx0; tx <= tx1; ++tx) {
       const double X0 = double(tx * T), Y0 = double(ty * T);
-      if (bx1 < X0 || bx0 > X0 + double(T - 1) || by1 < Y0 || by0 > Y0 + double(T - 1)) continue;
-      if (!quad_meets_rect(qx, qy, X0, Y0, X0 + double(T - 1), Y0 + double(T - 1))) continue;
-      if (jobs.size() >= std::size_t(device_->capacity()))
-        throw std::runtime_error("a frame reaches more mosaic tiles than the device memory limit holds (" +
-                                 std::to_string(device_->capacity()) + " of " + std::to_string(T) +
-                                 " px): raise the device memory limit or the tile size");
-      const Tile* t = device_tile(tx, ty, stats);
-      ++stats.tiles_touched;
+      if (r.x1 < X0 || r.x0 > X0 + double(T - 1) || r.y1 < Y0 || r.y0 > Y0 + double(T - 1)) continue;
+      if (!quad_meets_rect(r.qx, r.qy, X0, Y0, X0 + double(T - 1), Y0 + double(T - 1))) continue;
+      ReachedTile t;
+      t.tx = tx;
+      t.ty = ty;
       // Tile px -> frame px: H^-1 after moving tile px to world px.
       Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
       shift(0, 2) = X0;
       shift(1, 2) = Y0;
       const Eigen::Matrix3d M = Hinv * shift;
-      TileDevice::WarpJob job;
-      job.slot = t->device_slot;
-      for (int i = 0; i < 9; ++i) job.to_frame[i] = M(i / 3, i % 3);
-      jobs.push_back(job);
+      for (int i = 0; i < 9; ++i) t.to_frame[i] = M(i / 3, i % 3);
+      t.x0 = int(std::clamp(std::floor(r.x0) - X0, 0.0, double(T)));
+      t.x1 = int(std::clamp(std::ceil(r.x1) + 1.0 - X0, 0.0, double(T)));
+      t.y0 = int(std::clamp(std::floor(r.y0) - Y0, 0.0, double(T)));
+      t.y1 = int(std::clamp(std::ceil(r.y1) + 1.0 - Y0, 0.0, double(T)));
+      if (t.x1 > t.x0 && t.y1 > t.y0) out.push_back(t);
     }
+  }
+  return out;
+}
+
+}  // namespace
+
+// On the host: each reached tile's part in bands of rows on OpenCV's
+// threads; a band is mapped as warp_pixel() maps it (map_row()), the
+// frame's colour remapped there (cv::remap's fixed-point bilinear
+// sampling, as cv::warpPerspective samples) and blended. Each pixel on its
+// own: the same pixels whatever the split.
+void Canvas::warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
+  const cv::Mat bgr(frame.height, frame.width, CV_8UC3, const_cast<std::uint8_t*>(frame.plane[0]), frame.pitch[0]);
+  const bool overwrite = options_.blend == BlendMode::Overwrite;
+  constexpr int kBand = 8;
+  const int T = options_.tile_size;
+  // Scratch of a whole tile, made once: a part uses its top-left.
+  scratch_xy_.create(T, T, CV_16SC2);
+  scratch_a_.create(T, T, CV_16UC1);
+  scratch_w_.create(T, T, CV_32FC1);
+  scratch_bgr_.create(T, T, CV_8UC3);
+  for (const ReachedTile& r : reached_tiles(H, frame.width, frame.height, T)) {
+    Tile* t = tile(r.tx, r.ty, stats);
+    ++stats.tiles_touched;
+    mark_drawn(tile_key(r.tx, r.ty), *t);
+    const int width = r.x1 - r.x0, rows = r.y1 - r.y0;
+    cv::parallel_for_(
+        cv::Range(0, rows),
+        [&](const cv::Range& range) {
+          for (int y = range.start; y < range.end; y += kBand) {
+            const int n = std::min(kBand, range.end - y);
+            bool counts = false;
+            for (int j = y; j < y + n; ++j)
+              counts |= map_row(r.to_frame, r.x0, r.y0 + j, width, frame.width, frame.height,
+                                scratch_xy_.ptr<std::int16_t>(j), scratch_a_.ptr<std::uint16_t>(j),
+                                scratch_w_.ptr<float>(j));
+            if (!counts) continue;
+            const cv::Rect band(0, y, width, n);
+            cv::Mat sampled = scratch_bgr_(band);
+            cv::remap(bgr, sampled, scratch_xy_(band), scratch_a_(band), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                      cv::Scalar());
+            for (int j = y; j < y + n; ++j)
+              blend_row(t->color.ptr<std::uint8_t>(r.y0 + j) + 3 * r.x0, t->weight.ptr<float>(r.y0 + j) + r.x0,
+                        scratch_bgr_.ptr<std::uint8_t>(j), scratch_w_.ptr<float>(j), width, overwrite);
+          }
+        },
+        double(rows) / kBand);
+    // The part drawn: its previews are remade there only.
+    const cv::Rect drawn(r.x0, r.y0, width, rows);
+    t->stale = t->stale.empty() ? drawn : (t->stale | drawn);
+  }
+}
+
+// With a tile device: the tiles the frame reaches are found on the host,
+// brought to the device, and drawn in one launch.
+void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
+  std::vector<TileDevice::WarpJob> jobs;
+  for (const ReachedTile& r : reached_tiles(H, frame.width, frame.height, options_.tile_size)) {
+    if (jobs.size() >= std::size_t(device_->capacity()))
+      throw std::runtime_error("a frame reaches more mosaic tiles than the device memory limit holds (" +
+                               std::to_string(device_->capacity()) + " of " + std::to_string(options_.tile_size) +
+                               " px): raise the device memory limit or the tile size");
+    Tile* t = device_tile(r.tx, r.ty, stats);
+    ++stats.tiles_touched;
+    mark_drawn(tile_key(r.tx, r.ty), *t);
+    TileDevice::WarpJob job;
+    job.slot = t->device_slot;
+    std::copy(r.to_frame, r.to_frame + 9, job.to_frame);
+    jobs.push_back(job);
   }
   device_->warp(frame, jobs, options_.blend == BlendMode::Overwrite);
 }
@@ -597,7 +681,6 @@ void Canvas::render_on_device(const WorldRect& region, double scale, cv::Point2d
 void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const {
   CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
   if (region.empty() || out.empty() || !(scale > 0)) return;
-  const std::int64_t T = options_.tile_size;
   // Resident tiles are drawn from the preview level of the scale, so a
   // tile costs a few output pixels' work however large the mosaic; spilled
   // ones from their thumbnails at 1/8 and below, else from disk.
@@ -614,62 +697,90 @@ void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at
       const Tile& next = *listed_[i + kPrefetchAhead / 2].second;
       prefetch((level == 0 ? next.color : next.mips[level - 1]).data);
     }
-    const std::int64_t key = listed_[i].first;
-    const std::int64_t tx = key_x(key), ty = key_y(key);
-    // The part of the tile inside the region, in world px.
-    const std::int64_t wx0 = std::max(tx * T, region.x0), wy0 = std::max(ty * T, region.y0);
-    const std::int64_t wx1 = std::min((tx + 1) * T, region.x1), wy1 = std::min((ty + 1) * T, region.y1);
-    if (wx1 <= wx0 || wy1 <= wy0) continue;
-    const double x0 = at.x + scale * double(wx0 - region.x0), y0 = at.y + scale * double(wy0 - region.y0);
-    const double x1 = at.x + scale * double(wx1 - region.x0), y1 = at.y + scale * double(wy1 - region.y0);
-    const int ix0 = std::max(0, int(std::floor(x0))), iy0 = std::max(0, int(std::floor(y0)));
-    const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
-    if (ix1 <= ix0 || iy1 <= iy0) continue;
-    const Tile& t = *listed_[i].second;
-    if (t.device_slot >= 0) continue;  // drawn by the device
-    const cv::Mat* color = level == 0 ? &t.color : &t.mips[level - 1];
-    const int div = 1 << level;
-    if (!t.color.empty()) {
-      refresh_mips(t, level);
-    } else if (level < kThumbLevel) {
-      // Spilled, above its thumbnails: read back and halved as a resident
-      // tile's levels are, so it draws the same.
-      const cv::Mat* weight = nullptr;
-      pixels(t, color, weight);
-      for (int l = 0; l < level; ++l) {
-        halve(*color, read_levels_[l & 1]);
-        color = &read_levels_[l & 1];
-      }
+    render_tile(listed_[i].first, *listed_[i].second, region, scale, at, level, out);
+  }
+}
+
+void Canvas::render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out,
+                           const std::vector<std::int64_t>& keys) const {
+  CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
+  if (region.empty() || out.empty() || !(scale > 0)) return;
+  const int level = mip_level(scale);
+  for (const std::int64_t key : keys) {
+    const auto it = tiles_.find(key);
+    if (it != tiles_.end()) render_tile(key, it->second, region, scale, at, level, out);
+  }
+}
+
+std::vector<std::int64_t> Canvas::take_drawn() const {
+  for (const std::int64_t key : drawn_) tiles_.find(key)->second.drawn = false;
+  std::vector<std::int64_t> keys;
+  keys.swap(drawn_);
+  return keys;
+}
+
+void Canvas::mark_drawn(std::int64_t key, Tile& t) {
+  if (t.drawn) return;
+  t.drawn = true;
+  drawn_.push_back(key);
+}
+
+void Canvas::render_tile(std::int64_t key, const Tile& t, const WorldRect& region, double scale, cv::Point2d at,
+                         int level, cv::Mat& out) const {
+  const std::int64_t T = options_.tile_size;
+  const std::int64_t tx = key_x(key), ty = key_y(key);
+  // The part of the tile inside the region, in world px.
+  const std::int64_t wx0 = std::max(tx * T, region.x0), wy0 = std::max(ty * T, region.y0);
+  const std::int64_t wx1 = std::min((tx + 1) * T, region.x1), wy1 = std::min((ty + 1) * T, region.y1);
+  if (wx1 <= wx0 || wy1 <= wy0) return;
+  const double x0 = at.x + scale * double(wx0 - region.x0), y0 = at.y + scale * double(wy0 - region.y0);
+  const double x1 = at.x + scale * double(wx1 - region.x0), y1 = at.y + scale * double(wy1 - region.y0);
+  const int ix0 = std::max(0, int(std::floor(x0))), iy0 = std::max(0, int(std::floor(y0)));
+  const int ix1 = std::min(out.cols, int(std::floor(x1))), iy1 = std::min(out.rows, int(std::floor(y1)));
+  if (ix1 <= ix0 || iy1 <= iy0) return;
+  if (t.device_slot >= 0) return;  // drawn by the device
+  const cv::Mat* color = level == 0 ? &t.color : &t.mips[level - 1];
+  const int div = 1 << level;
+  if (!t.color.empty()) {
+    refresh_mips(t, level);
+  } else if (level < kThumbLevel) {
+    // Spilled, above its thumbnails: read back and halved as a resident
+    // tile's levels are, so it draws the same.
+    const cv::Mat* weight = nullptr;
+    pixels(t, color, weight);
+    for (int l = 0; l < level; ++l) {
+      halve(*color, read_levels_[l & 1]);
+      color = &read_levels_[l & 1];
     }
-    // Source pixels (in the stored image) that land in [ix0, ix1) x [iy0, iy1).
-    const int side = int(T) / div;
-    const double s = scale * div;  // output px per stored px
-    const double ox = x0 - s * double(wx0 - tx * T) / div, oy = y0 - s * double(wy0 - ty * T) / div;
-    const int sx0 = std::clamp(int((ix0 - ox) / s), 0, side - 1);
-    const int sy0 = std::clamp(int((iy0 - oy) / s), 0, side - 1);
-    const int sx1 = std::clamp(int(std::ceil((ix1 - ox) / s)), sx0 + 1, side);
-    const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
-    // A header without a reference count (a counted one reads and writes
-    // the count's own cache line, per tile).
-    const cv::Mat src(sy1 - sy0, sx1 - sx0, CV_8UC3, const_cast<uchar*>(color->ptr(sy0, sx0)), color->step);
-    // Down by at most 2 from the level drawn from: bilinear (a box filter of
-    // a non-integer ratio costs ten times more, per tile); further down
-    // (below the last level), the box filter, which leaves no stored pixel
-    // out.
-    // Straight into the output (a part of it has the size and type asked
-    // for, so nothing is allocated), through a kept buffer for BGRx.
-    const int interpolation = s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA;
-    const cv::Size size(ix1 - ix0, iy1 - iy0);
-    cv::Mat dst = out(cv::Rect(ix0, iy0, size.width, size.height));
-    if (out.type() == CV_8UC4) {
-      if (render_bgr_.cols < size.width || render_bgr_.rows < size.height)
-        render_bgr_.create(std::max(render_bgr_.rows, size.height), std::max(render_bgr_.cols, size.width), CV_8UC3);
-      cv::Mat bgr = render_bgr_(cv::Rect(0, 0, size.width, size.height));
-      cv::resize(src, bgr, size, 0, 0, interpolation);
-      cv::cvtColor(bgr, dst, cv::COLOR_BGR2BGRA);
-    } else {
-      cv::resize(src, dst, size, 0, 0, interpolation);
-    }
+  }
+  // Source pixels (in the stored image) that land in [ix0, ix1) x [iy0, iy1).
+  const int side = int(T) / div;
+  const double s = scale * div;  // output px per stored px
+  const double ox = x0 - s * double(wx0 - tx * T) / div, oy = y0 - s * double(wy0 - ty * T) / div;
+  const int sx0 = std::clamp(int((ix0 - ox) / s), 0, side - 1);
+  const int sy0 = std::clamp(int((iy0 - oy) / s), 0, side - 1);
+  const int sx1 = std::clamp(int(std::ceil((ix1 - ox) / s)), sx0 + 1, side);
+  const int sy1 = std::clamp(int(std::ceil((iy1 - oy) / s)), sy0 + 1, side);
+  // A header without a reference count (a counted one reads and writes
+  // the count's own cache line, per tile).
+  const cv::Mat src(sy1 - sy0, sx1 - sx0, CV_8UC3, const_cast<uchar*>(color->ptr(sy0, sx0)), color->step);
+  // Down by at most 2 from the level drawn from: bilinear (a box filter of
+  // a non-integer ratio costs ten times more, per tile); further down
+  // (below the last level), the box filter, which leaves no stored pixel
+  // out.
+  // Straight into the output (a part of it has the size and type asked
+  // for, so nothing is allocated), through a kept buffer for BGRx.
+  const int interpolation = s * 2.0 >= 1.0 ? cv::INTER_LINEAR : cv::INTER_AREA;
+  const cv::Size size(ix1 - ix0, iy1 - iy0);
+  cv::Mat dst = out(cv::Rect(ix0, iy0, size.width, size.height));
+  if (out.type() == CV_8UC4) {
+    if (render_bgr_.cols < size.width || render_bgr_.rows < size.height)
+      render_bgr_.create(std::max(render_bgr_.rows, size.height), std::max(render_bgr_.cols, size.width), CV_8UC3);
+    cv::Mat bgr = render_bgr_(cv::Rect(0, 0, size.width, size.height));
+    cv::resize(src, bgr, size, 0, 0, interpolation);
+    cv::cvtColor(bgr, dst, cv::COLOR_BGR2BGRA);
+  } else {
+    cv::resize(src, dst, size, 0, 0, interpolation);
   }
 }
 

@@ -75,6 +75,17 @@ struct WarpStats {
 // blend_pixel's arithmetic in its order: the same bytes and weights.
 void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite);
 
+// Tile pixels (x, y) .. (x + n - 1, y) of a warp by `m` (tile px -> frame
+// px, row-major) into a frame of w x h px, as warp_pixel() (tile_device.h)
+// samples them, as maps for cv::remap: `xy` n (x0, y0) pairs of the top-left
+// tap and `a` n indices (fy * 32 + fx) of the 1/32 px fraction, and
+// `weight` the feather weight sampled there (bilinear_taps() and
+// feather_sample()). A pixel warp_point() gives no point maps to (-2, -2):
+// weight 0, colour the 0 border. 8 pixels at a time in 128-bit vectors of
+// doubles (x86-64, AArch64), in warp_pixel's arithmetic and order. Returns
+// whether a weight reached 0.5, the least that blend_pixel() draws.
+bool map_row(const double* m, int x, int y, int n, int w, int h, std::int16_t* xy, std::uint16_t* a, float* weight);
+
 class Canvas {
  public:
   // Throws std::invalid_argument on bad options, std::runtime_error when the
@@ -127,6 +138,16 @@ class Canvas {
   // thumbnails when `scale` <= 1/8, else read back and halved as a
   // resident tile's are: the same pixels either way.
   void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
+  // The same for the host tiles of `keys` only (unknown keys are skipped):
+  // a tile's part of a render depends on that tile alone, so a kept render
+  // redrawn where take_drawn() says is the render made whole.
+  void render_region(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out,
+                     const std::vector<std::int64_t>& keys) const;
+  // The keys of the tiles frames drew on since the last call (each once),
+  // and whether tile pixels live on a device (whose renders draw every
+  // device tile: nothing to keep).
+  std::vector<std::int64_t> take_drawn() const;
+  bool renders_on_device() const { return on_device_ > 0; }
   // Renders the whole canvas, scaled to fit and centred, into `out` (CV_8UC3
   // or CV_8UC4, already sized). Uncovered area is black.
   void render_preview(cv::Mat& out) const;
@@ -151,6 +172,7 @@ class Canvas {
     // spilled tile keeps those from kThumbLevel on, its thumbnails.
     mutable cv::Mat mips[kMaxMipLevels];
     mutable cv::Rect stale;  // drawn on since its levels were made (tile px); empty: none
+    mutable bool drawn = false;  // listed in drawn_ (take_drawn)
     cv::Mat weight;  // CV_32FC1, 0 = empty
     std::int64_t slot = -1;  // place in the spill file, -1 = never spilled
   };
@@ -163,8 +185,13 @@ class Canvas {
   Tile* device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
   // Moves the least recently used device tile not drawn by this warp to host memory.
   void evict_device_tile(WarpStats& stats);
+  void warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats);
   void warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats);
   void render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
+  // One tile's part of render_region (level: mip_level(scale)).
+  void render_tile(std::int64_t key, const Tile& t, const WorldRect& region, double scale, cv::Point2d at, int level,
+                   cv::Mat& out) const;
+  void mark_drawn(std::int64_t key, Tile& t);
   // The least recently used tile that `eligible` accepts, null when none.
   template <typename Eligible>
   Tile* least_recently_used(Eligible eligible);
@@ -183,7 +210,6 @@ class Canvas {
   int mip_level(double scale) const;
   // Frees the previews (all, or all but the thumbnails) and marks them stale.
   static void drop_mips(Tile& t, bool keep_thumbs);
-  const cv::Mat& feather_weights(cv::Size size);
 
   CanvasOptions options_;
   int mip_levels_;  // halvings down to a side of 2 px (at least kThumbLevel), at most kMaxMipLevels
@@ -195,8 +221,8 @@ class Canvas {
   std::int64_t slots_ = 0;          // slots in the spill file
   int spill_fd_ = -1;
   std::uint64_t clock_ = 0;
-  cv::Mat weights_;              // feather weights of the last frame size
-  cv::Mat warped_, warped_w_;    // per-tile scratch
+  mutable std::vector<std::int64_t> drawn_;  // tiles drawn since take_drawn()
+  cv::Mat scratch_xy_, scratch_a_, scratch_w_, scratch_bgr_;  // a host warp's maps, weights and colour
   mutable cv::Mat read_color_, read_weight_;  // spilled tile read back for export
   mutable cv::Mat render_bgr_;                  // a tile's part of a 4-channel render
   mutable cv::Mat read_levels_[2];              // a spilled tile's levels above its thumbnails, for a render

@@ -91,13 +91,47 @@ WarpStats Mosaic::add(const FrameView& frame, int segment, const Eigen::Matrix3d
 
 void Mosaic::render_preview(cv::Mat& out) const {
   CV_Assert(out.type() == CV_8UC3 || out.type() == CV_8UC4);
-  out.setTo(cv::Scalar::all(0));
+  const std::vector<std::int64_t> drawn = canvas_.take_drawn();
   const double W = double(width()), H = double(height());
-  if (W <= 0 || H <= 0 || out.empty()) return;
+  if (W <= 0 || H <= 0 || out.empty()) {
+    out.setTo(cv::Scalar::all(0));
+    kept_.image.release();
+    return;
+  }
   const double scale = std::min(double(out.cols) / W, double(out.rows) / H);
   const double ox = (out.cols - scale * W) / 2.0, oy = (out.rows - scale * H) / 2.0;
-  for (const auto& kv : layout())
-    canvas_.render_region(kv.second.bounds, scale, cv::Point2d(ox + scale * double(kv.second.x), oy), out);
+  std::vector<std::int64_t> placed;  // per segment: bounds and left edge
+  const std::map<int, Segment> segments = layout();
+  for (const auto& kv : segments)
+    for (const std::int64_t v : {kv.second.bounds.x0, kv.second.bounds.y0, kv.second.bounds.x1, kv.second.bounds.y1,
+                                 kv.second.x})
+      placed.push_back(v);
+  // The last preview, kept: where the layout, the scale and the output are
+  // the same (a survey's frames inside the mosaic's bounds), only the tiles
+  // drawn since are drawn again, so a preview costs its new tiles, not the
+  // whole mosaic. Device tiles are drawn whole by the device each time:
+  // straight into `out`, nothing kept.
+  const bool on_device = canvas_.renders_on_device();
+  const bool same = !on_device && !kept_.image.empty() && kept_.image.size() == out.size() &&
+                    kept_.image.type() == out.type() && kept_.scale == scale && kept_.ox == ox && kept_.oy == oy &&
+                    kept_.placed == placed;
+  if (on_device) kept_.image.release();
+  else if (!same) kept_.image.create(out.size(), out.type());
+  cv::Mat& target = on_device ? out : kept_.image;
+  if (!same) target.setTo(cv::Scalar::all(0));
+  for (const auto& kv : segments) {
+    const cv::Point2d at(ox + scale * double(kv.second.x), oy);
+    if (same)
+      canvas_.render_region(kv.second.bounds, scale, at, target, drawn);
+    else
+      canvas_.render_region(kv.second.bounds, scale, at, target);
+  }
+  if (on_device) return;
+  kept_.scale = scale;
+  kept_.ox = ox;
+  kept_.oy = oy;
+  kept_.placed = std::move(placed);
+  kept_.image.copyTo(out);
 }
 
 cv::Mat Mosaic::compose(double scale) const {

@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -71,6 +72,13 @@ class Mosaic {
   static Eigen::Vector2d origin(int segment);
 
   Canvas canvas_;
+  // The last preview and what it was drawn at (render_preview).
+  struct KeptPreview {
+    cv::Mat image;
+    double scale = 0, ox = 0, oy = 0;
+    std::vector<std::int64_t> placed;
+  };
+  mutable KeptPreview kept_;
   std::map<int, Segment> bounds_;
   std::int64_t frames_ = 0;
 };

@@ -144,42 +144,74 @@ AEROMOSAIC_HOST_DEVICE inline void frame_pixel(const FrameView& f, int x, int y,
   bgr[2] = saturate_u8(r);
 }
 
-// The host Canvas's feather weight map: 1 + the distance to the nearest
-// frame edge inside the frame, 0 outside (the constant border of the warp).
+// The feather weight of frame pixel (x, y): 1 + its distance to the
+// nearest frame edge inside the frame, 0 outside (a constant 0 border).
 AEROMOSAIC_HOST_DEVICE inline float feather_weight(int x, int y, int w, int h) {
   if (x < 0 || y < 0 || x >= w || y >= h) return 0.f;
   const int dy = y < h - 1 - y ? y : h - 1 - y, dx = x < w - 1 - x ? x : w - 1 - x;
   return 1.f + float(dx < dy ? dx : dy);
 }
 
-// Tile pixel (x, y) of one warp: mapped by `m` (tile px -> frame px,
-// row-major) as cv::warpPerspective maps it (pixel centres at integers, the
-// fraction rounded to 1/32), colour and feather weight sampled bilinearly
-// with a constant 0 border, then blended into `colour`/`weight`.
+// Where tile pixel (x, y) samples the frame (w x h px) in a warp: the
+// point `m` (tile px -> frame px, row-major) maps it to, in 1/32 px, as
+// cv::warpPerspective maps it (pixel centres at integers; one division,
+// 32 / Z, then rounding to nearest). False where the point is behind the
+// camera or outside (-1, w) x (-1, h), where bilinear sampling with a
+// constant 0 border gives no weight.
+AEROMOSAIC_HOST_DEVICE inline bool warp_point(const double* m, int x, int y, int w, int h, long long& qx,
+                                              long long& qy) {
+  const double Z = m[6] * x + m[7] * y + m[8];
+  if (!(Z > 0.0)) return false;
+  const double k = 32.0 / Z;
+  const double px = (m[0] * x + m[1] * y + m[2]) * k, py = (m[3] * x + m[4] * y + m[5]) * k;
+  if (!(px > -32.0 && py > -32.0 && px < 32.0 * w && py < 32.0 * h)) return false;
+  qx = llrint(px);
+  qy = llrint(py);
+  return true;
+}
+
+// The bilinear weights of the four frame pixels around the 1/32 px point
+// (qx, qy): (x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1).
+AEROMOSAIC_HOST_DEVICE inline void bilinear_taps(long long qx, long long qy, int& x0, int& y0, float w4[4]) {
+  x0 = int(qx >> 5);
+  y0 = int(qy >> 5);
+  const float fx = float(qx & 31) / 32.f, fy = float(qy & 31) / 32.f;
+  w4[0] = (1.f - fx) * (1.f - fy);
+  w4[1] = fx * (1.f - fy);
+  w4[2] = (1.f - fx) * fy;
+  w4[3] = fx * fy;
+}
+
+// The feather weight sampled with those taps (0 outside the frame).
+AEROMOSAIC_HOST_DEVICE inline float feather_sample(int x0, int y0, const float w4[4], int w, int h) {
+  float a = 0.f;
+  for (int k = 0; k < 4; ++k) a += w4[k] * feather_weight(x0 + (k & 1), y0 + (k >> 1), w, h);
+  return a;
+}
+
+// Tile pixel (x, y) of one warp: the frame's colour and feather weight
+// sampled bilinearly at its warp_point(), then blended into
+// `colour`/`weight`.
 AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* m, int x, int y, std::uint8_t* colour,
                                               float& weight, bool overwrite) {
-  const double Z = m[6] * x + m[7] * y + m[8];
-  if (!(Z > 0.0)) return;
-  const double sx = (m[0] * x + m[1] * y + m[2]) / Z, sy = (m[3] * x + m[4] * y + m[5]) / Z;
-  if (!(sx > -1.0 && sy > -1.0 && sx < double(f.width) && sy < double(f.height))) return;
-  const long long qx = llrint(sx * 32.0), qy = llrint(sy * 32.0);
-  const int x0 = int(qx >> 5), y0 = int(qy >> 5);
-  const float fx = float(qx & 31) / 32.f, fy = float(qy & 31) / 32.f;
-  const float w4[4] = {(1.f - fx) * (1.f - fy), fx * (1.f - fy), (1.f - fx) * fy, fx * fy};
-  float a = 0.f, c[3] = {0.f, 0.f, 0.f};
+  long long qx, qy;
+  if (!warp_point(m, x, y, f.width, f.height, qx, qy)) return;
+  int x0, y0;
+  float w4[4];
+  bilinear_taps(qx, qy, x0, y0, w4);
+  float c[3] = {0.f, 0.f, 0.f};
   for (int k = 0; k < 4; ++k) {
     const int px = x0 + (k & 1), py = y0 + (k >> 1);
     if (px < 0 || py < 0 || px >= f.width || py >= f.height) continue;
     std::uint8_t p[3];
     frame_pixel(f, px, py, p);
-    a += w4[k] * feather_weight(px, py, f.width, f.height);
     c[0] += w4[k] * p[0];
     c[1] += w4[k] * p[1];
     c[2] += w4[k] * p[2];
   }
   std::uint8_t sample[3];
   for (int k = 0; k < 3; ++k) sample[k] = saturate_u8(c[k]);
-  blend_pixel(colour, weight, sample, a, overwrite);
+  blend_pixel(colour, weight, sample, feather_sample(x0, y0, w4, f.width, f.height), overwrite);
 }
 
 // A tile of a render: its tile_key() and its colour

@@ -228,6 +228,62 @@ TEST(Canvas, RowBlendIsBlendPixelToTheBit) {
   }
 }
 
+TEST(Canvas, RowMapIsWarpPointToTheBit) {
+  // Tile px -> frame px: shifts by fractions of 1/32 px, rotation and
+  // scale, tilt, and a tilt whose horizon crosses the rows (Z <= 0 there).
+  std::vector<Eigen::Matrix3d> maps;
+  maps.push_back(translation(-3.015625, 2.5));
+  maps.push_back(translation(-40.0, -7.3));
+  for (const double tilt : {0.0, 3e-3, -2e-2}) {
+    Eigen::Matrix3d m;
+    m << 0.83 * std::cos(0.7), -0.83 * std::sin(0.7), 21.7, 0.83 * std::sin(0.7), 0.83 * std::cos(0.7), -9.1, tilt,
+        0.4 * tilt, 1.0;
+    maps.push_back(m);
+  }
+  int drawn = 0, outside = 0;
+  for (const cv::Size frame : {cv::Size(160, 120), cv::Size(37, 5)}) {
+    for (const Eigen::Matrix3d& M : maps) {
+      double m[9];
+      for (int i = 0; i < 9; ++i) m[i] = M(i / 3, i % 3);
+      for (int n = 0; n <= 70; n += 7) {
+        for (int y = -3; y < 130; y += 11) {
+          const int x = -19 + y % 5;
+          std::vector<std::int16_t> xy(2 * n);
+          std::vector<std::uint16_t> a(n);
+          std::vector<float> weight(n);
+          const bool counts = map_row(m, x, y, n, frame.width, frame.height, xy.data(), a.data(), weight.data());
+          bool expect_counts = false;
+          for (int i = 0; i < n; ++i) {
+            long long qx, qy;
+            float expect = 0.f;
+            if (warp_point(m, x + i, y, frame.width, frame.height, qx, qy)) {
+              int x0, y0;
+              float w4[4];
+              bilinear_taps(qx, qy, x0, y0, w4);
+              expect = feather_sample(x0, y0, w4, frame.width, frame.height);
+              ASSERT_EQ(xy[2 * i], x0) << "pixel " << i << " of row " << y;
+              ASSERT_EQ(xy[2 * i + 1], y0) << "pixel " << i << " of row " << y;
+              ASSERT_EQ(a[i], ((qy & 31) << 5) | (qx & 31)) << "pixel " << i << " of row " << y;
+              ++drawn;
+            } else {
+              // Two pixels outside: its colour is the remap's border, 0.
+              ASSERT_EQ(xy[2 * i], -2);
+              ASSERT_EQ(xy[2 * i + 1], -2);
+              ++outside;
+            }
+            ASSERT_EQ(std::memcmp(&weight[i], &expect, sizeof(float)), 0)
+                << "pixel " << i << " of row " << y << ": " << weight[i] << " against " << expect;
+            expect_counts = expect_counts || expect >= 0.5f;
+          }
+          EXPECT_EQ(counts, expect_counts) << "row " << y << " of " << n;
+        }
+      }
+    }
+  }
+  EXPECT_GT(drawn, 1000);
+  EXPECT_GT(outside, 1000);
+}
+
 TEST(Canvas, PreviewFitsTheWholeMosaic) {
   Canvas c(opts(128, std::size_t(1) << 30, BlendMode::Overwrite));
   const cv::Mat frame(100, 400, CV_8UC3, cv::Scalar(0, 255, 0));
@@ -347,6 +403,49 @@ TEST(Mosaic, ASegmentThatGrowsLaterNeverCoversAnother) {
   EXPECT_EQ(img.at<cv::Vec4b>(25, int(b.x()) + 25), cv::Vec4b(255, 0, 0, 255)) << "segment 1 intact";
   EXPECT_EQ(img.at<cv::Vec4b>(25, 280), cv::Vec4b(0, 0, 255, 255)) << "segment 0 grown";
   EXPECT_EQ(img.at<cv::Vec4b>(25, 300)[3], 0) << "the gap";
+}
+
+TEST(Mosaic, AKeptPreviewRedrawnWhereFramesDrewIsTheWholeRender) {
+  // Three mosaics fed the same survey (two columns, then a second
+  // segment; a memory limit that spills): one previews after every frame,
+  // one every fifth, one only at the end. A preview redrawn where frames
+  // drew since the last is the preview drawn whole, whatever the history.
+  const cv::Mat terrain = testing::terrain();
+  const CanvasOptions o = opts(64, std::size_t(1) << 20, BlendMode::Feather);
+  Mosaic every(o), fifth(o), last(o);
+  cv::Mat a(180, 320, CV_8UC3), b(180, 320, CV_8UC3), c(180, 320, CV_8UC3);
+  int kept_layout = 0, frames = 0;
+  std::int64_t w = 0, h = 0;
+  for (int seg = 0; seg < 2; ++seg) {
+    for (int i = 0; i < 24; ++i, ++frames) {
+      const int col = i / 12, row = col % 2 ? 11 - i % 12 : i % 12;
+      const cv::Mat frame = terrain(cv::Rect(40 + 60 * col + 300 * seg, 30 + 35 * row, 120, 90)).clone();
+      Eigen::Matrix3d H = translation(60.3 * col, 35.7 * row);
+      H.topLeftCorner<2, 2>() << std::cos(0.02 * i), -std::sin(0.02 * i), std::sin(0.02 * i), std::cos(0.02 * i);
+      for (Mosaic* m : {&every, &fifth, &last}) m->add(frame, seg, H);
+      kept_layout += every.width() == w && every.height() == h;
+      w = every.width();
+      h = every.height();
+      every.render_preview(a);
+      if (frames % 5 == 4) {
+        fifth.render_preview(b);
+        ASSERT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "frame " << frames;
+      }
+    }
+  }
+  fifth.render_preview(b);
+  last.render_preview(c);
+  EXPECT_TRUE(every.canvas().limit_reached()) << "spilled tiles are drawn from their thumbnails";
+  // Frames inside the mosaic's bounds, where the kept preview is redrawn.
+  EXPECT_GE(kept_layout, 12);
+  EXPECT_GT(cv::countNonZero(c.reshape(1)), int(c.total()));
+  EXPECT_EQ(cv::norm(a, c, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(b, c, cv::NORM_INF), 0.0);
+  // A new output size is drawn whole.
+  cv::Mat small(90, 160, CV_8UC4), small_ref(90, 160, CV_8UC4);
+  every.render_preview(small);
+  last.render_preview(small_ref);
+  EXPECT_EQ(cv::norm(small, small_ref, cv::NORM_INF), 0.0);
 }
 
 TEST(Mosaic, ABrokenTransformDrawsNothing) {

@@ -129,7 +129,7 @@ TEST_P(DeviceCanvas, SameMosaicAsTheCpuCanvas) {
       EXPECT_EQ(b.covered.x0, a.covered.x0);
       EXPECT_EQ(b.covered.y1, a.covered.y1);
     }
-    EXPECT_EQ(gpu.tiles(), cpu.tiles()) << "the same tiles, found by geometry instead of warped weights";
+    EXPECT_EQ(gpu.tiles(), cpu.tiles()) << "the same tiles: both backends find them by one geometric test";
     EXPECT_EQ(gpu.device_tiles(), gpu.tiles());
     EXPECT_GT(gpu.device_bytes(), 0u);
     const Difference d = compare(cpu.compose(), gpu.compose());
