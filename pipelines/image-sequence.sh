@@ -11,8 +11,10 @@
 # The numbering may start anywhere (a camera's DJI_0018.jpg, say): the
 # first file found from 0 up is the first frame, and the sequence ends at
 # the first number missing after it.
-# Writes OUT_DIR/mosaic.png (+ .json) and OUT_DIR/trajectory.jsonl; every 5 s
-# a line says how many seconds of the sequence (frames / FPS) are done.
+# Writes OUT_DIR/mosaic.png (+ .json) and OUT_DIR/trajectory.jsonl. It
+# first says how many stills it found ("N stills, FIRST to LAST"), then
+# every 5 s how many of them are decoded ("progressreport0 (00:00:05): 40
+# buffers"). FPS (default 30) only sets the timestamps.
 set -euo pipefail
 . "$(dirname "$0")/env.sh"
 pattern=${1:?usage: image-sequence.sh 'DIR/frame_%05d.jpg' [OUT_DIR] [FPS]}
@@ -32,10 +34,23 @@ while [ ! -f "$name" ]; do
   fi
   printf -v name "$pattern" "$first"
 done
+first_name=$name
+last=$first
+printf -v name "$pattern" $((last + 1))
+while [ -f "$name" ]; do
+  last=$((last + 1))
+  last_name=$name
+  printf -v name "$pattern" $((last + 1))
+done
+if [ "$last" -eq "$first" ]; then
+  echo "1 still, $first_name"
+else
+  echo "$((last - first + 1)) stills, $first_name to $last_name"
+fi
 read -r -a extract_props <<<"${ORBEXTRACT_PROPS-max-features=10000}"
 read -r -a stitch_props <<<"${MOSAICSTITCH_PROPS-stitch-mode=all}"
 mkdir -p "$out"
-run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
-  ! progressreport update-freq=5 \
+run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" stop-index="$last" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
+  ! progressreport update-freq=5 format=buffers \
   ! orbextract "${extract_props[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
   ! mosaicstitch "${stitch_props[@]}" location="$out/mosaic.png" ! fakesink

@@ -22,7 +22,8 @@ bash "$dir/image-sequence.sh" "$out/s/flight/frame_%05d.jpg" "$out/i" > "$out/i.
   { cat "$out/i.log"; fail "image-sequence.sh failed"; }
 [ "$(wc -l < "$out/i/trajectory.jsonl")" -eq 40 ] || fail "image-sequence.sh: not 40 trajectory lines"
 [ -s "$out/i/mosaic.png" ] || fail "image-sequence.sh wrote no mosaic"
-grep -q "^progressreport0 (" "$out/i.log" || fail "image-sequence.sh printed no progress"
+grep -q "^40 stills, .*frame_00000.jpg to .*frame_00039.jpg$" "$out/i.log" || { cat "$out/i.log"; fail "image-sequence.sh did not say which stills it found"; }
+grep -qE "^progressreport0 \(.*\): [0-9]+ buffers" "$out/i.log" || fail "image-sequence.sh printed no progress in frames"
 # A camera's numbering starts anywhere: DJI_0018.jpg to DJI_0027.jpg.
 mkdir "$out/n"
 for i in $(seq 0 9); do
@@ -31,6 +32,7 @@ done
 bash "$dir/image-sequence.sh" "$out/n/DJI_%04d.jpg" "$out/n-out" > "$out/n.log" 2>&1 ||
   { cat "$out/n.log"; fail "image-sequence.sh failed on numbers from 18"; }
 [ "$(wc -l < "$out/n-out/trajectory.jsonl")" -eq 10 ] || fail "image-sequence.sh: not 10 trajectory lines from DJI_0018"
+grep -q "^10 stills, .*DJI_0018.jpg to .*DJI_0027.jpg$" "$out/n.log" || { cat "$out/n.log"; fail "image-sequence.sh miscounted DJI_0018 to DJI_0027"; }
 if bash "$dir/image-sequence.sh" "$out/n/none_%04d.jpg" "$out/none" > "$out/none.log" 2>&1; then
   fail "a pattern that matches no file passed"
 fi
