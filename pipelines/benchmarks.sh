@@ -17,6 +17,8 @@ echo "== aeromosaic-bench-matcher" >&2
 build/src/aeromosaic-bench-matcher "$@" > "$tmp/matcher.md" 2>/dev/null
 echo "== aeromosaic-bench-stitch" >&2
 build/src/aeromosaic-bench-stitch > "$tmp/stitch.md"
+echo "== pipelines/throughput.sh (gst-launch-1.0, one thread against queues)" >&2
+"$root/pipelines/throughput.sh" > "$tmp/throughput.md"
 brighton="$root/../shared/data/brighton-2.7k"
 if [ -f "$brighton/DJI_0018.jpg" ]; then
   echo "== Brighton Beach survey (real 2.7K frames)" >&2
@@ -72,6 +74,17 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "Past memory-limit (2 GiB: about 1,000 tiles of 512 px) the oldest tiles spill to disk."
   echo
   cat "$tmp/stitch.md"
+  echo
+  echo "## Through gst-launch-1.0: a thread per element"
+  echo
+  echo "\`pipelines/throughput.sh\`: a 240-frame HD lawnmower flight (JPEG stills) through"
+  echo "\`jpegdec ! videoconvert ! orbextract ! hashmatch ! mosaicstitch ! fakesink\` with the elements'"
+  echo "defaults (one thread each), first on one streaming thread, then with a \`queue\` after the decoder"
+  echo "and after each element, as the scripts in \`pipelines/\` run it. Frames a second of the flight's"
+  echo "second half (start-up cancels out, the export at EOS is left out), the faster of two runs; JPEG"
+  echo "decoding is part of these figures, unlike the tables above."
+  echo
+  cat "$tmp/throughput.md"
   echo
   if [ -n "${brighton_json:-}" ]; then
     echo "## A real flight: the Brighton Beach survey"

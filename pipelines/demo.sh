@@ -18,12 +18,15 @@ mkdir -p "$out"
 echo "== rendering a $frames-frame flight at $size" >&2
 "$root/build/src/aeromosaic-render-flight" --out "$out/flight" --frames "$frames" --size "$size" --path lawnmower
 
-export GST_PLUGIN_PATH="$root/build/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
+AEROMOSAIC_BUILD="$root/build"
+# shellcheck source=env.sh
+. "$root/pipelines/env.sh"
 launch=(gst-launch-1.0 -e multifilesrc location="$out/flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1
-  ! jpegdec ! videoconvert ! orbextract ! hashmatch trajectory-location="$out/trajectory.jsonl"
+  ! jpegdec ! "${queue_thread[@]}" ! videoconvert ! orbextract ! "${queue_thread[@]}"
+  ! hashmatch trajectory-location="$out/trajectory.jsonl" ! "${queue_thread[@]}"
   ! mosaicstitch location="$out/mosaic.png" ! fakesink)
 echo "== running:" >&2
-echo "GST_PLUGIN_PATH=$root/build/gst ${launch[*]}"
+echo "GST_PLUGIN_PATH=$GST_PLUGIN_PATH ${launch[*]}"
 start=$(date +%s.%N)
 "${launch[@]}" >/dev/null
 end=$(date +%s.%N)

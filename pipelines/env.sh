@@ -18,3 +18,9 @@ run() {
   echo "$*" >&2
   "$@"
 }
+# A queue that gives the elements after it a streaming thread of their own,
+# so that decoding, orbextract, hashmatch and mosaicstitch work on
+# consecutive frames at once, each on a core: `! "${queue_thread[@]}" !`.
+# Three frames at most wait in each; the trajectory and the mosaic are the
+# same as on one thread (pipelines/throughput.sh measures both).
+queue_thread=(queue max-size-buffers=3 max-size-time=0 max-size-bytes=0)

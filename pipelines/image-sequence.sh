@@ -50,7 +50,7 @@ fi
 read -r -a extract_props <<<"${ORBEXTRACT_PROPS-max-features=10000}"
 read -r -a stitch_props <<<"${MOSAICSTITCH_PROPS-stitch-mode=all}"
 mkdir -p "$out"
-run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" stop-index="$last" caps="$caps,framerate=$fps/1" ! $dec ! videoconvert \
-  ! progressreport update-freq=5 format=buffers \
-  ! orbextract "${extract_props[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
-  ! mosaicstitch "${stitch_props[@]}" location="$out/mosaic.png" ! fakesink
+run gst-launch-1.0 -e multifilesrc location="$pattern" index="$first" stop-index="$last" caps="$caps,framerate=$fps/1" \
+  ! $dec ! progressreport update-freq=5 format=buffers ! "${queue_thread[@]}" ! videoconvert \
+  ! orbextract "${extract_props[@]}" ! "${queue_thread[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
+  ! "${queue_thread[@]}" ! mosaicstitch "${stitch_props[@]}" location="$out/mosaic.png" ! fakesink

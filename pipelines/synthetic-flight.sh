@@ -15,7 +15,8 @@ echo "$rendered"
 size=$(sed -n 's/.* frames of \([0-9]*x[0-9]*\),.*/\1/p' <<<"$rendered")
 read -r -a props <<<"${ORBEXTRACT_PROPS:-}"
 run gst-launch-1.0 -e multifilesrc location="$out/flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1 \
-  ! jpegdec ! videoconvert ! orbextract "${props[@]}" ! hashmatch trajectory-location="$out/trajectory.jsonl" \
+  ! jpegdec ! "${queue_thread[@]}" ! videoconvert ! orbextract "${props[@]}" ! "${queue_thread[@]}" \
+  ! hashmatch trajectory-location="$out/trajectory.jsonl" ! "${queue_thread[@]}" \
   ! mosaicstitch location="$out/mosaic.png" ! fakesink
 echo "== accuracy against the rendered truth:"
 "$(tool aeromosaic-metrics)" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"

@@ -12,7 +12,7 @@ out=${2:-.}
 sink="fakesink"
 [ "${3:-}" = "--preview" ] && sink="videoconvert ! autovideosink sync=false"
 mkdir -p "$out"
-run gst-launch-1.0 -e filesrc location="$file" ! decodebin ! videoconvert \
-  ! progressreport update-freq=5 \
-  ! orbextract ! hashmatch trajectory-location="$out/trajectory.jsonl" \
+run gst-launch-1.0 -e filesrc location="$file" ! decodebin ! progressreport update-freq=5 \
+  ! "${queue_thread[@]}" ! videoconvert ! orbextract ! "${queue_thread[@]}" \
+  ! hashmatch trajectory-location="$out/trajectory.jsonl" ! "${queue_thread[@]}" \
   ! mosaicstitch location="$out/mosaic.png" ! $sink

@@ -3,7 +3,8 @@
 # synthetic-flight.sh renders a flight, mosaics it and scores it against
 # its truth; image-sequence.sh mosaics the same stills (numbered from 0,
 # and from 18) and video-file.sh the same frames as WebM (VP8) and as MP4
-# (H.264, H.265: what drones record), each with its progress line.
+# (H.264, H.265: what drones record), each with its progress line;
+# throughput.sh checks that the scripts' queues change no output.
 #   pipelines_test.sh PIPELINES_DIR   (AEROMOSAIC_BUILD: the build folder)
 set -uo pipefail
 dir=$1
@@ -69,4 +70,11 @@ done
 if bash "$dir/video-file.sh" "$out/missing.webm" "$out/m" > "$out/m.log" 2>&1; then
   fail "a missing file passed"
 fi
+# The queues the scripts put between the elements change nothing:
+# throughput.sh fails where the trajectory or the mosaic with them differs
+# from one thread's (its rates on frames this small are noise).
+bash "$dir/throughput.sh" --frames 24 --size 320x180 > "$out/t.log" 2>&1 ||
+  { cat "$out/t.log"; fail "throughput.sh failed"; }
+grep -q "^| all | a queue after each element | " "$out/t.log" || { cat "$out/t.log"; fail "throughput.sh printed no table"; }
+grep -q "^With queues, the same trajectory and mosaic" "$out/t.log" || fail "throughput.sh did not compare the outputs"
 echo "pipelines: ok"
