@@ -303,11 +303,7 @@ void Canvas::drop_mips(Tile& t, bool keep_thumbs) {
 // Writes a resident tile to its slot of the spill file and frees its pixels.
 void Canvas::spill(Tile& t) {
   if (spill_fd_ < 0) {
-    std::string dir = options_.spill_dir;
-    if (dir.empty()) {
-      const char* env = std::getenv("TMPDIR");
-      dir = env && *env ? env : "/tmp";
-    }
+    const std::string dir = options_.spill_dir.empty() ? temp_folder() : options_.spill_dir;
     std::string name = dir + "/.aeromosaic-spill-XXXXXX";
     spill_fd_ = ::mkstemp(name.data());
     if (spill_fd_ < 0)
@@ -844,13 +840,25 @@ cv::Mat Canvas::compose(double scale) const {
 
 namespace {
 
-std::string temp_name(const std::string& path) {
+// A path's folder (with its '/', or empty), file name, and the name's
+// extension from its last '.' (empty without one).
+struct PathParts {
+  std::string dir, base, ext;
+};
+
+PathParts split_path(const std::string& path) {
   const std::size_t slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? "" : path.substr(0, slash + 1);
-  const std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
-  const std::size_t dot = base.find_last_of('.');
-  const std::string ext = dot == std::string::npos ? "" : base.substr(dot);
-  return dir + "." + base + ".tmp-" + std::to_string(::getpid()) + ext;
+  PathParts p;
+  p.dir = slash == std::string::npos ? "" : path.substr(0, slash + 1);
+  p.base = slash == std::string::npos ? path : path.substr(slash + 1);
+  const std::size_t dot = p.base.find_last_of('.');
+  p.ext = dot == std::string::npos ? "" : p.base.substr(dot);
+  return p;
+}
+
+std::string temp_name(const std::string& path) {
+  const PathParts p = split_path(path);
+  return p.dir + "." + p.base + ".tmp-" + std::to_string(::getpid()) + p.ext;
 }
 
 void commit(const std::string& tmp, const std::string& path) {
@@ -894,6 +902,17 @@ void write_text_atomic(const std::string& path, const std::string& text) {
     throw std::runtime_error("cannot write " + path);
   }
   commit(tmp, path);
+}
+
+std::string temp_folder() {
+  const char* env = std::getenv("TMPDIR");
+  return env && *env ? env : "/tmp";
+}
+
+std::string rescue_path(const std::string& path) {
+  const PathParts p = split_path(path);
+  return temp_folder() + "/" + p.base.substr(0, p.base.size() - p.ext.size()) + "-" + std::to_string(::getpid()) +
+         p.ext;
 }
 
 void check_writable(const std::string& path) {

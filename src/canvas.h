@@ -242,5 +242,11 @@ void write_text_atomic(const std::string& path, const std::string& text);
 // Throws std::runtime_error unless a file can be created next to `path`
 // (checked at start so that a bad location fails before the flight, not at EOS).
 void check_writable(const std::string& path);
+// The folder for temporary files: $TMPDIR, else /tmp.
+std::string temp_folder();
+// Where a file that cannot be written at `path` is written instead: its
+// name in temp_folder(), with the process id before the extension
+// ("out/m.png" -> "/tmp/m-1234.png"), so two runs never clash.
+std::string rescue_path(const std::string& path);
 
 }  // namespace aeromosaic

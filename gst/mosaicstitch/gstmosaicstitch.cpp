@@ -22,7 +22,9 @@
  * an interrupted flight still writes its mosaic; a pipeline stopped without
  * EOS (an upstream error, a state change to NULL) writes it when the element
  * stops. A location that cannot be written is an error at start, not at the
- * end of the flight. Stopping and starting again (NULL, then PLAYING)
+ * end of the flight; one that fails all the same when the mosaic is written
+ * (a full disk, its folder gone) is an error naming where the mosaic went
+ * instead: its name with the process id in $TMPDIR, else /tmp. Stopping and starting again (NULL, then PLAYING)
  * continues the same mosaic, so the next write holds both parts; changing
  * `location`, `tile-size` or `blend` in between starts a new one.
  *
@@ -318,8 +320,21 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
                            st.out_location.c_str(), 100.0 * scale, st.out_location.c_str()),
                           ("raise memory-limit for a single full-resolution image"));
   } catch (const std::exception& e) {
-    GST_ELEMENT_ERROR(self, RESOURCE, WRITE, ("Cannot write the mosaic to \"%s\"", st.out_location.c_str()),
-                      ("%s", e.what()));
+    // A full disk or a folder gone at the end of a flight: the mosaic is
+    // not lost with the process but written where temporary files go, and
+    // the error says where.
+    const std::string rescue = aeromosaic::rescue_path(st.out_location);
+    try {
+      st.mosaic->export_to(rescue);
+      GST_ELEMENT_ERROR(self, RESOURCE, WRITE,
+                        ("Cannot write the mosaic to \"%s\"; it was written to \"%s\" instead",
+                         st.out_location.c_str(), rescue.c_str()),
+                        ("%s", e.what()));
+    } catch (const std::exception& again) {
+      GST_ELEMENT_ERROR(self, RESOURCE, WRITE,
+                        ("Cannot write the mosaic to \"%s\", nor to \"%s\"", st.out_location.c_str(), rescue.c_str()),
+                        ("%s; %s", e.what(), again.what()));
+    }
     return FALSE;
   }
   GST_INFO_OBJECT(self, "wrote %s: %" G_GINT64_FORMAT "x%" G_GINT64_FORMAT ", %" G_GINT64_FORMAT " frames",
@@ -614,7 +629,8 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   g_object_class_install_property(gobject_class, PROP_LOCATION,
       g_param_spec_string("location", "Location",
                           "File for the full-resolution mosaic, written at EOS and when stopped: .png (with alpha), .tif/.tiff or "
-                          ".jpg, plus <location>.json with the segment layout (none when unset)",
+                          ".jpg, plus <location>.json with the segment layout (none when unset); if it cannot be written then, "
+                          "the mosaic goes to $TMPDIR (else /tmp) under its name and the process id, and the error says so",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
       g_param_spec_enum("stitch-mode", "Stitch mode",

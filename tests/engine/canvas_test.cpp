@@ -510,5 +510,19 @@ TEST(Canvas, AtomicWritesFailCleanly) {
   EXPECT_THROW(write_image_atomic(temp_path("x.unknownext"), cv::Mat(4, 4, CV_8UC3)), std::runtime_error);
 }
 
+TEST(Canvas, ARescuedFileKeepsItsNameInTheTemporaryFolder) {
+  const char* old = std::getenv("TMPDIR");
+  const std::string saved = old ? old : "";
+  const std::string pid = std::to_string(::getpid());
+  ::setenv("TMPDIR", "/var/rescue", 1);
+  EXPECT_EQ(temp_folder(), "/var/rescue");
+  EXPECT_EQ(rescue_path("out/survey.v2.png"), "/var/rescue/survey.v2-" + pid + ".png");
+  EXPECT_EQ(rescue_path("m.tif"), "/var/rescue/m-" + pid + ".tif");
+  EXPECT_EQ(rescue_path("/data/mosaic"), "/var/rescue/mosaic-" + pid);
+  ::unsetenv("TMPDIR");
+  EXPECT_EQ(rescue_path("a/b/m.png"), "/tmp/m-" + pid + ".png");
+  if (old) ::setenv("TMPDIR", saved.c_str(), 1);
+}
+
 }  // namespace
 }  // namespace aeromosaic

@@ -629,6 +629,44 @@ TEST(MosaicStitch, MosaicWrittenWhenStoppedWithoutEos) {
   std::filesystem::remove_all(dir);
 }
 
+// A location that fails when the mosaic is written (the disk full, the
+// folder gone since the start) loses nothing: the mosaic and its sidecar
+// go to $TMPDIR under their name and the process id, and the error names
+// that file; where that fails too, the error says both.
+TEST(MosaicStitch, AMosaicThatCannotBeWrittenGoesToTheTemporaryFolder) {
+  const char* old = g_getenv("TMPDIR");
+  const std::string saved = old ? old : "";
+  const std::string rescue_dir = temp_dir("rescue");
+  const std::string rescued = rescue_dir + "/m-" + std::to_string(::getpid()) + ".png";
+  for (const bool rescue_works : {true, false}) {
+    const std::string dir = temp_dir("gone");  // before TMPDIR changes: gtest's folder follows it
+    g_setenv("TMPDIR", rescue_works ? rescue_dir.c_str() : "/nonexistent-dir", TRUE);
+    const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + dir + "/m.png";
+    GstHarness* h = harness_with_bus(launch.c_str());
+    gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+    GstVideoInfo info;
+    gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+    EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
+    std::filesystem::remove_all(dir);  // after the start's check
+    EXPECT_FALSE(gst_harness_push_event(h, gst_event_new_eos()));
+    const std::string error = pop_error(h->element);
+    EXPECT_NE(error.find(dir + "/m.png"), std::string::npos) << error;
+    if (rescue_works) {
+      EXPECT_NE(error.find("written to \"" + rescued + "\" instead"), std::string::npos) << error;
+      const cv::Mat image = cv::imread(rescued, cv::IMREAD_UNCHANGED);
+      EXPECT_EQ(image.cols, 640);
+      EXPECT_EQ(image.rows, 480);
+      EXPECT_TRUE(std::filesystem::exists(rescued + ".json"));
+    } else {
+      EXPECT_NE(error.find("nor to \"/nonexistent-dir/m-"), std::string::npos) << error;
+    }
+    gst_harness_teardown(h);
+  }
+  if (old) g_setenv("TMPDIR", saved.c_str(), TRUE);
+  else g_unsetenv("TMPDIR");
+  std::filesystem::remove_all(rescue_dir);
+}
+
 // The mosaic file and the last preview of a short flight stitched on `backend`.
 struct Stitched {
   cv::Mat image, preview;
