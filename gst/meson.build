@@ -35,7 +35,13 @@ endif
 frameconvert_src = files('common/frameconvert.cpp')
 gst_common_inc = include_directories('common')
 
-plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
+# Installed where GStreamer looks without GST_PLUGIN_PATH, whatever the
+# prefix (the meta library and the tools follow the prefix; the plugin finds
+# the library through its run path).
+plugins_install_dir = get_option('gst-plugins-dir')
+if plugins_install_dir == ''
+  plugins_install_dir = gst_dep.get_variable(pkgconfig: 'pluginsdir')
+endif
 gst_plugin = shared_library('gstaeromosaic',
   'plugin.cpp',
   'common/aeroenums.cpp',
@@ -49,6 +55,7 @@ gst_plugin = shared_library('gstaeromosaic',
   dependencies: [aeromosaic_dep, meta_dep, gst_base_dep, gst_cuda_dep],
   link_language: 'cpp',
   install: true,
-  install_dir: plugins_install_dir)
+  install_dir: plugins_install_dir,
+  install_rpath: get_option('prefix') / get_option('libdir'))
 gst_plugin_built = true
 plugin_dir = meson.current_build_dir()

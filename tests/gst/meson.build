@@ -76,6 +76,16 @@ if get_option('b_sanitize') == 'none'
     env: scripts_env, timeout: 300, depends: [gst_plugin, render_flight, metrics_tool])
 endif
 
+# meson install into a scratch DESTDIR, and the plugin loaded from there
+# (not in sanitizer builds: gst-inspect-1.0 would load an instrumented
+# plugin without the sanitizer runtime).
+if get_option('b_sanitize') == 'none'
+  test('install', find_program('bash'),
+    args: [meson.current_source_dir() / 'install_test.sh', meson.project_build_root(), plugins_install_dir,
+           get_option('prefix'), get_option('libdir'), get_option('gst-plugins-dir')],
+    timeout: 120, depends: [gst_plugin, render_flight, metrics_tool])
+endif
+
 # The soak: 10,000 rendered frames with memory sampled through the run
 # (docs/reliability.md has its figures, pipelines/soak.sh makes them).
 soak = executable('aeromosaic-soak', 'soak.cpp',
