@@ -35,7 +35,8 @@ echo "== rendering a $frames-frame flight at $size" >&2
 "$(tool aeromosaic-render-flight)" --out "$tmp/flight" --frames "$frames" --size "$size" --path lawnmower >/dev/null
 
 # The pipeline over frames 0 .. $1 - 1; $2: "queues" or "one"; $3: the
-# stitch mode; the rest: mosaicstitch's and hashmatch's output properties.
+# stitch mode; $4 and $5: hashmatch's and mosaicstitch's output properties
+# (empty: none).
 launch() {
   local n=$1 way=$2 mode=$3 hm=$4 ms=$5
   local q=("!")

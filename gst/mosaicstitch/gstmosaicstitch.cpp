@@ -24,9 +24,10 @@
  * stops. A location that cannot be written is an error at start, not at the
  * end of the flight; one that fails all the same when the mosaic is written
  * (a full disk, its folder gone) is an error naming where the mosaic went
- * instead: its name with the process id in $TMPDIR, else /tmp. Stopping and starting again (NULL, then PLAYING)
- * continues the same mosaic, so the next write holds both parts; changing
- * `location`, `tile-size` or `blend` in between starts a new one.
+ * instead: its name with the process id in $TMPDIR, else /tmp. Stopping and
+ * starting again (NULL, then PLAYING) continues the same mosaic, so the next
+ * write holds both parts; changing `location`, `tile-size` or `blend` in
+ * between starts a new one.
  *
  * Past `memory-limit` the least recently used tiles spill to a file in
  * `spill-location` (an unlinked temporary, gone with the process) and are read
