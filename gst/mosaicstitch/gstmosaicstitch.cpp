@@ -21,7 +21,8 @@
  * (temporary file, then rename). `gst-launch-1.0 -e` turns Ctrl-C into EOS, so
  * an interrupted flight still writes its mosaic; a pipeline stopped without
  * EOS (an upstream error, a state change to NULL) writes it when the element
- * stops. A location that cannot be written is an error at start, not at the
+ * stops. Progress messages (code "write", printed by gst-launch-1.0) say
+ * when writing starts and ends. A location that cannot be written is an error at start, not at the
  * end of the flight; one that fails all the same when the mosaic is written
  * (a full disk, its folder gone) is an error naming where the mosaic went
  * instead: its name with the process id in $TMPDIR, else /tmp. Stopping and
@@ -302,11 +303,30 @@ static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, Gs
   return pinned || answered;
 }
 
-// Writes the mosaic at EOS, and at stop when frames came since then.
+// A progress message ("write"), which gst-launch-1.0 prints as it comes.
+static void post_write_progress(GstMosaicStitch* self, GstProgressType type, const std::string& text) {
+  gst_element_post_message(GST_ELEMENT(self), gst_message_new_progress(GST_OBJECT(self), type, "write", text.c_str()));
+}
+
+// Writes the mosaic at EOS, and at stop when frames came since then. A
+// progress message comes before and after: a large mosaic takes seconds to
+// write, and a user who sees nothing happen may kill the process that holds it.
 static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
   State& st = *self->state;
   if (!st.mosaic || st.out_location.empty() || (!st.dirty && !(eos && st.mosaic->frames() == 0))) return TRUE;
   st.dirty = false;
+  const bool writes = st.mosaic->frames() > 0;
+  const gint64 started = g_get_monotonic_time();
+  if (writes) {
+    const double at = st.mosaic->export_scale();
+    gchar* text = g_strdup_printf("Writing the %" G_GINT64_FORMAT " x %" G_GINT64_FORMAT " mosaic of %" G_GINT64_FORMAT
+                                  " frames to \"%s\"%s",
+                                  static_cast<gint64>(st.mosaic->width()), static_cast<gint64>(st.mosaic->height()),
+                                  static_cast<gint64>(st.mosaic->frames()), st.out_location.c_str(),
+                                  at < 1.0 ? " scaled to fit memory-limit, the full resolution in pieces beside it" : "");
+    post_write_progress(self, GST_PROGRESS_TYPE_START, text);
+    g_free(text);
+  }
   try {
     const double scale = st.mosaic->export_to(st.out_location);
     if (scale == 0.0) {
@@ -321,6 +341,7 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
                            st.out_location.c_str(), 100.0 * scale, st.out_location.c_str()),
                           ("raise memory-limit for a single full-resolution image"));
   } catch (const std::exception& e) {
+    post_write_progress(self, GST_PROGRESS_TYPE_ERROR, "Could not write \"" + st.out_location + "\"");
     // A full disk or a folder gone at the end of a flight: the mosaic is
     // not lost with the process but written where temporary files go, and
     // the error says where.
@@ -337,6 +358,12 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
                         ("%s; %s", e.what(), again.what()));
     }
     return FALSE;
+  }
+  if (writes) {
+    gchar* text = g_strdup_printf("Wrote \"%s\" in %.1f s", st.out_location.c_str(),
+                                  static_cast<double>(g_get_monotonic_time() - started) / G_USEC_PER_SEC);
+    post_write_progress(self, GST_PROGRESS_TYPE_COMPLETE, text);
+    g_free(text);
   }
   GST_INFO_OBJECT(self, "wrote %s: %" G_GINT64_FORMAT "x%" G_GINT64_FORMAT ", %" G_GINT64_FORMAT " frames",
                   st.out_location.c_str(), static_cast<gint64>(st.mosaic->width()),

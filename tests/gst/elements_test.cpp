@@ -629,6 +629,62 @@ TEST(MosaicStitch, MosaicWrittenWhenStoppedWithoutEos) {
   std::filesystem::remove_all(dir);
 }
 
+// What the element posted about writing: the progress messages (type and
+// text, in order) and the first error's text.
+struct Posted {
+  std::vector<std::pair<GstProgressType, std::string>> progress;
+  std::string error;
+};
+
+Posted pop_posted(GstElement* element) {
+  Posted out;
+  GstBus* bus = gst_element_get_bus(element);
+  while (GstMessage* m = gst_bus_pop_filtered(bus, static_cast<GstMessageType>(GST_MESSAGE_PROGRESS | GST_MESSAGE_ERROR))) {
+    if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_PROGRESS) {
+      GstProgressType type;
+      gchar* code = nullptr;
+      gchar* text = nullptr;
+      gst_message_parse_progress(m, &type, &code, &text);
+      EXPECT_STREQ(code, "write");
+      out.progress.emplace_back(type, text ? text : "");
+      g_free(code);
+      g_free(text);
+    } else if (out.error.empty()) {
+      GError* err = nullptr;
+      gst_message_parse_error(m, &err, nullptr);
+      out.error = err ? err->message : "";
+      g_clear_error(&err);
+    }
+    gst_message_unref(m);
+  }
+  gst_object_unref(bus);
+  return out;
+}
+
+// Writing the mosaic is announced, with its size and file, and confirmed:
+// gst-launch-1.0 prints both, so a long write is not taken for a hang.
+TEST(MosaicStitch, WritingTheMosaicIsAnnouncedAndConfirmed) {
+  const std::string dir = temp_dir("progress");
+  const std::string loc = dir + "/m.png";
+  GstHarness* h = harness_with_bus(("orbextract ! hashmatch ! mosaicstitch location=" + loc).c_str());
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  const auto progress = pop_posted(h->element).progress;
+  ASSERT_EQ(progress.size(), 2u);
+  EXPECT_EQ(progress[0].first, GST_PROGRESS_TYPE_START);
+  EXPECT_EQ(progress[0].second, "Writing the 640 x 480 mosaic of 1 frames to \"" + loc + "\"");
+  EXPECT_EQ(progress[1].first, GST_PROGRESS_TYPE_COMPLETE);
+  EXPECT_EQ(progress[1].second.rfind("Wrote \"" + loc + "\" in ", 0), 0u) << progress[1].second;
+  EXPECT_FALSE(cv::imread(loc, cv::IMREAD_UNCHANGED).empty());
+  gst_element_set_state(h->element, GST_STATE_NULL);  // nothing new since EOS: no second write
+  EXPECT_TRUE(pop_posted(h->element).progress.empty());
+  gst_harness_teardown(h);
+  std::filesystem::remove_all(dir);
+}
+
 // A location that fails when the mosaic is written (the disk full, the
 // folder gone since the start) loses nothing: the mosaic and its sidecar
 // go to $TMPDIR under their name and the process id, and the error names
@@ -649,8 +705,12 @@ TEST(MosaicStitch, AMosaicThatCannotBeWrittenGoesToTheTemporaryFolder) {
     EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
     std::filesystem::remove_all(dir);  // after the start's check
     EXPECT_FALSE(gst_harness_push_event(h, gst_event_new_eos()));
-    const std::string error = pop_error(h->element);
+    const Posted posted = pop_posted(h->element);
+    const std::string& error = posted.error;
     EXPECT_NE(error.find(dir + "/m.png"), std::string::npos) << error;
+    ASSERT_EQ(posted.progress.size(), 2u);
+    EXPECT_EQ(posted.progress[0].first, GST_PROGRESS_TYPE_START);
+    EXPECT_EQ(posted.progress[1].first, GST_PROGRESS_TYPE_ERROR);
     if (rescue_works) {
       EXPECT_NE(error.find("written to \"" + rescued + "\" instead"), std::string::npos) << error;
       const cv::Mat image = cv::imread(rescued, cv::IMREAD_UNCHANGED);
