@@ -4,7 +4,9 @@
  *
  * Detects ORB features (oriented FAST corners, rotated BRIEF 256-bit
  * descriptors) in every frame and attaches them as a #GstAeroFeaturesMeta.
- * Video passes through unchanged (in place, memory is only read).
+ * Video passes through unchanged (in place, memory is only read). Every
+ * frame is processed: unlike other video filters, `qos` is off by default,
+ * so a display sink that falls behind makes it drop nothing.
  *
  * Grayscale and planar or semi-planar YUV input is used as is (the luma plane,
  * with its stride); RGB input is converted to gray internally. In builds with
@@ -488,4 +490,9 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
 static void gst_orb_extract_init(GstOrbExtract* self) {
   self->state = new State();
   gst_base_transform_set_in_place(GST_BASE_TRANSFORM(self), TRUE);
+  // GstVideoFilter turns QoS on: a synchronised sink that falls behind (a
+  // display) would make it drop frames, and with them their place in the
+  // trajectory and the mosaic. Every frame counts here; `qos=true` asks
+  // for the drops (a live pipeline that must keep real time).
+  gst_base_transform_set_qos_enabled(GST_BASE_TRANSFORM(self), FALSE);
 }

@@ -114,6 +114,36 @@ void expect_features_of_i420(const char* launch, const cv::Mat& img, const Featu
 
 // Width 637 (not a multiple of 4): I420's luma stride is padded to 640. The
 // features must be those of the packed image.
+// A synchronised sink that falls behind (a display) sends QoS upstream:
+// orbextract still passes every frame on, and drops the late ones only
+// with qos=true.
+TEST(OrbExtract, LateFramesAreKeptUnlessQosIsOn) {
+  for (const bool qos : {false, true}) {
+    GstHarness* h = gst_harness_new_parse(qos ? "orbextract qos=true" : "orbextract");
+    gst_harness_set_src_caps_str(h, caps_string("GRAY8", 64, 64).c_str());
+    GstVideoInfo info;
+    gst_video_info_set_format(&info, GST_VIDEO_FORMAT_GRAY8, 64, 64);
+    const GstClockTime frame = GST_SECOND / 30;
+    int out = 0;
+    for (int i = 0; i < 10; ++i) {
+      GstBuffer* b = buffer_from(texture(64, 64), &info);
+      GST_BUFFER_PTS(b) = i * frame;
+      GST_BUFFER_DURATION(b) = frame;
+      ASSERT_EQ(gst_harness_push(h, b), GST_FLOW_OK);
+      while (GstBuffer* o = gst_harness_try_pull(h)) {
+        ++out;
+        gst_buffer_unref(o);
+      }
+      // The sink is a second late with the first frame: the next ones
+      // arrive too late for it.
+      if (i == 0) ASSERT_TRUE(gst_harness_push_upstream_event(h, gst_event_new_qos(GST_QOS_TYPE_UNDERFLOW, 0.5, GST_SECOND, 0)));
+    }
+    if (qos) EXPECT_LT(out, 10);
+    else EXPECT_EQ(out, 10);
+    gst_harness_teardown(h);
+  }
+}
+
 TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   const cv::Mat img = texture(637, 401);
   // The element's default backend is the engine's (resolve()).
