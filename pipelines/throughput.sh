@@ -15,7 +15,9 @@
 # location and trajectory-location set, both ways give the same trajectory
 # and mosaic, byte for byte; the script fails if they differ.
 #
-#   pipelines/throughput.sh [--frames N] [--size WIDTHxHEIGHT]   (default 240, 1280x720)
+#   [ORBEXTRACT_PROPS="prop=value ..."] pipelines/throughput.sh [--frames N] [--size WIDTHxHEIGHT]
+#   (default 240 frames of 1280x720; e.g. ORBEXTRACT_PROPS="n-threads=2" on
+#   four cores or more, where extraction is what the queues wait for)
 set -euo pipefail
 . "$(dirname "$0")/env.sh"
 frames=240
@@ -24,11 +26,12 @@ while [ $# -gt 0 ]; do
   case $1 in
     --frames) frames=${2:?--frames needs a number}; shift 2 ;;
     --size) size=${2:?--size needs WIDTHxHEIGHT}; shift 2 ;;
-    *) sed -n '2,18s/^# \{0,1\}//p' "$0" >&2; exit 2 ;;
+    *) sed -n '2,20s/^# \{0,1\}//p' "$0" >&2; exit 2 ;;
   esac
 done
 case $frames in '' | *[!0-9]*) echo "--frames takes a whole number, not '$frames'" >&2; exit 2 ;; esac
 [ "$frames" -ge 20 ] || { echo "--frames must be at least 20" >&2; exit 2; }
+read -r -a props <<<"${ORBEXTRACT_PROPS:-}"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 echo "== rendering a $frames-frame flight at $size" >&2
@@ -43,7 +46,7 @@ launch() {
   [ "$way" = queues ] && q=("!" "${queue_thread[@]}" "!")
   # shellcheck disable=SC2086
   gst-launch-1.0 -q multifilesrc location="$tmp/flight/frame_%05d.jpg" stop-index=$((n - 1)) \
-    caps=image/jpeg,framerate=30/1 ! jpegdec "${q[@]}" videoconvert ! orbextract "${q[@]}" hashmatch $hm \
+    caps=image/jpeg,framerate=30/1 ! jpegdec "${q[@]}" videoconvert ! orbextract "${props[@]}" "${q[@]}" hashmatch $hm \
     "${q[@]}" mosaicstitch stitch-mode="$mode" $ms ! fakesink >/dev/null
 }
 # Milliseconds of the faster of two runs over $1 frames.
