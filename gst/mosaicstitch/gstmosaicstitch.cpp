@@ -319,10 +319,11 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
   const gint64 started = g_get_monotonic_time();
   if (writes) {
     const double at = st.mosaic->export_scale();
+    const gint64 frames = st.mosaic->frames();
     gchar* text = g_strdup_printf("Writing the %" G_GINT64_FORMAT " x %" G_GINT64_FORMAT " mosaic of %" G_GINT64_FORMAT
-                                  " frames to \"%s\"%s",
+                                  " frame%s to \"%s\"%s",
                                   static_cast<gint64>(st.mosaic->width()), static_cast<gint64>(st.mosaic->height()),
-                                  static_cast<gint64>(st.mosaic->frames()), st.out_location.c_str(),
+                                  frames, frames == 1 ? "" : "s", st.out_location.c_str(),
                                   at < 1.0 ? " scaled to fit memory-limit, the full resolution in pieces beside it" : "");
     post_write_progress(self, GST_PROGRESS_TYPE_START, text);
     g_free(text);

@@ -112,8 +112,6 @@ void expect_features_of_i420(const char* launch, const cv::Mat& img, const Featu
   gst_harness_teardown(h);
 }
 
-// Width 637 (not a multiple of 4): I420's luma stride is padded to 640. The
-// features must be those of the packed image.
 // A synchronised sink that falls behind (a display) sends QoS upstream:
 // orbextract still passes every frame on, and drops the late ones only
 // with qos=true.
@@ -144,6 +142,8 @@ TEST(OrbExtract, LateFramesAreKeptUnlessQosIsOn) {
   }
 }
 
+// Width 637 (not a multiple of 4): I420's luma stride is padded to 640. The
+// features must be those of the packed image.
 TEST(OrbExtract, HonoursPaddedStrideOfOddWidths) {
   const cv::Mat img = texture(637, 401);
   // The element's default backend is the engine's (resolve()).
@@ -705,7 +705,7 @@ TEST(MosaicStitch, WritingTheMosaicIsAnnouncedAndConfirmed) {
   const auto progress = pop_posted(h->element).progress;
   ASSERT_EQ(progress.size(), 2u);
   EXPECT_EQ(progress[0].first, GST_PROGRESS_TYPE_START);
-  EXPECT_EQ(progress[0].second, "Writing the 640 x 480 mosaic of 1 frames to \"" + loc + "\"");
+  EXPECT_EQ(progress[0].second, "Writing the 640 x 480 mosaic of 1 frame to \"" + loc + "\"");
   EXPECT_EQ(progress[1].first, GST_PROGRESS_TYPE_COMPLETE);
   EXPECT_EQ(progress[1].second.rfind("Wrote \"" + loc + "\" in ", 0), 0u) << progress[1].second;
   EXPECT_FALSE(cv::imread(loc, cv::IMREAD_UNCHANGED).empty());
