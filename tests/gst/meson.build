@@ -82,7 +82,7 @@ endif
 if get_option('b_sanitize') == 'none'
   test('install', find_program('bash'),
     args: [meson.current_source_dir() / 'install_test.sh', meson.project_build_root(), plugins_install_dir,
-           get_option('prefix'), get_option('libdir'), get_option('gst-plugins-dir')],
+           get_option('prefix'), get_option('libdir'), test_plugins_dir, get_option('gst-plugins-dir')],
     timeout: 120, depends: [gst_plugin, render_flight, metrics_tool])
 endif
 
