@@ -838,14 +838,6 @@ cv::Mat Canvas::compose(double scale) const {
   return img;
 }
 
-namespace {
-
-// A path's folder (with its '/', or empty), file name, and the name's
-// extension from its last '.' (empty without one).
-struct PathParts {
-  std::string dir, base, ext;
-};
-
 PathParts split_path(const std::string& path) {
   const std::size_t slash = path.find_last_of('/');
   PathParts p;
@@ -855,6 +847,8 @@ PathParts split_path(const std::string& path) {
   p.ext = dot == std::string::npos ? "" : p.base.substr(dot);
   return p;
 }
+
+namespace {
 
 std::string temp_name(const std::string& path) {
   const PathParts p = split_path(path);

@@ -242,6 +242,12 @@ void write_text_atomic(const std::string& path, const std::string& text);
 // Throws std::runtime_error unless a file can be created next to `path`
 // (checked at start so that a bad location fails before the flight, not at EOS).
 void check_writable(const std::string& path);
+// A path's folder (with its '/', or empty), file name, and the name's
+// extension from its last '.' (empty without one).
+struct PathParts {
+  std::string dir, base, ext;
+};
+PathParts split_path(const std::string& path);
 // The folder for temporary files: $TMPDIR, else /tmp.
 std::string temp_folder();
 // Where a file that cannot be written at `path` is written instead: its

@@ -191,8 +191,7 @@ double Mosaic::export_scale() const {
 double Mosaic::export_to(const std::string& path) const {
   if (bounds_.empty()) return 0.0;
   const double scale = export_scale();
-  const std::size_t slash = path.find_last_of('/');
-  const std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
+  const std::string name = split_path(path).base;
   std::string pieces;
   if (scale < 1.0) {
     // Nothing is lost to the scaled image: the full resolution goes out in

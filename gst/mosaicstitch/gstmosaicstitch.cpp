@@ -228,8 +228,8 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   GST_OBJECT_UNLOCK(self);
   if (o.spill_dir.empty() && !location.empty()) {
     // Spill beside the output: the disk the user chose for the mosaic.
-    const std::size_t slash = location.find_last_of('/');
-    o.spill_dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : location.substr(0, slash));
+    const std::string dir = aeromosaic::split_path(location).dir;
+    o.spill_dir = dir.empty() ? "." : (dir == "/" ? dir : dir.substr(0, dir.size() - 1));
   }
   // A restart after a stop continues the same mosaic (the write at stop had
   // it all; the next write must too), unless what defines it changed.

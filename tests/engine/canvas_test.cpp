@@ -524,5 +524,20 @@ TEST(Canvas, ARescuedFileKeepsItsNameInTheTemporaryFolder) {
   if (old) ::setenv("TMPDIR", saved.c_str(), 1);
 }
 
+TEST(Canvas, APathSplitsIntoFolderNameAndExtension) {
+  const PathParts a = split_path("out/run.1/survey.v2.png");
+  EXPECT_EQ(a.dir, "out/run.1/");
+  EXPECT_EQ(a.base, "survey.v2.png");
+  EXPECT_EQ(a.ext, ".png");
+  const PathParts b = split_path("mosaic");
+  EXPECT_EQ(b.dir, "");
+  EXPECT_EQ(b.base, "mosaic");
+  EXPECT_EQ(b.ext, "");
+  const PathParts c = split_path("/m.tif");
+  EXPECT_EQ(c.dir, "/");
+  EXPECT_EQ(c.base, "m.tif");
+  EXPECT_EQ(c.ext, ".tif");
+}
+
 }  // namespace
 }  // namespace aeromosaic
