@@ -64,9 +64,9 @@ struct Timing {
   float total_ms() const { return upload_ms + fill_ms + search_ms + download_ms; }
 };
 
-// The seed paper's section 4.2 on the GPU: FillHashTables (per-table key
-// histograms with atomics, exclusive prefix sums, scatter into one key-sorted
-// index array per table, the CPU's flat layout) and SearchHashingMatching
+// The seed paper's section 4.2 on the GPU: FillHashTables (a block per
+// table: its key histogram, the exclusive prefix sum, a stable scatter into
+// one key-sorted index array, the CPU's flat layout) and SearchHashingMatching
 // (blocks of queries x tables, query descriptors staged in shared memory, one
 // thread per query and table scanning its bucket with __popcll, a reduction
 // over tables), plus a brute-force search as the GPU peer. One stream,
@@ -108,13 +108,9 @@ struct OrbTiming {
   float upload_ms = 0;   // frame to the device (0 for a frame already there)
   float pyramid_ms = 0;  // resampling of every level
   float corners_ms = 0;  // FAST scores, non-maximum suppression, Harris
-  float counts_ms = 0;   // the per-level counts to the host and back to work (the GPU waits)
-  float caps_ms = 0;     // per-level caps: a radix sort by level, then the kept ones merged
+  float caps_ms = 0;     // per-level caps: each level's strongest bins, a radix sort of them, the kept merged
   float select_ms = 0;   // the grid selection
-  float describe_ms = 0; // orientation and rotated BRIEF, results to the host
-  // The descriptors' smoothing, on a second stream beside the corners, the
-  // caps and the selection: not in the frame's time unless it outlasts them.
-  float smoothing_ms = 0;
+  float describe_ms = 0; // orientation, each patch smoothed, rotated BRIEF, results to the host
 };
 
 // An 8-bit frame in device memory (pitch bytes per row), for input that is
@@ -142,13 +138,14 @@ class DeviceFrame {
 };
 
 // The stages of orb_core.h as kernels over every level at once: the
-// pyramid (integer resampling; the smoothing on a second stream), FAST
-// scores, 3x3 non-maximum suppression and the Harris measure in one pass
-// over tiles, each level's cap of its strongest corners (a device radix
-// sort by level, the kept ones merged in `stronger` order), the grid
-// selection, then the intensity-centroid angle and rotated BRIEF, one warp
-// per keypoint. Pixels, keypoints and descriptors are those of the portable
-// CPU extractor.
+// pyramid (integer resampling), FAST scores, 3x3 non-maximum suppression
+// and the Harris measure in one pass over tiles, each level's cap of its
+// strongest corners (counted by strength bin, the bins that reach the cap
+// radix-sorted by level, the kept ones merged in `stronger` order), the grid
+// selection, then the intensity-centroid angle and rotated BRIEF on the
+// keypoint's patch smoothed as the whole level would be, one warp per
+// keypoint. Pixels, keypoints and descriptors are
+// those of the portable CPU extractor.
 class DeviceOrb {
  public:
   DeviceOrb();
@@ -163,12 +160,17 @@ class DeviceOrb {
   // ones, in `stronger` order. The descriptors also stay in device memory
   // (out.device), in a block of this frame's own that stays valid while any
   // holder keeps it. `frame` is host memory, or device memory when
-  // `on_device`. The host waits twice: for the per-level counts (which size
-  // the sort and the merge) and for the results. Throws std::runtime_error on a CUDA
-  // failure.
+  // `on_device`. The host waits once, for the results: the kernels after
+  // detection read the counts on the device, over buffers and launches sized
+  // by the caps' sum (a frame with more candidates in its strongest bins than
+  // the sort has places is sorted again, with more). Throws
+  // std::runtime_error on a CUDA failure.
   void extract(const std::uint8_t* frame, std::size_t stride, bool on_device, const orb::Pyramid& pyramid,
                int fast_threshold, const orb::GridPlan& grid, Features& out);
   const OrbTiming& timing() const { return timing_; }
+  // Places in the caps' sort (0 before the first frame); they grow when a
+  // frame needs more.
+  int sort_places() const;
 
   struct Impl;
 

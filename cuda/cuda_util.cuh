@@ -26,6 +26,48 @@ Fn driver_entry(const char* name, unsigned version) {
   return fn;
 }
 
+constexpr unsigned kAllLanes = 0xffffffffu;
+__device__ __forceinline__ unsigned lanes_below(int lane) { return (1u << lane) - 1u; }
+
+// A block's items in order, a step at a time (warp by warp, lane by lane
+// within a warp; `warps` warps hold the step's items): each item's rank
+// among the items of its key so far, earlier steps included, as a serial
+// count would give it. Every thread of the block calls it at every step
+// (`in` false where it holds no item). counts[k]: how many items of key k
+// came before this step (updated; a starting offset works too); before:
+// warps x keys entries, zeros before the first step and left so. Within a
+// warp __match_any_sync ranks the same keys; across warps each key's
+// per-warp counts are scanned (only non-zero entries written, so each
+// warp's leaders reset all that were).
+__device__ inline int stable_rank(bool in, int key, int* counts, int* before, int keys, int warps) {
+  const int lane = static_cast<int>(threadIdx.x & 31), warp = static_cast<int>(threadIdx.x >> 5);
+  const unsigned live = __ballot_sync(kAllLanes, in);
+  unsigned peers = 0;
+  if (in) {
+    peers = __match_any_sync(live, key);
+    if (lane == __ffs(peers) - 1) before[warp * keys + key] = __popc(peers);
+  }
+  __syncthreads();
+  for (int k = static_cast<int>(threadIdx.x); k < keys; k += static_cast<int>(blockDim.x)) {
+    int run = counts[k];
+    for (int w = 0; w < warps; ++w) {
+      const int v = before[w * keys + k];
+      if (v) before[w * keys + k] = run;
+      run += v;
+    }
+    counts[k] = run;
+  }
+  __syncthreads();
+  int rank = 0;
+  if (in) {
+    rank = before[warp * keys + key] + __popc(peers & lanes_below(lane));
+    __syncwarp(live);  // every lane has read its key's count
+    if (lane == __ffs(peers) - 1) before[warp * keys + key] = 0;
+  }
+  __syncwarp();  // reset before another lane writes the next step's counts
+  return rank;
+}
+
 // Device memory of at least `n` elements, reallocated only to grow.
 template <typename T>
 struct DeviceBuffer {
@@ -82,41 +124,12 @@ struct TimedStream {
       if (e) cudaEventDestroy(e);
     if (stream) cudaStreamDestroy(stream);
   }
-  // Event i on this stream, or on `on` (a side stream's step).
-  void record(int i, cudaStream_t on = nullptr) { cudaEventRecord(ev[i], on ? on : stream); }
+  void record(int i) { cudaEventRecord(ev[i], stream); }
   // Milliseconds between two recorded events.
   float elapsed(int a, int b) const {
     float ms = 0;
     cudaEventElapsedTime(&ms, ev[a], ev[b]);
     return ms;
-  }
-};
-
-// A second non-blocking stream for work beside another stream's: fork()
-// starts it after what the other stream has queued so far, join() holds the
-// other stream's next work until it is done.
-struct SideStream {
-  cudaStream_t stream = nullptr;
-  cudaEvent_t forked = nullptr, joined = nullptr;
-  SideStream() {
-    check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "stream");
-    check(cudaEventCreateWithFlags(&forked, cudaEventDisableTiming), "event");
-    check(cudaEventCreateWithFlags(&joined, cudaEventDisableTiming), "event");
-  }
-  SideStream(const SideStream&) = delete;
-  SideStream& operator=(const SideStream&) = delete;
-  ~SideStream() {
-    if (joined) cudaEventDestroy(joined);
-    if (forked) cudaEventDestroy(forked);
-    if (stream) cudaStreamDestroy(stream);
-  }
-  void fork(cudaStream_t from) {
-    check(cudaEventRecord(forked, from), "fork");
-    check(cudaStreamWaitEvent(stream, forked, 0), "fork");
-  }
-  void join(cudaStream_t into) {
-    check(cudaEventRecord(joined, stream), "join");
-    check(cudaStreamWaitEvent(into, joined, 0), "join");
   }
 };
 

@@ -2,6 +2,8 @@
 // brute-force search, bit-identical to the CPU matchers.
 #include <cuda_runtime.h>
 
+#include <cub/block/block_scan.cuh>
+
 #include <algorithm>
 #include <stdexcept>
 #include <string>
@@ -30,72 +32,42 @@ __device__ __forceinline__ int hamming(const unsigned long long* a, const ulongl
   return __popcll(a[0] ^ lo.x) + __popcll(a[1] ^ lo.y) + __popcll(a[2] ^ hi.x) + __popcll(a[3] ^ hi.y);
 }
 
-// Per-table key histograms: a shared-memory histogram per block, then global atomics.
-__global__ void histogram_kernel(const ulonglong2* __restrict__ desc, int n, int m, unsigned* __restrict__ hist) {
-  extern __shared__ unsigned local[];
-  for (int i = threadIdx.x; i < m * kKeys; i += blockDim.x) local[i] = 0;
-  __syncthreads();
-  for (int i = blockIdx.x * blockDim.x + threadIdx.x; i < n; i += gridDim.x * blockDim.x) {
-    const ulonglong2 lo = desc[2 * i], hi = desc[2 * i + 1];
-    for (int t = 0; t < m; ++t) atomicAdd(&local[t * kKeys + key_of(lo, hi, t)], 1u);
-  }
-  __syncthreads();
-  for (int i = threadIdx.x; i < m * kKeys; i += blockDim.x)
-    if (local[i]) atomicAdd(&hist[i], local[i]);
-}
+// FillHashTables, one block per table: the table's key histogram (shared
+// atomics), its exclusive prefix sum (the bucket offsets), then every
+// descriptor index into its bucket in ascending order, the CPU layout
+// exactly. The scatter takes kFillThreads descriptors a step: a
+// descriptor's place is its bucket's offset plus its rank among the
+// descriptors of its key (stable_rank).
+constexpr int kFillThreads = 1024, kFillWarps = kFillThreads / 32;
 
-// Exclusive prefix sum of each table's histogram: one block of 256 threads per table.
-__global__ void prefix_kernel(const unsigned* __restrict__ hist, unsigned* __restrict__ offsets,
-                              unsigned* __restrict__ cursor) {
-  __shared__ unsigned s[kKeys];
-  const int t = blockIdx.x, k = threadIdx.x;
-  const unsigned v = hist[t * kKeys + k];
-  s[k] = v;
+__global__ void __launch_bounds__(kFillThreads)
+    fill_kernel(const ulonglong2* __restrict__ desc, int n, unsigned* __restrict__ offsets,
+                unsigned* __restrict__ indices) {
+  using Scan = cub::BlockScan<int, kFillThreads>;
+  __shared__ typename Scan::TempStorage scan;
+  __shared__ int fill[kKeys];                // the histogram, then each bucket's fill
+  __shared__ int before[kFillWarps][kKeys];  // per warp of a step and key (stable_rank)
+  const int t = static_cast<int>(blockIdx.x), tid = static_cast<int>(threadIdx.x);
+  for (int k = tid; k < kKeys; k += kFillThreads) fill[k] = 0;
+  for (int k = tid; k < kFillWarps * kKeys; k += kFillThreads) before[k / kKeys][k % kKeys] = 0;
   __syncthreads();
-  for (int step = 1; step < kKeys; step <<= 1) {  // Hillis-Steele inclusive scan
-    const unsigned add = k >= step ? s[k - step] : 0u;
-    __syncthreads();
-    s[k] += add;
-    __syncthreads();
+  for (int i = tid; i < n; i += kFillThreads) atomicAdd(&fill[key_of(desc[2 * i], desc[2 * i + 1], t)], 1);
+  __syncthreads();
+  const int count = tid < kKeys ? fill[tid] : 0;
+  int start, total;
+  Scan(scan).ExclusiveSum(count, start, total);
+  if (tid < kKeys) {
+    offsets[t * kOffsets + tid] = static_cast<unsigned>(start);
+    fill[tid] = start;
   }
-  const unsigned exclusive = s[k] - v;
-  offsets[t * kOffsets + k] = exclusive;
-  cursor[t * kKeys + k] = exclusive;
-  if (k == kKeys - 1) offsets[t * kOffsets + kKeys] = s[k];
-}
-
-// Scatter every descriptor index into its bucket of every table.
-__global__ void scatter_kernel(const ulonglong2* __restrict__ desc, int n, int m, unsigned* __restrict__ cursor,
-                               unsigned* __restrict__ indices) {
-  const int i = blockIdx.x * blockDim.x + threadIdx.x;
-  if (i >= n) return;
-  const ulonglong2 lo = desc[2 * i], hi = desc[2 * i + 1];
-  for (int t = 0; t < m; ++t) {
-    const unsigned slot = atomicAdd(&cursor[t * kKeys + key_of(lo, hi, t)], 1u);
-    indices[static_cast<size_t>(t) * n + slot] = static_cast<unsigned>(i);
-  }
-}
-
-// Bucket indices are filled by atomics in arbitrary order; sorting each
-// bucket restores ascending index order, the CPU layout exactly. One warp
-// per (table, key) bucket; buckets are short (N / 256 on average).
-__global__ void sort_buckets_kernel(const unsigned* __restrict__ offsets, int n, int m, unsigned* __restrict__ indices) {
-  const int bucket = blockIdx.x * (blockDim.x / 32) + threadIdx.x / 32;
-  if (bucket >= m * kKeys) return;
-  const int lane = threadIdx.x & 31;
-  const int t = bucket / kKeys, k = bucket % kKeys;
-  unsigned* b = indices + static_cast<size_t>(t) * n + offsets[t * kOffsets + k];
-  const int len = static_cast<int>(offsets[t * kOffsets + k + 1] - offsets[t * kOffsets + k]);
-  // Odd-even transposition sort, the warp's lanes comparing pairs in parallel.
-  for (int phase = 0; phase < len; ++phase) {
-    for (int j = 2 * lane + (phase & 1); j + 1 < len; j += 64) {
-      const unsigned a = b[j], c = b[j + 1];
-      if (a > c) {
-        b[j] = c;
-        b[j + 1] = a;
-      }
-    }
-    __syncwarp();
+  if (tid == 0) offsets[t * kOffsets + kKeys] = static_cast<unsigned>(total);
+  unsigned* out = indices + static_cast<size_t>(t) * n;
+  for (int i0 = 0; i0 < n; i0 += kFillThreads) {
+    const int i = i0 + tid;
+    const bool in = i < n;
+    const int key = in ? key_of(desc[2 * i], desc[2 * i + 1], t) : 0;
+    const int slot = stable_rank(in, key, fill, &before[0][0], kKeys, kFillWarps);
+    if (in) out[slot] = static_cast<unsigned>(i);
   }
 }
 
@@ -178,7 +150,7 @@ struct DeviceMatcher::Impl : TimedStream<5> {
   int n_tables = 0;
   std::size_t n_train = 0;
   DeviceBuffer<unsigned long long> train, query;
-  DeviceBuffer<unsigned> hist, offsets, cursor, indices;
+  DeviceBuffer<unsigned> offsets, indices;
   DeviceBuffer<int4> result;
   PinnedBuffer<unsigned long long> staging;
   PinnedBuffer<int4> result_host;
@@ -223,23 +195,10 @@ void DeviceMatcher::train(const std::uint64_t* words, std::size_t n, int m, bool
   d.upload(d.train, words, n, on_device);
   d.record(1);
   if (m > 0) {
-    d.hist.reserve(m * kKeys);
-    d.cursor.reserve(m * kKeys);
     d.offsets.reserve(m * kOffsets);
     d.indices.reserve(std::max<std::size_t>(1, n * m));
-    check(cudaMemsetAsync(d.hist.ptr, 0, m * kKeys * sizeof(unsigned), d.stream), "memset");
-    const int ni = static_cast<int>(n);
-    const auto* desc = reinterpret_cast<const ulonglong2*>(d.train.ptr);
-    if (n) {
-      const int blocks = std::min<int>(64, static_cast<int>((n + 255) / 256));
-      histogram_kernel<<<blocks, 256, m * kKeys * sizeof(unsigned), d.stream>>>(desc, ni, m, d.hist.ptr);
-    }
-    prefix_kernel<<<m, kKeys, 0, d.stream>>>(d.hist.ptr, d.offsets.ptr, d.cursor.ptr);
-    if (n) {
-      scatter_kernel<<<static_cast<int>((n + 255) / 256), 256, 0, d.stream>>>(desc, ni, m, d.cursor.ptr, d.indices.ptr);
-      const int buckets = m * kKeys;
-      sort_buckets_kernel<<<(buckets + 7) / 8, 256, 0, d.stream>>>(d.offsets.ptr, ni, m, d.indices.ptr);
-    }
+    fill_kernel<<<m, kFillThreads, 0, d.stream>>>(reinterpret_cast<const ulonglong2*>(d.train.ptr),
+                                                 static_cast<int>(n), d.offsets.ptr, d.indices.ptr);
     check(cudaGetLastError(), "fill kernels");
   }
   d.record(2);

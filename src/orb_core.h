@@ -88,27 +88,37 @@ AEROMOSAIC_HOST_DEVICE inline int fast_score(const Plane& p, int x, int y, int t
 
 // The Harris measure det(M) - k trace(M)^2 over a 7x7 block of 3x3 Sobel
 // gradients, normalised as cv::ORB does so responses compare with its own.
-// Needs 4 px of border.
-AEROMOSAIC_HOST_DEVICE inline float harris_response(const Plane& p, int x, int y) {
-  constexpr int block = 7, r = block / 2;
-  constexpr float k = 0.04f;
-  int a = 0, b = 0, c = 0;
-  for (int dy = -r; dy <= r; ++dy) {
-    for (int dx = -r; dx <= r; ++dx) {
-      const int px = x + dx, py = y + dy;
-      const int ix = (p.at(px + 1, py) - p.at(px - 1, py)) * 2 + (p.at(px + 1, py - 1) - p.at(px - 1, py - 1)) +
-                     (p.at(px + 1, py + 1) - p.at(px - 1, py + 1));
-      const int iy = (p.at(px, py + 1) - p.at(px, py - 1)) * 2 + (p.at(px - 1, py + 1) - p.at(px - 1, py - 1)) +
-                     (p.at(px + 1, py + 1) - p.at(px + 1, py - 1));
-      a += ix * ix;
-      b += iy * iy;
-      c += ix * iy;
-    }
+// Needs 4 px of border. In parts, so the block's rows can be summed apart:
+// row dy (-3..3) adds its sums of Ix^2, Iy^2 and Ix Iy (integers, in any
+// order), and harris_measure turns the block's sums into the response.
+constexpr int kHarrisRadius = 3;
+AEROMOSAIC_HOST_DEVICE inline void harris_row(const Plane& p, int x, int y, int dy, int& a, int& b, int& c) {
+  const int py = y + dy;
+  for (int dx = -kHarrisRadius; dx <= kHarrisRadius; ++dx) {
+    const int px = x + dx;
+    const int ix = (p.at(px + 1, py) - p.at(px - 1, py)) * 2 + (p.at(px + 1, py - 1) - p.at(px - 1, py - 1)) +
+                   (p.at(px + 1, py + 1) - p.at(px - 1, py + 1));
+    const int iy = (p.at(px, py + 1) - p.at(px, py - 1)) * 2 + (p.at(px - 1, py + 1) - p.at(px - 1, py - 1)) +
+                   (p.at(px + 1, py + 1) - p.at(px + 1, py - 1));
+    a += ix * ix;
+    b += iy * iy;
+    c += ix * iy;
   }
+}
+
+AEROMOSAIC_HOST_DEVICE inline float harris_measure(int a, int b, int c) {
+  constexpr int block = 2 * kHarrisRadius + 1;
+  constexpr float k = 0.04f;
   const float scale = 1.0f / (4.0f * block * 255.0f);
   const float s4 = scale * scale * scale * scale;
   const float fa = static_cast<float>(a), fb = static_cast<float>(b), fc = static_cast<float>(c);
   return (fa * fb - fc * fc - k * (fa + fb) * (fa + fb)) * s4;
+}
+
+AEROMOSAIC_HOST_DEVICE inline float harris_response(const Plane& p, int x, int y) {
+  int a = 0, b = 0, c = 0;
+  for (int dy = -kHarrisRadius; dy <= kHarrisRadius; ++dy) harris_row(p, x, y, dy, a, b, c);
+  return harris_measure(a, b, c);
 }
 
 // Half-widths of the rows of the circular patch of radius 15 (the patch of

@@ -326,26 +326,24 @@ Stages run_cuda(const OrbOptions& oo, const Frames& f, Source source, bool devic
 // The CUDA ORB stages of one resolution, medians over its frames.
 struct StageRow {
   std::string resolution;
-  double upload, pyramid, corners, counts, caps, select, describe, smoothing;
+  double upload, pyramid, corners, caps, select, describe;
 };
 
 StageRow cuda_stages(const OrbOptions& oo, const Frames& f, const char* name) {
   CudaOrb orb(oo);
   Features out;
-  std::vector<double> u, p, c, n, k, s, b, m;
+  std::vector<double> u, p, c, k, s, b;
   for (const cv::Mat& g : f.gray) {
     orb.extract(g.data, g.cols, g.rows, g.step[0], false, out);
     const cuda::OrbTiming& t = orb.device().timing();
     u.push_back(t.upload_ms);
     p.push_back(t.pyramid_ms);
     c.push_back(t.corners_ms);
-    n.push_back(t.counts_ms);
     k.push_back(t.caps_ms);
     s.push_back(t.select_ms);
     b.push_back(t.describe_ms);
-    m.push_back(t.smoothing_ms);
   }
-  return {name, median(u), median(p), median(c), median(n), median(k), median(s), median(b), median(m)};
+  return {name, median(u), median(p), median(c), median(k), median(s), median(b)};
 }
 
 #endif
@@ -464,13 +462,12 @@ int main(int argc, char** argv) {
 #ifdef AEROMOSAIC_HAVE_CUDA
   if (!stage_rows.empty()) {
     std::printf("\n### CUDA ORB by stage (ms, medians of CUDA events)\n\n");
-    std::printf("The smoothing runs on a second stream beside the corners, the caps and the selection.\n\n");
-    std::printf("| resolution | upload | pyramid | FAST + corners | counts to the host | caps (sort + merge) | grid selection "
-                "| describe + download | smoothing (beside) |\n");
-    std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    std::printf("| resolution | upload | pyramid | FAST + corners | caps (sort + merge) | grid selection "
+                "| describe + download |\n");
+    std::printf("| --- | --- | --- | --- | --- | --- | --- |\n");
     for (const StageRow& s : stage_rows)
-      std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n", s.resolution.c_str(), s.upload,
-                  s.pyramid, s.corners, s.counts, s.caps, s.select, s.describe, s.smoothing);
+      std::printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n", s.resolution.c_str(), s.upload, s.pyramid,
+                  s.corners, s.caps, s.select, s.describe);
   }
 #endif
   std::printf("\n### Stitching one frame at its true place (ms, medians; speed-up: total against the CPU row)\n\n");

@@ -71,6 +71,47 @@ TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
   }
 }
 
+// A patch repeated over the frame: every repeat's corners have the same
+// Harris responses, so the caps cut through runs of equal strength (one
+// strength bin holding hundreds of equal candidates) and row and column
+// decide, as on the host.
+TEST(CudaOrb, EqualResponsesAreCutAsOnTheHost) {
+  SKIP_WITHOUT_GPU();
+  const cv::Mat patch = testing::to_gray(testing::terrain()(cv::Rect(600, 400, 64, 48)));
+  cv::Mat tiled;
+  cv::repeat(patch, 24, 24, tiled);  // 1536x1152
+  Features cpu, gpu;
+  make_portable_orb_extractor(OrbOptions{})->extract(testing::gray_view(tiled), cpu);
+  make_feature_extractor(OrbOptions{}, Backend::Cuda)->extract(testing::gray_view(tiled), gpu);
+  ASSERT_GT(cpu.size(), 1000u);
+  expect_same_features(cpu, gpu, "repeated patch");
+}
+
+// A small patch repeated over the frame puts thousands of equal responses
+// into one strength bin, more than the caps' sort has places for at first:
+// the frame is sorted again with room, gives the host's features, and so
+// does a frame after it.
+TEST(CudaOrb, ACrowdedStrengthBinIsSortedAgain) {
+  SKIP_WITHOUT_GPU();
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(700, 700, 1280, 720)));
+  const cv::Mat patch = testing::to_gray(testing::terrain()(cv::Rect(600, 400, 16, 16)));
+  cv::Mat tiled;
+  cv::repeat(patch, 96, 128, tiled);  // 2048x1536: 12288 repeats
+  CudaOrb orb{OrbOptions{}};
+  Features first, crowded, after, cpu;
+  orb.extract(g.data, g.cols, g.rows, g.step[0], false, first);
+  const int places = orb.device().sort_places();
+  ASSERT_GT(places, 0);
+  orb.extract(tiled.data, tiled.cols, tiled.rows, tiled.step[0], false, crowded);
+  EXPECT_GT(orb.device().sort_places(), places);
+  make_portable_orb_extractor(OrbOptions{})->extract(testing::gray_view(tiled), cpu);
+  ASSERT_GT(cpu.size(), 1000u);
+  expect_same_features(cpu, crowded, "crowded bin");
+  orb.extract(g.data, g.cols, g.rows, g.step[0], false, after);
+  EXPECT_EQ(first.descriptor_words, after.descriptor_words);
+  ASSERT_EQ(first.size(), after.size());
+}
+
 TEST(CudaOrb, RowStrideIsHonoured) {
   SKIP_WITHOUT_GPU();
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 300, 1100, 700)));
