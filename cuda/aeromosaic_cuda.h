@@ -48,7 +48,7 @@ bool is_pinned(const void* p);
 #include <memory>
 #include <vector>
 
-#include "orb_select.h"
+#include "features/orb_select.h"
 
 namespace aeromosaic::cuda {
 

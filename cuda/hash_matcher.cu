@@ -10,7 +10,7 @@
 
 #include "aeromosaic_cuda.h"
 #include "cuda_util.cuh"
-#include "hamming.h"
+#include "matching/hamming.h"
 
 namespace aeromosaic::cuda {
 

@@ -2,6 +2,9 @@
 # types, so the engine and the elements build with the host compiler alone.
 cuda_inc = include_directories('.')
 cuda_toolkit_include = ''
+# The host side of each backend (the engine's interfaces over the kernels),
+# compiled by the host compiler into the engine library.
+cuda_host_sources = []
 if not cuda_enabled
   subdir_done()
 endif
@@ -48,5 +51,7 @@ aeromosaic_cuda_lib = static_library('aeromosaic-cuda',
   cuda_args: nvcc_args,
   include_directories: include_directories('../src'),
   pic: true)
+
+cuda_host_sources = files('cuda_matcher.cpp', 'cuda_orb.cpp', 'cuda_ransac.cpp')
 
 cuda_rt_dep = declare_dependency(dependencies: [cudart, cxx.find_library('dl'), cxx.find_library('rt'), threads_dep])

@@ -11,7 +11,7 @@
 
 #include "aeromosaic_cuda.h"
 #include "cuda_util.cuh"
-#include "tile_device.h"
+#include "mosaic/tile_device.h"
 
 namespace aeromosaic {
 

@@ -18,8 +18,8 @@
 
 #include "aeromosaic_cuda.h"
 #include "cuda_util.cuh"
-#include "orb_core.h"
-#include "orb_pattern.h"
+#include "features/orb_core.h"
+#include "features/orb_pattern.h"
 
 namespace aeromosaic::cuda {
 

@@ -8,7 +8,7 @@
 
 #include "aeromosaic_cuda.h"
 #include "cuda_util.cuh"
-#include "msac.h"
+#include "geometry/msac.h"
 
 namespace aeromosaic::cuda {
 

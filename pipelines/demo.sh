@@ -16,7 +16,7 @@ out="$root/demo-output"
 mkdir -p "$out"
 
 echo "== rendering a $frames-frame flight at $size" >&2
-"$root/build/src/aeromosaic-render-flight" --out "$out/flight" --frames "$frames" --size "$size" --path lawnmower
+"$root/build/src/tools/aeromosaic-render-flight" --out "$out/flight" --frames "$frames" --size "$size" --path lawnmower
 
 AEROMOSAIC_BUILD="$root/build"
 # shellcheck source=env.sh
@@ -41,4 +41,4 @@ awk -v s="$start" -v e="$end" -v n="$total" -v ok="$ok" -v kf="$kf" -v out="$out
   printf "== mosaic: %s/mosaic.png (+ .json), trajectory: %s/trajectory.jsonl\n", out, out }'
 # The flight was rendered, so the trajectory can be scored against its truth.
 echo "== accuracy against the rendered truth:"
-"$root/build/src/aeromosaic-metrics" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"
+"$root/build/src/tools/aeromosaic-metrics" "$out/trajectory.jsonl" "$out/flight/truth.csv" "$size"

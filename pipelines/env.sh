@@ -12,7 +12,7 @@ if ! gst-inspect-1.0 aeromosaic >/dev/null 2>&1; then
 fi
 # A tool of the build folder, else the installed one of that name.
 tool() {
-  if [ -x "$build/src/$1" ]; then echo "$build/src/$1"; else echo "$1"; fi
+  if [ -x "$build/src/tools/$1" ]; then echo "$build/src/tools/$1"; else echo "$1"; fi
 }
 run() {
   echo "$*" >&2

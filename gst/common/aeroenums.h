@@ -42,7 +42,7 @@ GType gst_aero_stitch_mode_get_type (void);
 G_END_DECLS
 
 #ifdef __cplusplus
-#include "backend.h"
+#include "core/backend.h"
 
 /* The engine's backend for a `backend` property value. */
 aeromosaic::Backend gst_aero_backend_to_engine(GstAeroBackend backend);

@@ -5,7 +5,7 @@
 #include <gst/gst.h>
 
 #include "meta/aeromosaicmeta.h"
-#include "orb.h"
+#include "features/orb.h"
 
 /* Attaches `f` to `buf` as frame `frame_id`; a device copy of the descriptors
  * goes with it, kept alive by the meta (and shared by copies of it). */

@@ -8,7 +8,7 @@
 #include <gst/video/video.h>
 #include <opencv2/core.hpp>
 
-#include "tile_device.h"
+#include "mosaic/tile_device.h"
 
 namespace aeromosaic::gst {
 

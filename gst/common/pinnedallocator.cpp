@@ -3,7 +3,7 @@
 #include <cstring>
 #include <exception>
 
-#include "backend.h"
+#include "core/backend.h"
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
 #include <gst/cuda/gstcudamemory.h>

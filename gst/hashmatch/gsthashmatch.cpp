@@ -46,9 +46,9 @@
 
 #include "common/aeroenums.h"
 #include "common/featuresmeta.h"
-#include "parallel.h"
-#include "tracker.h"
-#include "trajectory.h"
+#include "core/parallel.h"
+#include "tracking/tracker.h"
+#include "io/trajectory.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_hash_match_debug);
 #define GST_CAT_DEFAULT gst_hash_match_debug

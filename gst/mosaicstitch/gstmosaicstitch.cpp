@@ -72,11 +72,12 @@
 #include <gst/cuda/gstcudamemory.h>
 #endif
 
+#include "core/files.h"
 #include "common/aeroenums.h"
 #include "common/frameconvert.h"
 #include "common/pinnedallocator.h"
 #include "meta/aeromosaicmeta.h"
-#include "mosaic.h"
+#include "mosaic/mosaic.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_mosaic_stitch_debug);
 #define GST_CAT_DEFAULT gst_mosaic_stitch_debug

@@ -63,8 +63,8 @@
 #include "common/featuresmeta.h"
 #include "common/frameconvert.h"
 #include "common/pinnedallocator.h"
-#include "orb.h"
-#include "parallel.h"
+#include "features/orb.h"
+#include "core/parallel.h"
 
 GST_DEBUG_CATEGORY_STATIC(gst_orb_extract_debug);
 #define GST_CAT_DEFAULT gst_orb_extract_debug

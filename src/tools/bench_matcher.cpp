@@ -16,13 +16,13 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "backend.h"
+#include "core/backend.h"
 #include "bench_util.h"
-#include "flight.h"
-#include "hash_tables.h"
-#include "matcher.h"
-#include "nearest.h"
-#include "orb.h"
+#include "sim/flight.h"
+#include "matching/hash_tables.h"
+#include "matching/matcher.h"
+#include "matching/nearest.h"
+#include "features/orb.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"

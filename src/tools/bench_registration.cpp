@@ -44,14 +44,14 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "backend.h"
+#include "core/backend.h"
 #include "bench_util.h"
-#include "estimate.h"
-#include "flight.h"
-#include "matcher.h"
-#include "mosaic.h"
-#include "orb.h"
-#include "tile_device.h"
+#include "geometry/estimate.h"
+#include "sim/flight.h"
+#include "matching/matcher.h"
+#include "mosaic/mosaic.h"
+#include "features/orb.h"
+#include "mosaic/tile_device.h"
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"

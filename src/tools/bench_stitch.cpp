@@ -18,8 +18,8 @@
 #include <opencv2/core.hpp>
 
 #include "bench_util.h"
-#include "flight.h"
-#include "mosaic.h"
+#include "sim/flight.h"
+#include "mosaic/mosaic.h"
 
 using namespace aeromosaic;
 

@@ -25,14 +25,15 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/files.h"
 #include "bench_util.h"
-#include "canvas.h"
-#include "flight.h"
-#include "matcher.h"
-#include "metrics.h"
-#include "orb.h"
-#include "tracker.h"
-#include "trajectory.h"
+#include "mosaic/canvas.h"
+#include "sim/flight.h"
+#include "matching/matcher.h"
+#include "sim/metrics.h"
+#include "features/orb.h"
+#include "tracking/tracker.h"
+#include "io/trajectory.h"
 
 using namespace aeromosaic;
 

@@ -10,9 +10,9 @@
 #include <cstdio>
 #include <exception>
 
-#include "flight.h"
-#include "metrics.h"
-#include "trajectory.h"
+#include "sim/flight.h"
+#include "sim/metrics.h"
+#include "io/trajectory.h"
 
 int main(int argc, char** argv) {
   int w = 0, h = 0;

@@ -17,8 +17,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "canvas.h"
-#include "flight.h"
+#include "core/files.h"
+#include "mosaic/canvas.h"
+#include "sim/flight.h"
 
 using namespace aeromosaic;
 

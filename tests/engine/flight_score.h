@@ -8,13 +8,13 @@
 
 #include <gtest/gtest.h>
 
-#include "estimate.h"
-#include "matcher.h"
-#include "metrics.h"
-#include "orb.h"
+#include "geometry/estimate.h"
+#include "matching/matcher.h"
+#include "sim/metrics.h"
+#include "features/orb.h"
 #include "test_util.h"
-#include "tracker.h"
-#include "trajectory.h"
+#include "tracking/tracker.h"
+#include "io/trajectory.h"
 
 namespace aeromosaic::testing {
 

@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "orb.h"
+#include "features/orb.h"
 
 namespace aeromosaic {
 

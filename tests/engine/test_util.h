@@ -10,8 +10,8 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "flight.h"
-#include "orb.h"
+#include "sim/flight.h"
+#include "features/orb.h"
 
 namespace aeromosaic::testing {
 

@@ -3,7 +3,7 @@
 #include <cstdint>
 #include <string>
 
-#include "json.h"
+#include "io/json.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

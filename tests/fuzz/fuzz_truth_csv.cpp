@@ -5,7 +5,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "flight.h"
+#include "sim/flight.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

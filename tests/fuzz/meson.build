@@ -12,7 +12,7 @@ foreach name, src : fuzz_targets
   corpus = meson.current_source_dir() / 'corpus' / name
   if fuzzing
     exe = executable('fuzz-' + name, src,
-      dependencies: aeromosaic_dep,
+      dependencies: aeromosaic_sim_dep,
       cpp_args: ['-fsanitize=fuzzer'],
       link_args: ['-fsanitize=fuzzer'],
       link_language: 'cpp')
@@ -23,7 +23,7 @@ foreach name, src : fuzz_targets
       suite: 'fuzz', timeout: get_option('fuzz-seconds') * 3 + 120)
   else
     exe = executable('replay-' + name, src, 'replay.cpp',
-      dependencies: aeromosaic_dep,
+      dependencies: aeromosaic_sim_dep,
       link_language: 'cpp')
     test('fuzz-replay-' + name, exe, args: [corpus], suite: 'fuzz-replay')
   endif

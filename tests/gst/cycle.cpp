@@ -9,7 +9,7 @@
 #include <gst/video/video.h>
 #include <opencv2/core.hpp>
 
-#include "flight.h"
+#include "sim/flight.h"
 
 int main(int argc, char** argv) {
   gst_init(&argc, &argv);

@@ -17,13 +17,13 @@
 #include <gst/cuda/gstcudamemory.h>
 #endif
 
-#include "backend.h"
-#include "flight.h"
-#include "json.h"
-#include "metrics.h"
+#include "core/backend.h"
+#include "sim/flight.h"
+#include "io/json.h"
+#include "sim/metrics.h"
 #include "meta/aeromosaicmeta.h"
-#include "orb.h"
-#include "trajectory.h"
+#include "features/orb.h"
+#include "io/trajectory.h"
 #include "gst_test_util.h"
 #include "../engine/same_features.h"
 

@@ -18,10 +18,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "flight.h"
-#include "json.h"
+#include "sim/flight.h"
+#include "io/json.h"
 #include "meta/aeromosaicmeta.h"
-#include "trajectory.h"
+#include "io/trajectory.h"
 #include "gst_test_util.h"
 
 namespace aeromosaic {

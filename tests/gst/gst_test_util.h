@@ -14,7 +14,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "flight.h"
+#include "sim/flight.h"
 
 namespace aeromosaic::gsttest {
 

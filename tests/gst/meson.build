@@ -8,7 +8,7 @@ gst_app_dep = dependency('gstreamer-app-1.0', version: '>= 1.22', required: get_
 element_tests = executable('element-tests', 'elements_test.cpp', 'faults_test.cpp', 'frameconvert_test.cpp',
   frameconvert_src,
   include_directories: gst_common_inc,
-  dependencies: [aeromosaic_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep, gst_cuda_dep],
+  dependencies: [aeromosaic_sim_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep, gst_cuda_dep],
   link_language: 'cpp')
 
 # Hermetic plugin loading: a folder of links to the few system plugins the
@@ -40,7 +40,7 @@ test('elements', element_tests, env: gst_env, timeout: 600, protocol: 'gtest', d
 # (GLib's and GStreamer's one-time type and registry allocations stay
 # "reachable" or "possibly lost", which valgrind does not count as errors).
 cycle = executable('state-cycle', 'cycle.cpp',
-  dependencies: [aeromosaic_dep, gst_dep, gst_app_dep, gst_video_dep],
+  dependencies: [aeromosaic_sim_dep, gst_dep, gst_app_dep, gst_video_dep],
   link_language: 'cpp')
 valgrind = find_program('valgrind', required: false)
 if valgrind.found() and get_option('b_sanitize') == 'none'
@@ -89,7 +89,7 @@ endif
 # The soak: 10,000 rendered frames with memory sampled through the run
 # (docs/reliability.md has its figures, pipelines/soak.sh makes them).
 soak = executable('aeromosaic-soak', 'soak.cpp',
-  dependencies: [aeromosaic_dep, gst_dep, gst_app_dep],
+  dependencies: [aeromosaic_sim_dep, gst_dep, gst_app_dep],
   link_language: 'cpp')
 if get_option('b_sanitize') == 'none'
   test('soak', soak, args: ['--frames', '10000', '--out', meson.current_build_dir() / 'soak-output'],

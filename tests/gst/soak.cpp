@@ -23,11 +23,12 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "backend.h"
-#include "canvas.h"
+#include "core/files.h"
+#include "core/backend.h"
+#include "mosaic/canvas.h"
 
-#include "flight.h"
-#include "trajectory.h"
+#include "sim/flight.h"
+#include "io/trajectory.h"
 
 namespace {
 

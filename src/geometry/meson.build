@@ -1,0 +1,2 @@
+# RANSAC with minimal solvers and MSAC scoring, the transform models.
+engine_sources += files('estimate.cpp')

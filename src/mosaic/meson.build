@@ -1,0 +1,2 @@
+# The tiled canvas (spill, levels, warp, blend) and the mosaic of segments.
+engine_sources += files('canvas.cpp', 'mosaic.cpp')

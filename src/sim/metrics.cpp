@@ -1,0 +1,148 @@
+#include "sim/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "sim/flight.h"
+#include "io/json.h"
+
+namespace aeromosaic {
+
+namespace {
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * double(v.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
+}
+
+}  // namespace
+
+AccuracyReport evaluate(const std::vector<TrajectoryRecord>& records, const std::vector<Eigen::Matrix3d>& truth,
+                        int w, int h) {
+  AccuracyReport r;
+  std::vector<double> local;
+  std::map<int, std::int64_t> first;      // segment -> its first frame
+  std::map<int, double> path;             // segment -> path length so far
+  std::map<int, Eigen::Vector2d> last_c;  // segment -> last frame centre (segment px)
+  std::map<int, double> final_drift, final_percent;
+  const Eigen::Vector3d centre(w / 2.0, h / 2.0, 1.0);
+  for (const TrajectoryRecord& t : records) {
+    ++r.frames;
+    if (t.frame < 0 || static_cast<std::size_t>(t.frame) >= truth.size()) continue;
+    if (t.status == FrameStatus::Lost || !t.H_ref || !t.H_world) continue;
+    ++r.registered;
+    if (t.status == FrameStatus::NewSegment) {
+      first[t.segment] = t.frame;
+      path[t.segment] = 0;
+      last_c.erase(t.segment);
+      continue;
+    }
+    if (!first.count(t.segment) || t.ref < 0 || static_cast<std::size_t>(t.ref) >= truth.size()) continue;
+    const Eigen::Matrix3d& G = truth[static_cast<std::size_t>(t.frame)];
+    const Eigen::Matrix3d true_ref = truth[static_cast<std::size_t>(t.ref)].inverse() * G;
+    local.push_back(corner_error(from_row_major(*t.H_ref), true_ref, w, h));
+    const Eigen::Matrix3d true_world = truth[static_cast<std::size_t>(first[t.segment])].inverse() * G;
+    const Eigen::Vector2d c = (true_world * centre).hnormalized();
+    const auto lc = last_c.find(t.segment);
+    path[t.segment] += lc == last_c.end() ? (c - Eigen::Vector2d(w / 2.0, h / 2.0)).norm() : (c - lc->second).norm();
+    last_c[t.segment] = c;
+    const double drift = corner_error(from_row_major(*t.H_world), true_world, w, h);
+    r.drift_max = std::max(r.drift_max, drift);
+    final_drift[t.segment] = drift;
+    if (path[t.segment] > 1e-9) {
+      final_percent[t.segment] = 100.0 * drift / path[t.segment];
+      // Drift in % of a path of less than a frame height is not meaningful.
+      if (path[t.segment] >= h) r.drift_max_percent = std::max(r.drift_max_percent, final_percent[t.segment]);
+    }
+  }
+  r.segments = static_cast<int>(first.size());
+  r.registered_fraction = r.frames ? double(r.registered) / r.frames : 0.0;
+  r.local_median = percentile(local, 0.5);
+  r.local_p95 = percentile(local, 0.95);
+  r.local_max = local.empty() ? 0.0 : *std::max_element(local.begin(), local.end());
+  // The final figures are those of the longest segment.
+  double longest = -1;
+  for (const auto& [seg, len] : path) {
+    if (len > longest) {
+      longest = len;
+      r.path_length = len;
+      r.drift_final = final_drift.count(seg) ? final_drift[seg] : 0.0;
+      r.drift_final_percent = final_percent.count(seg) ? final_percent[seg] : 0.0;
+    }
+  }
+  return r;
+}
+
+std::string to_json(const AccuracyReport& r) {
+  JsonWriter j;
+  j.begin_object();
+  j.key("frames").value(r.frames);
+  j.key("registered").value(r.registered);
+  j.key("registered_fraction").value(r.registered_fraction);
+  j.key("segments").value(r.segments);
+  j.key("local_median_px").value(r.local_median);
+  j.key("local_p95_px").value(r.local_p95);
+  j.key("local_max_px").value(r.local_max);
+  j.key("drift_final_px").value(r.drift_final);
+  j.key("drift_max_px").value(r.drift_max);
+  j.key("drift_final_percent").value(r.drift_final_percent);
+  j.key("drift_max_percent").value(r.drift_max_percent);
+  j.key("path_length_px").value(r.path_length);
+  j.end_object();
+  return j.str();
+}
+
+ConsistencyReport consistency(const std::vector<TrajectoryRecord>& records) {
+  ConsistencyReport c;
+  std::vector<double> rms, inl;
+  std::vector<int> segs;
+  for (const TrajectoryRecord& t : records) {
+    ++c.frames;
+    c.keyframes += t.keyframe;
+    if (t.status == FrameStatus::Lost) continue;
+    ++c.registered;
+    if (t.status == FrameStatus::NewSegment) {
+      ++c.segments;
+      continue;
+    }
+    rms.push_back(t.rms);
+    inl.push_back(t.inliers);
+  }
+  c.registered_fraction = c.frames ? double(c.registered) / c.frames : 0.0;
+  c.rms_median = percentile(rms, 0.5);
+  c.rms_p95 = percentile(rms, 0.95);
+  c.inliers_median = percentile(inl, 0.5);
+  return c;
+}
+
+std::string to_json(const ConsistencyReport& c) {
+  JsonWriter j;
+  j.begin_object();
+  j.key("frames").value(c.frames);
+  j.key("registered").value(c.registered);
+  j.key("registered_fraction").value(c.registered_fraction);
+  j.key("segments").value(c.segments);
+  j.key("keyframes").value(c.keyframes);
+  j.key("inlier_rms_median_px").value(c.rms_median);
+  j.key("inlier_rms_p95_px").value(c.rms_p95);
+  j.key("inliers_median").value(c.inliers_median);
+  j.end_object();
+  return j.str();
+}
+
+MatchQuality match_quality(const std::vector<Eigen::Vector2d>& q, const std::vector<Eigen::Vector2d>& t,
+                           const Eigen::Matrix3d& T, double tolerance) {
+  MatchQuality m;
+  m.matches = static_cast<int>(q.size());
+  for (std::size_t i = 0; i < q.size() && i < t.size(); ++i)
+    if (((T * q[i].homogeneous()).hnormalized() - t[i]).norm() <= tolerance) ++m.correct;
+  m.precision = m.matches ? double(m.correct) / m.matches : 0.0;
+  return m;
+}
+
+}  // namespace aeromosaic

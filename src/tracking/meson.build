@@ -1,0 +1,2 @@
+# Registration to keyframes, fall-backs, re-localisation and segments.
+engine_sources += files('tracker.cpp')
