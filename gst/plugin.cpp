@@ -4,8 +4,12 @@
 #include "hashmatch/gsthashmatch.h"
 #include "mosaicstitch/gstmosaicstitch.h"
 #include "orbextract/gstorbextract.h"
+#include "core/parallel.h"
 
 static gboolean plugin_init(GstPlugin* plugin) {
+  // The engine's thread budget, read now, sets OpenCV's pool before any
+  // element works.
+  aeromosaic::thread_budget();
   gboolean ok = FALSE;
   ok |= GST_ELEMENT_REGISTER(orbextract, plugin);
   ok |= GST_ELEMENT_REGISTER(hashmatch, plugin);

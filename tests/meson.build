@@ -14,9 +14,13 @@ test_env.set('AEROMOSAIC_SHARED_DATA', shared_data)
 
 subdir('engine')
 engine_tests = executable('engine-tests', engine_test_sources,
-  include_directories: include_directories('engine'),
+  include_directories: include_directories('engine', '.'),
   dependencies: [aeromosaic_sim_dep, gtest_dep],
   link_language: 'cpp')
 test('engine', engine_tests, env: test_env, timeout: 600, protocol: 'gtest')
+# The thread budget from the environment.
+budget_env = environment()
+budget_env.set('AEROMOSAIC_THREADS', '3')
+test('engine-thread-budget', engine_tests, args: ['--gtest_filter=Parallel.*'], env: budget_env, protocol: 'gtest')
 
 subdir('gst')

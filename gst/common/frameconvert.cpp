@@ -6,6 +6,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "core/parallel.h"
+
 namespace aeromosaic::gst {
 
 bool has_luma_plane(GstVideoFormat f) {
@@ -68,14 +70,15 @@ int bgr_shuffle(GstVideoFormat f) {
   }
 }
 
-// The converter's own worker threads: one per core, up to 8 (a 2.7K NV12 frame
-// to BGR takes 13 ms on one core).
 GstStructure* converter_options() {
-  const guint threads = static_cast<guint>(std::clamp(static_cast<int>(g_get_num_processors()), 1, 8));
-  return gst_structure_new("options", GST_VIDEO_CONVERTER_OPT_THREADS, G_TYPE_UINT, threads, nullptr);
+  return gst_structure_new("options", GST_VIDEO_CONVERTER_OPT_THREADS, G_TYPE_UINT, converter_threads(), nullptr);
 }
 
 }  // namespace
+
+// The budget (a 2.7K NV12 frame to BGR takes 13 ms on one core), up to 8,
+// past which the converter's bands gain little.
+guint converter_threads() { return static_cast<guint>(std::min(thread_budget(), 8)); }
 
 void FrameConverter::reset() {
   if (mapped_) gst_video_frame_unmap(&out_frame_);

@@ -1,7 +1,7 @@
 /* Converts mapped video frames of any raw format into the one format an
  * engine stage needs (GRAY8 for features, BGR for the canvas), with the
- * frame's real strides, through GstVideoConverter (with a worker thread per
- * core), or cv::cvtColor where the conversion only moves bytes (GRAY8 and the
+ * frame's real strides, through GstVideoConverter (its worker threads from
+ * the engine's thread budget), or cv::cvtColor where the conversion only moves bytes (GRAY8 and the
  * RGB formats to BGR), which gives the same bytes. */
 #pragma once
 
@@ -11,6 +11,9 @@
 #include "mosaic/tile_device.h"
 
 namespace aeromosaic::gst {
+
+// The worker threads a conversion runs on: the thread budget, up to 8.
+guint converter_threads();
 
 class FrameConverter {
  public:

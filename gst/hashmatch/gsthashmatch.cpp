@@ -20,10 +20,13 @@
  * "new-segment", frame, segment, lost-frames), and marked in the trajectory
  * (`status`, `recovered`, `lost_run`).
  *
- * Stopping and starting again (NULL, then PLAYING) continues the same
- * flight: frame numbers go on, earlier keyframes stay, and the trajectory
- * file is appended to. Changing a matching setting or `trajectory-location`
- * in between starts afresh (a new trajectory file is truncated).
+ * Stopping (PAUSED to READY, and so NULL) frees the tracker with all its
+ * keyframes: the next start is a new flight, with frame numbers from 0 and
+ * the trajectory file written anew. With `resume-flight` the application
+ * asks to continue instead: the tracker is kept across the stop, even in
+ * NULL (holding its keyframes' memory), and the next start goes on with the
+ * same flight, appending to the trajectory, unless a matching setting or
+ * `trajectory-location` changed in between.
  *
  * Reads: #GstAeroFeaturesMeta (required: a buffer without it is an error).
  * Writes: #GstAeroTransformMeta; with `trajectory-location`, one JSON line per
@@ -59,6 +62,7 @@ const aeromosaic::TrackerOptions kDefaults{};
 constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
 constexpr GstAeroModelChoice DEFAULT_PROP_MODEL = GST_AERO_MODEL_CHOICE_AUTO;
 constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
+constexpr gboolean DEFAULT_PROP_RESUME_FLIGHT = FALSE;
 
 enum {
   PROP_0,
@@ -73,6 +77,7 @@ enum {
   PROP_N_THREADS,
   PROP_POST_MESSAGES,
   PROP_TRAJECTORY_LOCATION,
+  PROP_RESUME_FLIGHT,
 };
 
 struct State {
@@ -81,9 +86,11 @@ struct State {
   GstAeroModelChoice model = DEFAULT_PROP_MODEL;
   GstAeroBackend backend = DEFAULT_PROP_BACKEND;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
+  bool resume_flight = DEFAULT_PROP_RESUME_FLIGHT;
   std::string trajectory_location;
   bool need_update = true;
-  // Streaming state; the tracker outlives a stop (see start()).
+  // Streaming state, freed at stop; with resume-flight the tracker (and
+  // what numbers the flight) outlives it (see start()).
   std::string run_key;  // the settings the tracker was made with
   std::unique_ptr<aeromosaic::Tracker> tracker;
   aeromosaic::TrajectoryWriter trajectory;
@@ -158,6 +165,11 @@ static void gst_hash_match_set_property(GObject* object, guint prop_id, const GV
       self->state->post_messages = g_value_get_boolean(value);
       GST_OBJECT_UNLOCK(self);
       return;
+    case PROP_RESUME_FLIGHT:
+      // Read at stop and start: nothing to restart.
+      self->state->resume_flight = g_value_get_boolean(value);
+      GST_OBJECT_UNLOCK(self);
+      return;
     case PROP_TRAJECTORY_LOCATION: {
       const char* s = g_value_get_string(value);
       self->state->trajectory_location = s ? s : "";
@@ -187,6 +199,7 @@ static void gst_hash_match_get_property(GObject* object, guint prop_id, GValue* 
     case PROP_BACKEND: g_value_set_enum(value, self->state->backend); break;
     case PROP_N_THREADS: g_value_set_uint(value, static_cast<guint>(o.matcher.threads)); break;
     case PROP_POST_MESSAGES: g_value_set_boolean(value, self->state->post_messages); break;
+    case PROP_RESUME_FLIGHT: g_value_set_boolean(value, self->state->resume_flight); break;
     case PROP_TRAJECTORY_LOCATION:
       g_value_set_string(value, self->state->trajectory_location.empty() ? nullptr
                                                                           : self->state->trajectory_location.c_str());
@@ -194,6 +207,18 @@ static void gst_hash_match_get_property(GObject* object, guint prop_id, GValue* 
     default: G_OBJECT_WARN_INVALID_PROPERTY_ID(object, prop_id, pspec); break;
   }
   GST_OBJECT_UNLOCK(self);
+}
+
+// Everything the flight holds: the tracker with its keyframes and hash
+// tables, the frame buffers.
+static void release_flight(State& st) {
+  st.tracker.reset();
+  st.features = aeromosaic::Features();
+  st.scaled = aeromosaic::FrameResult();
+  st.run_key.clear();
+  st.frame = 0;
+  st.lost = false;
+  st.base_width = st.base_height = 0;
 }
 
 static gboolean gst_hash_match_start(GstBaseTransform* trans) {
@@ -206,20 +231,19 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
   options.ransac.model = st.model == GST_AERO_MODEL_CHOICE_AUTO ? aeromosaic::Model::Similarity
                                                                 : static_cast<aeromosaic::Model>(st.model);
   const std::string location = st.trajectory_location;
+  const bool resume_flight = st.resume_flight;
   st.need_update = false;
   GST_OBJECT_UNLOCK(self);
-  // A restart with the same settings continues the flight (n-threads aside:
-  // it changes the speed, never the registrations).
+  // A tracker kept by resume-flight continues the flight when the settings
+  // are the same (n-threads aside: it changes the speed, never the
+  // registrations).
   const std::string key = run_key(options, location);
-  const bool resume = st.tracker && key == st.run_key;
+  const bool resume = resume_flight && st.tracker && key == st.run_key;
   if (resume) {
     GST_INFO_OBJECT(self, "continuing after frame %" G_GINT64_FORMAT " with %zu keyframes", st.frame,
                     st.tracker->keyframes_kept());
   } else {
-    st.tracker.reset();
-    st.frame = 0;
-    st.lost = false;
-    st.base_width = st.base_height = 0;
+    release_flight(st);
   }
   st.run_key = key;
   try {
@@ -252,9 +276,31 @@ static gboolean gst_hash_match_start(GstBaseTransform* trans) {
 
 static gboolean gst_hash_match_stop(GstBaseTransform* trans) {
   GstHashMatch* self = GST_HASH_MATCH(trans);
-  // The tracker stays for a restart; the trajectory has every line flushed.
-  self->state->trajectory.close();
+  State& st = *self->state;
+  st.trajectory.close();  // every line is flushed already
+  GST_OBJECT_LOCK(self);
+  const bool keep = st.resume_flight;
+  GST_OBJECT_UNLOCK(self);
+  if (keep && st.tracker) {
+    GST_INFO_OBJECT(self, "resume-flight: keeping %zu keyframes after frame %" G_GINT64_FORMAT,
+                    st.tracker->keyframes_kept(), st.frame);
+  } else {
+    release_flight(st);
+  }
   return TRUE;
+}
+
+// A flight kept by resume-flight is freed in NULL once the property is off.
+static GstStateChangeReturn gst_hash_match_change_state(GstElement* element, GstStateChange transition) {
+  const GstStateChangeReturn ret = GST_ELEMENT_CLASS(gst_hash_match_parent_class)->change_state(element, transition);
+  if (transition == GST_STATE_CHANGE_READY_TO_NULL) {
+    GstHashMatch* self = GST_HASH_MATCH(element);
+    GST_OBJECT_LOCK(self);
+    const bool keep = self->state->resume_flight;
+    GST_OBJECT_UNLOCK(self);
+    if (!keep) release_flight(*self->state);
+  }
+  return ret;
 }
 
 static void post_tracking_event(GstHashMatch* self, const char* event, const aeromosaic::FrameResult& r) {
@@ -418,15 +464,14 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
 
   g_object_class_install_property(gobject_class, PROP_N_TABLES,
       g_param_spec_int("n-tables", "Hash tables",
-                       "Hash tables M: table t is keyed by the t-th byte of the 256-bit descriptor "
-                       "(more tables: higher recall, more time)", 1, 32, kDefaults.matcher.n_tables, flags));
+                       "Hash tables M, table t keyed by byte t of the 256-bit descriptor", 1, 32, kDefaults.matcher.n_tables, flags));
   g_object_class_install_property(gobject_class, PROP_MAX_DISTANCE,
       g_param_spec_int("max-distance", "Maximum distance",
                        "Largest Hamming distance (bits of 256) of an accepted match", 0, 256,
                        kDefaults.matcher.max_distance, flags));
   g_object_class_install_property(gobject_class, PROP_RATIO,
       g_param_spec_double("ratio", "Ratio test",
-                          "Accept a match only when its distance is below ratio x the second best (0 = off)",
+                          "Accept a match only below this fraction of the second best distance (0: no ratio test)",
                           0.0, 1.0, kDefaults.matcher.ratio, flags));
   g_object_class_install_property(gobject_class, PROP_MODEL,
       g_param_spec_enum("model", "Model", "Transform fitted between a frame and its keyframe",
@@ -444,23 +489,25 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
                           "reference keyframe", 0.0, 1.0, kDefaults.keyframe_overlap, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where matching runs: cpu on the CPU; cuda the CUDA matcher (the CPU's matches, bit for bit; "
-                        "an error at start without a CUDA build or device); auto is cuda where available, else cpu",
+                        "Where matching runs (auto: CUDA where a device is present, else the CPU)",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
   g_object_class_install_property(gobject_class, PROP_N_THREADS,
       g_param_spec_uint("n-threads", "Threads",
-                        "CPU threads of matching on the CPU (0 = one per core): the queries are split between "
-                        "them, the matches stay the same; a restart with another value continues the flight",
+                        "CPU threads of matching on the CPU, the queries split between them (0: the thread budget)",
                         0, aeromosaic::kMaxThreads, static_cast<guint>(kDefaults.matcher.threads), flags));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",
-                           "Post an element message \"aeromosaic-transform\" per frame (frame, pts, status, "
-                           "keyframe, segment, ref, matches, inliers, H_ref, H_world)",
+                           "Post an element message \"aeromosaic-transform\" per frame",
                            DEFAULT_PROP_POST_MESSAGES,
+                           static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
+  g_object_class_install_property(gobject_class, PROP_RESUME_FLIGHT,
+      g_param_spec_boolean("resume-flight", "Resume flight",
+                           "Keep the flight when the element stops (even in NULL) so that the next start continues it",
+                           DEFAULT_PROP_RESUME_FLIGHT,
                            static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
   g_object_class_install_property(gobject_class, PROP_TRAJECTORY_LOCATION,
       g_param_spec_string("trajectory-location", "Trajectory location",
-                          "JSON Lines file with one object per frame, flushed as frames pass (none when unset)",
+                          "JSON Lines file with one line per frame, flushed as frames pass",
                           nullptr, flags));
 
   GstCaps* caps = gst_caps_from_string("video/x-raw(ANY)");
@@ -471,6 +518,7 @@ static void gst_hash_match_class_init(GstHashMatchClass* klass) {
       "Matches ORB features against the reference keyframe with hash tables, fits the frame transform by "
       "RANSAC and attaches GstAeroTransformMeta",
       "gst-aeromosaic");
+  element_class->change_state = GST_DEBUG_FUNCPTR(gst_hash_match_change_state);
   trans_class->start = GST_DEBUG_FUNCPTR(gst_hash_match_start);
   trans_class->stop = GST_DEBUG_FUNCPTR(gst_hash_match_stop);
   trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_hash_match_transform_ip);

@@ -14,21 +14,31 @@
  *
  * The source pad is a live preview: the whole mosaic fitted into the
  * negotiated size (1280x720 unless downstream asks otherwise), one buffer per
- * stitched frame, with the frame's timestamps.
+ * stitched frame, with the frame's timestamps; its caps say framerate=0/1,
+ * since most frames (all but keyframes, by default) make no preview.
  *
  * At EOS the full-resolution mosaic is written to `location` (PNG with alpha;
  * TIFF or JPEG by extension) with `location`.json beside it, both atomically
- * (temporary file, then rename). `gst-launch-1.0 -e` turns Ctrl-C into EOS, so
- * an interrupted flight still writes its mosaic; a pipeline stopped without
- * EOS (an upstream error, a state change to NULL) writes it when the element
- * stops. Progress messages (code "write", printed by gst-launch-1.0) say
- * when writing starts and ends. A location that cannot be written is an error at start, not at the
- * end of the flight; one that fails all the same when the mosaic is written
- * (a full disk, its folder gone) is an error naming where the mosaic went
- * instead: its name with the process id in $TMPDIR, else /tmp. Stopping and
- * starting again (NULL, then PLAYING) continues the same mosaic, so the next
- * write holds both parts; changing `location`, `tile-size` or `blend` in
- * between starts a new one.
+ * (temporary file, then rename), and EOS goes on downstream whatever the
+ * write's outcome. `gst-launch-1.0 -e` turns Ctrl-C into EOS, so an
+ * interrupted flight still writes its mosaic; a pipeline stopped without
+ * EOS (an upstream error, a state change to NULL) writes it in the change
+ * from PAUSED to READY, after the last frame, and posts what became of it
+ * there, before the state change completes (an application that wants those
+ * messages sets READY and reads the bus before NULL: a pipeline flushes its
+ * bus going to NULL). Progress messages (code "write", printed by
+ * gst-launch-1.0) say when writing starts and ends. A location that cannot
+ * be written is an error at start, not at the end of the flight; one that
+ * fails all the same when the mosaic is written (a full disk, its folder
+ * gone) is an error naming where the mosaic went instead: its name with the
+ * process id in $TMPDIR, else /tmp.
+ *
+ * Stopping frees the mosaic (its tiles, on the host, the device and the
+ * spill file): the next start is a new mosaic, written to `location` anew.
+ * With `resume-flight` the application asks to continue instead: the mosaic
+ * is kept across the stop, even in NULL, and the next write holds both
+ * parts, unless `location`, `tile-size`, `blend`, `memory-limit`,
+ * `spill-location`, `backend` or `device-memory-limit` changed in between.
  *
  * Past `memory-limit` the least recently used tiles spill to a file in
  * `spill-location` (an unlinked temporary, gone with the process) and are read
@@ -91,6 +101,7 @@ const guint64 DEFAULT_PROP_MEMORY_LIMIT = kDefaults.memory_limit >> 20;  // MiB
 const guint64 DEFAULT_PROP_DEVICE_MEMORY_LIMIT = kDefaults.device_memory_limit >> 20;  // MiB
 constexpr GstAeroBackend DEFAULT_PROP_BACKEND = GST_AERO_BACKEND_AUTO;
 constexpr gboolean DEFAULT_PROP_POST_MESSAGES = FALSE;
+constexpr gboolean DEFAULT_PROP_RESUME_FLIGHT = FALSE;
 constexpr int DEFAULT_PREVIEW_WIDTH = 1280;
 constexpr int DEFAULT_PREVIEW_HEIGHT = 720;
 
@@ -105,6 +116,7 @@ enum {
   PROP_SPILL_LOCATION,
   PROP_BACKEND,
   PROP_DEVICE_MEMORY_LIMIT,
+  PROP_RESUME_FLIGHT,
 };
 
 struct State {
@@ -117,8 +129,10 @@ struct State {
   GstAeroBackend backend = DEFAULT_PROP_BACKEND;
   int tile_size = kDefaults.tile_size;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
+  bool resume_flight = DEFAULT_PROP_RESUME_FLIGHT;
   std::string spill_location;
-  // Streaming state; the mosaic outlives a stop (see start()).
+  // Streaming state; with resume-flight the mosaic outlives a stop (see
+  // start()).
   std::unique_ptr<aeromosaic::Mosaic> mosaic;
   std::string out_location;
   aeromosaic::gst::FrameConverter converter;
@@ -144,6 +158,13 @@ struct _GstMosaicStitch {
 static void drop_held(State& st) {
   if (st.held) gst_buffer_unref(st.held);
   st.held = nullptr;
+}
+
+// Frees the mosaic: its tiles in memory, on the device and in the spill file.
+static void release_mosaic(State& st) {
+  drop_held(st);
+  st.mosaic.reset();
+  st.dirty = false;
 }
 
 #define SINK_FORMATS "{ BGR, RGB, BGRx, RGBx, BGRA, RGBA, xRGB, xBGR, ARGB, ABGR, GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, YUY2, UYVY }"
@@ -181,6 +202,7 @@ static void gst_mosaic_stitch_set_property(GObject* object, guint prop_id, const
     case PROP_MEMORY_LIMIT: st.memory_limit_mib = g_value_get_uint64(value); break;
     case PROP_TILE_SIZE: st.tile_size = g_value_get_int(value); break;
     case PROP_POST_MESSAGES: st.post_messages = g_value_get_boolean(value); break;
+    case PROP_RESUME_FLIGHT: st.resume_flight = g_value_get_boolean(value); break;
     case PROP_BACKEND: st.backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
     case PROP_DEVICE_MEMORY_LIMIT: st.device_memory_limit_mib = g_value_get_uint64(value); break;
     case PROP_SPILL_LOCATION: {
@@ -204,6 +226,7 @@ static void gst_mosaic_stitch_get_property(GObject* object, guint prop_id, GValu
     case PROP_MEMORY_LIMIT: g_value_set_uint64(value, st.memory_limit_mib); break;
     case PROP_TILE_SIZE: g_value_set_int(value, st.tile_size); break;
     case PROP_POST_MESSAGES: g_value_set_boolean(value, st.post_messages); break;
+    case PROP_RESUME_FLIGHT: g_value_set_boolean(value, st.resume_flight); break;
     case PROP_BACKEND: g_value_set_enum(value, st.backend); break;
     case PROP_DEVICE_MEMORY_LIMIT: g_value_set_uint64(value, st.device_memory_limit_mib); break;
     case PROP_SPILL_LOCATION:
@@ -226,20 +249,21 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   o.backend = gst_aero_backend_to_engine(st.backend);
   o.device_memory_limit = static_cast<std::size_t>(st.device_memory_limit_mib) << 20;
   const std::string location = st.location;
+  const bool resume_flight = st.resume_flight;
   GST_OBJECT_UNLOCK(self);
   if (o.spill_dir.empty() && !location.empty()) {
     // Spill beside the output: the disk the user chose for the mosaic.
     const std::string dir = aeromosaic::split_path(location).dir;
     o.spill_dir = dir.empty() ? "." : (dir == "/" ? dir : dir.substr(0, dir.size() - 1));
   }
-  // A restart after a stop continues the same mosaic (the write at stop had
-  // it all; the next write must too), unless what defines it changed.
-  if (st.mosaic && (location != st.out_location || o.tile_size != st.options.tile_size ||
+  // A mosaic kept by resume-flight goes on (the write at stop had it all;
+  // the next write must too), unless what defines it changed.
+  if (st.mosaic && (!resume_flight || location != st.out_location || o.tile_size != st.options.tile_size ||
                     o.blend != st.options.blend || o.memory_limit != st.options.memory_limit ||
                     o.spill_dir != st.options.spill_dir || o.backend != st.options.backend ||
                     o.device_memory_limit != st.options.device_memory_limit)) {
-    GST_INFO_OBJECT(self, "settings changed since the last run: a new mosaic");
-    st.mosaic.reset();
+    GST_INFO_OBJECT(self, "%s: a new mosaic", resume_flight ? "settings changed since the last run" : "resume-flight is off");
+    release_mosaic(st);
   }
   st.out_location = location;
   st.options = o;
@@ -285,6 +309,9 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
 static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, GstQuery* decide, GstQuery* query) {
   GstCaps* caps = nullptr;
   gst_query_parse_allocation(query, &caps, nullptr);
+  // Frames are mapped as GstVideoFrames: a video meta's strides and offsets
+  // (padded rows, a decoder's or camera's pitch) are read as they are.
+  gst_query_add_allocation_meta(query, GST_VIDEO_META_API_TYPE, nullptr);
   if (gst_aero_caps_have_cuda_memory(caps)) return TRUE;
   const gboolean answered =
       GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->propose_allocation(trans, decide, query);
@@ -312,9 +339,9 @@ static void post_write_progress(GstMosaicStitch* self, GstProgressType type, con
 // Writes the mosaic at EOS, and at stop when frames came since then. A
 // progress message comes before and after: a large mosaic takes seconds to
 // write, and a user who sees nothing happen may kill the process that holds it.
-static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
+static void gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
   State& st = *self->state;
-  if (!st.mosaic || st.out_location.empty() || (!st.dirty && !(eos && st.mosaic->frames() == 0))) return TRUE;
+  if (!st.mosaic || st.out_location.empty() || (!st.dirty && !(eos && st.mosaic->frames() == 0))) return;
   st.dirty = false;
   const bool writes = st.mosaic->frames() > 0;
   const gint64 started = g_get_monotonic_time();
@@ -334,7 +361,7 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
     if (scale == 0.0) {
       GST_ELEMENT_WARNING(self, STREAM, FAILED, ("No frame was stitched: no mosaic written to \"%s\"", st.out_location.c_str()),
                           ("no registered frames reached mosaicstitch"));
-      return TRUE;
+      return;
     }
     if (scale < 1.0)
       GST_ELEMENT_WARNING(self, RESOURCE, NO_SPACE_LEFT,
@@ -359,7 +386,7 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
                         ("Cannot write the mosaic to \"%s\", nor to \"%s\"", st.out_location.c_str(), rescue.c_str()),
                         ("%s; %s", e.what(), again.what()));
     }
-    return FALSE;
+    return;
   }
   if (writes) {
     gchar* text = g_strdup_printf("Wrote \"%s\" in %.1f s", st.out_location.c_str(),
@@ -370,26 +397,41 @@ static gboolean gst_mosaic_stitch_write(GstMosaicStitch* self, bool eos) {
   GST_INFO_OBJECT(self, "wrote %s: %" G_GINT64_FORMAT "x%" G_GINT64_FORMAT ", %" G_GINT64_FORMAT " frames",
                   st.out_location.c_str(), static_cast<gint64>(st.mosaic->width()),
                   static_cast<gint64>(st.mosaic->height()), static_cast<gint64>(st.mosaic->frames()));
-  return TRUE;
 }
 
 static gboolean gst_mosaic_stitch_stop(GstBaseTransform* trans) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
-  // Stopped without EOS (an upstream error, Ctrl-C without -e, an
-  // application setting NULL): what was stitched is still written.
-  gst_mosaic_stitch_write(self, false);
   self->state->converter.reset();
   drop_held(*self->state);
   return TRUE;
 }
 
+// Stopped without EOS (an upstream error, Ctrl-C without -e, an application
+// setting NULL): what was stitched is still written, once the streaming
+// thread has stopped (the pads are deactivated in the parent's PAUSED to
+// READY), and what the write posts is on the bus before the state change
+// completes. Then the mosaic is freed, unless resume-flight keeps it.
+static GstStateChangeReturn gst_mosaic_stitch_change_state(GstElement* element, GstStateChange transition) {
+  GstMosaicStitch* self = GST_MOSAIC_STITCH(element);
+  const GstStateChangeReturn ret =
+      GST_ELEMENT_CLASS(gst_mosaic_stitch_parent_class)->change_state(element, transition);
+  if (transition == GST_STATE_CHANGE_PAUSED_TO_READY || transition == GST_STATE_CHANGE_READY_TO_NULL) {
+    State& st = *self->state;
+    if (transition == GST_STATE_CHANGE_PAUSED_TO_READY) gst_mosaic_stitch_write(self, false);
+    GST_OBJECT_LOCK(self);
+    const bool keep = st.resume_flight;
+    GST_OBJECT_UNLOCK(self);
+    if (!keep) release_mosaic(st);
+  }
+  return ret;
+}
+
 static gboolean gst_mosaic_stitch_sink_event(GstBaseTransform* trans, GstEvent* event) {
   GstMosaicStitch* self = GST_MOSAIC_STITCH(trans);
   if (GST_EVENT_TYPE(event) == GST_EVENT_FLUSH_STOP) drop_held(*self->state);  // a seek: no promotion spans it
-  if (GST_EVENT_TYPE(event) == GST_EVENT_EOS && !gst_mosaic_stitch_write(self, true)) {
-    gst_event_unref(event);
-    return FALSE;
-  }
+  // EOS goes on whatever the write did: its errors are on the bus, and a
+  // pipeline waiting for EOS must not wait for ever.
+  if (GST_EVENT_TYPE(event) == GST_EVENT_EOS) gst_mosaic_stitch_write(self, true);
   return GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->sink_event(trans, event);
 }
 
@@ -397,16 +439,10 @@ static GstCaps* gst_mosaic_stitch_transform_caps(GstBaseTransform* trans, GstPad
                                                  GstCaps* filter) {
   (void)trans;
   GstCaps* templ = direction == GST_PAD_SINK ? gst_caps_from_string(GST_VIDEO_CAPS_MAKE(SRC_FORMATS)) : sink_caps();
-  // Keep the frame rate, free everything else: the preview has its own size.
-  GstCaps* out = gst_caps_new_empty();
-  for (guint i = 0; i < gst_caps_get_size(caps); ++i) {
-    const GValue* fr = gst_structure_get_value(gst_caps_get_structure(caps, i), "framerate");
-    GstCaps* t = gst_caps_copy(templ);
-    if (fr)
-      for (guint j = 0; j < gst_caps_get_size(t); ++j) gst_structure_set_value(gst_caps_get_structure(t, j), "framerate", fr);
-    out = gst_caps_merge(out, t);
-  }
-  gst_caps_unref(templ);
+  // The preview has its own size and rate (fixed in fixate_caps), the
+  // frames theirs: nothing of one constrains the other.
+  (void)caps;
+  GstCaps* out = templ;
   if (filter) {
     GstCaps* f = gst_caps_intersect_full(filter, out, GST_CAPS_INTERSECT_FIRST);
     gst_caps_unref(out);
@@ -422,6 +458,11 @@ static GstCaps* gst_mosaic_stitch_fixate_caps(GstBaseTransform* trans, GstPadDir
   othercaps = gst_caps_truncate(gst_caps_make_writable(othercaps));
   GstStructure* s = gst_caps_get_structure(othercaps, 0);
   if (direction == GST_PAD_SINK) {
+    // A buffer only for the frames stitched (keyframes, by default): a
+    // variable rate. (Not in transform_caps: base transform puts downstream's
+    // caps first when they also suit upstream, and a 0/1 there would have a
+    // live source make one still frame.)
+    gst_structure_fixate_field_nearest_fraction(s, "framerate", 0, 1);
     gst_structure_fixate_field_nearest_int(s, "width", DEFAULT_PREVIEW_WIDTH);
     gst_structure_fixate_field_nearest_int(s, "height", DEFAULT_PREVIEW_HEIGHT);
     if (gst_structure_has_field(s, "pixel-aspect-ratio"))
@@ -658,14 +699,11 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
 
   g_object_class_install_property(gobject_class, PROP_LOCATION,
       g_param_spec_string("location", "Location",
-                          "File for the full-resolution mosaic, written at EOS and when stopped: .png (with alpha), .tif/.tiff or "
-                          ".jpg, plus <location>.json with the segment layout (none when unset); if it cannot be written then, "
-                          "the mosaic goes to $TMPDIR (else /tmp) under its name and the process id, and the error says so",
+                          "File the full-resolution mosaic is written to at EOS and at a stop (.png, .tif or .jpg, with a .json sidecar)",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_STITCH_MODE,
       g_param_spec_enum("stitch-mode", "Stitch mode",
-                        "Which registered frames go into the mosaic: keyframes (and frames hashmatch makes keyframes later, "
-                        "held until a later frame names them), or all",
+                        "Which registered frames are stitched: keyframes (with frames made keyframes later) or all",
                         GST_TYPE_AERO_STITCH_MODE, DEFAULT_PROP_STITCH_MODE,
                         static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
   g_object_class_install_property(gobject_class, PROP_BLEND,
@@ -673,35 +711,32 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
                         flags));
   g_object_class_install_property(gobject_class, PROP_MEMORY_LIMIT,
       g_param_spec_uint64("memory-limit", "Memory limit",
-                          "MiB of mosaic tiles held in memory; past it the least recently used spill to disk "
-                          "(see spill-location) and an output image larger than this is written scaled, "
-                          "with the full resolution in pieces", 1,
+                          "MiB of tiles held in memory, past which the least recently used spill to disk", 1,
                           G_MAXUINT64 >> 20, DEFAULT_PROP_MEMORY_LIMIT, flags));
   g_object_class_install_property(gobject_class, PROP_TILE_SIZE,
       g_param_spec_int("tile-size", "Tile size",
-                       "Side of one mosaic tile, pixels (8 bytes per pixel, its preview copies included)", 16, 4096,
+                       "Side of one mosaic tile in pixels", 16, 4096,
                        kDefaults.tile_size, flags));
   g_object_class_install_property(gobject_class, PROP_SPILL_LOCATION,
       g_param_spec_string("spill-location", "Spill location",
-                          "Folder for tiles spilled past memory-limit (an unlinked temporary file); unset: the "
-                          "folder of location, else $TMPDIR or /tmp",
+                          "Folder for tiles spilled past memory-limit (unset: the folder of location)",
                           nullptr, flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where frames are warped, blended and the preview rendered: cpu on the CPU; cuda in device "
-                        "memory (an error at start without a CUDA build or device); auto is cuda where available, "
-                        "else cpu",
+                        "Where frames are warped and blended and the preview drawn (auto: CUDA where a device is present, else the CPU)",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
   g_object_class_install_property(gobject_class, PROP_DEVICE_MEMORY_LIMIT,
       g_param_spec_uint64("device-memory-limit", "Device memory limit",
-                          "MiB of device memory for mosaic tiles with backend=cuda; past it the least recently used "
-                          "move to host memory (see memory-limit). One frame's tiles must fit",
+                          "MiB of device memory for tiles with backend=cuda, past which the least recently used move to host memory",
                           1, G_MAXUINT64 >> 20, DEFAULT_PROP_DEVICE_MEMORY_LIMIT, flags));
+  g_object_class_install_property(gobject_class, PROP_RESUME_FLIGHT,
+      g_param_spec_boolean("resume-flight", "Resume flight",
+                           "Keep the mosaic when the element stops (even in NULL) so that the next start continues it",
+                           DEFAULT_PROP_RESUME_FLIGHT,
+                           static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
   g_object_class_install_property(gobject_class, PROP_POST_MESSAGES,
       g_param_spec_boolean("post-messages", "Post messages",
-                           "Post an element message \"aeromosaic-stitch\" per stitched frame (frame, frames-stitched, "
-                           "width, height, segments, tiles, tiles-spilled, memory-bytes, device-tiles, device-bytes): "
-                           "progress for applications",
+                           "Post an element message \"aeromosaic-stitch\" per stitched frame",
                            DEFAULT_PROP_POST_MESSAGES,
                            static_cast<GParamFlags>(G_PARAM_READWRITE | G_PARAM_STATIC_STRINGS | GST_PARAM_MUTABLE_PLAYING)));
 
@@ -714,6 +749,7 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   gst_element_class_set_static_metadata(element_class, "Mosaic stitcher", "Filter/Editor/Video",
       "Composites registered frames into a tiled mosaic, outputs a live preview and writes the full mosaic at EOS",
       "gst-aeromosaic");
+  element_class->change_state = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_change_state);
   trans_class->start = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_start);
   trans_class->stop = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_stop);
   trans_class->sink_event = GST_DEBUG_FUNCPTR(gst_mosaic_stitch_sink_event);

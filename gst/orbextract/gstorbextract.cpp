@@ -422,27 +422,25 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
 
   g_object_class_install_property(gobject_class, PROP_MAX_FEATURES,
       g_param_spec_int("max-features", "Maximum features",
-                       "Keypoints kept per frame (strongest first, spread by the grid)", 16, 100000,
+                       "Keypoints kept per frame, strongest first", 16, 100000,
                        kDefaults.max_features, flags));
   g_object_class_install_property(gobject_class, PROP_SCALE_FACTOR,
       g_param_spec_double("scale-factor", "Scale factor",
-                          "Pyramid decimation ratio between levels (1.2 halves the size every ~4 levels)",
+                          "Pyramid decimation ratio between levels",
                           1.0001, 2.0, kDefaults.scale_factor, flags));
   g_object_class_install_property(gobject_class, PROP_N_LEVELS,
-      g_param_spec_int("n-levels", "Pyramid levels", "Number of pyramid levels", 1, 16, kDefaults.n_levels, flags));
+      g_param_spec_int("n-levels", "Pyramid levels", "Pyramid levels", 1, 16, kDefaults.n_levels, flags));
   g_object_class_install_property(gobject_class, PROP_FAST_THRESHOLD,
       g_param_spec_int("fast-threshold", "FAST threshold",
                        "Intensity difference (0-255) a FAST corner needs against its circle", 1, 255,
                        kDefaults.fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_EDGE_THRESHOLD,
       g_param_spec_int("edge-threshold", "Edge threshold",
-                       "Border in pixels where no features are detected (also the descriptor patch size); frames it "
-                       "leaves less than half of get a warning with a smaller value to set",
+                       "Border in pixels without features, also the descriptor patch size",
                        1, 255, kDefaults.edge_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_GRID,
       g_param_spec_boolean("grid", "Grid distribution",
-                           "Spread keypoints over the frame: equal quota per grid cell, short cells retried "
-                           "with min-fast-threshold", kDefaults.grid, flags));
+                           "Spread keypoints over a grid of cells, searching short cells again at min-fast-threshold", kDefaults.grid, flags));
   g_object_class_install_property(gobject_class, PROP_GRID_COLS,
       g_param_spec_int("grid-cols", "Grid columns", "Grid cells across the frame", 1, 64, kDefaults.grid_cols, flags));
   g_object_class_install_property(gobject_class, PROP_GRID_ROWS,
@@ -453,14 +451,11 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
                        kDefaults.min_fast_threshold, flags));
   g_object_class_install_property(gobject_class, PROP_N_THREADS,
       g_param_spec_uint("n-threads", "Threads",
-                        "CPU threads of backend=cpu (0 = one per core): more than one cuts each pyramid level into "
-                        "that many horizontal bands (fewer on short levels), detected and described in parallel; "
-                        "the features then differ slightly from one thread's", 0, aeromosaic::kMaxThreads,
+                        "CPU threads of backend=cpu, each pyramid level cut into as many bands (0: the thread budget)", 0, aeromosaic::kMaxThreads,
                         static_cast<guint>(kDefaults.threads), flags));
   g_object_class_install_property(gobject_class, PROP_BACKEND,
       g_param_spec_enum("backend", "Backend",
-                        "Where extraction runs: cpu is cv::ORB; cuda the CUDA extractor (an error at start without a "
-                        "CUDA build or device); auto is cuda where available, else cpu",
+                        "Where extraction runs (auto: CUDA where a device is present, else the CPU)",
                         GST_TYPE_AERO_BACKEND, DEFAULT_PROP_BACKEND, flags));
 
   GstCaps* caps = gst_caps_from_string(GST_VIDEO_CAPS_MAKE(VIDEO_FORMATS));

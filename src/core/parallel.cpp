@@ -3,19 +3,51 @@
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
+#include <cstdlib>
 #include <deque>
 #include <exception>
 #include <mutex>
 #include <thread>
 #include <vector>
 
+#include <opencv2/core/utility.hpp>
+
 namespace aeromosaic {
 
-int resolve_threads(int threads) {
-  if (threads > 0) return threads;
-  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
-  return static_cast<int>(std::min(static_cast<unsigned>(kMaxThreads), cores));
+namespace {
+
+int clamp_threads(long n) { return static_cast<int>(std::clamp<long>(n, 1, kMaxThreads)); }
+
+// The budget as the environment gives it, else the cores.
+int initial_budget() {
+  if (const char* env = std::getenv("AEROMOSAIC_THREADS")) {
+    char* end = nullptr;
+    const long n = std::strtol(env, &end, 10);
+    if (end != env && *end == '\0' && n > 0) return clamp_threads(n);
+  }
+  return clamp_threads(static_cast<long>(std::max(1u, std::thread::hardware_concurrency())));
 }
+
+std::atomic<int>& budget() {
+  static std::atomic<int>* const b = [] {
+    auto* a = new std::atomic<int>(initial_budget());
+    cv::setNumThreads(a->load());
+    return a;
+  }();
+  return *b;
+}
+
+}  // namespace
+
+int thread_budget() { return budget().load(); }
+
+void set_thread_budget(int threads) {
+  const int n = clamp_threads(threads);
+  budget().store(n);
+  cv::setNumThreads(n);
+}
+
+int resolve_threads(int threads) { return threads > 0 ? threads : thread_budget(); }
 
 namespace {
 
@@ -45,22 +77,19 @@ struct Batch {
 // process: a call wakes idle helpers instead of starting threads (on the
 // 2-core CI machine starting and joining one thread cost about 50 us, per
 // call, several calls a frame). Calls from several threads at once (one
-// element's streaming thread and another's) share the helpers; each call
-// also runs its own tasks, so it finishes even when every helper is busy
-// with another's.
+// element's streaming thread and another's) share the helpers, at most the
+// thread budget less one of them; each call also runs its own tasks, so it
+// finishes even when every helper is busy with another's.
 class Pool {
  public:
-  // Enough for two elements at kMaxThreads each.
-  static constexpr int kMostHelpers = 2 * (kMaxThreads - 1);
-
   void run(Batch& b) {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       open_.push_back(&b);
-      // As many helpers as the calls in flight want seats.
+      // As many helpers as the calls in flight want seats, within the budget.
       wanted_ += b.seats;
-      while (static_cast<int>(helpers_.size()) < std::min(wanted_, kMostHelpers))
-        helpers_.emplace_back([this] { serve(); });
+      const int most = thread_budget() - 1;
+      while (static_cast<int>(helpers_.size()) < std::min(wanted_, most)) helpers_.emplace_back([this] { serve(); });
     }
     if (b.seats == 1) {
       wake_.notify_one();
@@ -110,7 +139,7 @@ Pool& pool() {
 }  // namespace
 
 void run_parallel(int n, int threads, const std::function<void(int, int)>& task) {
-  const int t = std::max(1, std::min(n, threads));
+  const int t = std::max(1, std::min({n, threads, thread_budget()}));
   if (t == 1) {
     for (int i = 0; i < n; ++i) task(i, 0);
     return;

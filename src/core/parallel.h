@@ -1,5 +1,6 @@
 // CPU parallelism shared by the engine's extractors and matchers: a task
-// loop over a few threads, and the one meaning of a threads option.
+// loop over a few threads, the one meaning of a threads option, and the
+// process's one thread budget.
 #pragma once
 
 #include <functional>
@@ -9,16 +10,30 @@ namespace aeromosaic {
 // Most threads a threads option may ask for.
 constexpr int kMaxThreads = 64;
 
-// A threads option as a thread count: itself when positive, 0 one per core
-// (at most kMaxThreads).
+// The thread budget: the most threads the engine's CPU work runs on at once
+// in this process, every element's and OpenCV's own pool together. The
+// environment's AEROMOSAIC_THREADS (1 - kMaxThreads) sets it, else the
+// machine's cores (at most kMaxThreads). Read when first asked; OpenCV's
+// pool (cv::setNumThreads) is set to it then, so the canvas's warp bands
+// and cv::ORB run within it too.
+int thread_budget();
+// Sets the budget (clamped to [1, kMaxThreads]) and OpenCV's pool with it:
+// for applications that set it in code rather than in the environment.
+void set_thread_budget(int threads);
+
+// A threads option as a thread count: itself when positive, 0 the thread
+// budget. It says how the work is split (the ORB bands), so the results do
+// not depend on the budget; how many run at once does (run_parallel).
 int resolve_threads(int threads);
 
-// Runs task(i, w) for every i in [0, n) on up to `threads` threads: the
-// caller's (w 0) and helpers kept between calls (w in [1, threads), one
-// each), each taking the next task when done with one. Calls from several
-// threads at once each get their own helpers. After a task throws no new
-// task starts; the first exception (by w) is rethrown once the threads of
-// the call are done.
+// Runs task(i, w) for every i in [0, n) on up to `threads` threads, never
+// more than the thread budget: the caller's (w 0) and helpers kept between
+// calls (w in [1, threads)), each taking the next task when done with one.
+// Calls from several threads at once share the helpers, of which there are
+// never more than the budget less one; each call also runs tasks on its
+// own thread, so it finishes even when every helper is busy. After a task
+// throws no new task starts; the first exception (by w) is rethrown once
+// the threads of the call are done.
 void run_parallel(int n, int threads, const std::function<void(int, int)>& task);
 
 }  // namespace aeromosaic

@@ -30,10 +30,6 @@ inline cv::Mat to_gray(const cv::Mat& bgr) {
   return g;
 }
 
-// GPU tests skip, with the reason, where no CUDA device is usable.
-#define SKIP_WITHOUT_GPU()                                                      \
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device: " << cuda_unavailable_reason()
-
 // ../shared/data beside the checkout, or "" when it is not there.
 inline std::string shared_data(const std::string& rel) {
   const char* root = std::getenv("AEROMOSAIC_SHARED_DATA");

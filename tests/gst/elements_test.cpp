@@ -6,9 +6,12 @@
 #include <set>
 #include <string>
 
+#include <gst/app/gstappsink.h>
+#include <gst/app/gstappsrc.h>
 #include <gst/check/gstharness.h>
 #include <gst/gst.h>
 #include <gst/video/video.h>
+#include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -24,6 +27,7 @@
 #include "meta/aeromosaicmeta.h"
 #include "features/orb.h"
 #include "io/trajectory.h"
+#include "gpu.h"
 #include "gst_test_util.h"
 #include "../engine/same_features.h"
 
@@ -236,8 +240,7 @@ TEST(OrbExtract, CudaBackendMatchesPortableOrFailsClearlyWithoutGpu) {
 // Frames in CUDA memory (cudaupload, from GStreamer's nvcodec plugin) are
 // read on the device by backend=cuda and downloaded by GstCuda for
 // backend=cpu: either way the features are those of system memory input.
-TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+GPU_TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
   GstElementFactory* upload = gst_element_factory_find("cudaupload");
   if (!upload) GTEST_SKIP() << "no cudaupload element (GStreamer's nvcodec plugin)";
   gst_object_unref(upload);
@@ -266,9 +269,8 @@ TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
 // cudaupload asks its neighbours for a CUDA context: orbextract backend=cuda
 // offers the extractor's own, so the frames arrive in memory the kernels
 // read where it is (no copy between contexts).
-TEST(OrbExtract, SharesItsCudaContextWithUpstream) {
+GPU_TEST(OrbExtract, SharesItsCudaContextWithUpstream) {
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
   GstElementFactory* upload = gst_element_factory_find("cudaupload");
   if (!upload) GTEST_SKIP() << "no cudaupload element (GStreamer's nvcodec plugin)";
   gst_object_unref(upload);
@@ -296,8 +298,7 @@ TEST(OrbExtract, SharesItsCudaContextWithUpstream) {
 // For the CUDA extractor, system memory upstream allocates after asking
 // orbextract is page-locked (its upload a direct DMA); for the CPU one it is
 // plain memory. Either way the features are those of the frame.
-TEST(OrbExtract, CudaBackendOffersPinnedMemoryUpstream) {
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+GPU_TEST(OrbExtract, CudaBackendOffersPinnedMemoryUpstream) {
   const cv::Mat img = texture(640, 480);
   cv::Mat gray;
   cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
@@ -344,8 +345,7 @@ std::vector<std::vector<double>> register_frames(const std::string& launch) {
 
 // Descriptors handed over on the device (a queue between, so frames are in
 // flight at once) register the frames exactly as the host copies do.
-TEST(HashMatch, DeviceDescriptorsRegisterAsTheHostCopiesDo) {
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+GPU_TEST(HashMatch, DeviceDescriptorsRegisterAsTheHostCopiesDo) {
   const auto device = register_frames("orbextract backend=cuda ! queue ! hashmatch backend=cuda");
   const auto host = register_frames("orbextract backend=cuda ! hashmatch backend=cpu");
   ASSERT_EQ(device.size(), 6u);
@@ -502,7 +502,7 @@ TEST(MosaicStitch, PreviewPerKeyframeAndMosaicWrittenAtEos) {
   const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + loc;
   GstHarness* h = gst_harness_new_parse(launch.c_str());
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
-  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200");
   // Frame 0 is a keyframe: one preview. Frame 1 overlaps it heavily: no preview.
   GstVideoInfo info;
   gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
@@ -534,7 +534,7 @@ TEST(MosaicStitch, KeyframesModeStitchesFramesMadeKeyframesLater) {
                                     "post-messages=true location=" + dir + "/m.png").c_str());
   const int w = 640, hh = 360;
   gst_harness_set_src_caps_str(h, caps_string("BGR", w, hh).c_str());
-  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200");
   FlightOptions fo;
   fo.path = FlightPath::Lawnmower;
   fo.frames = 30;
@@ -604,7 +604,7 @@ TEST(MosaicStitch, PreviewIsTheSamePictureInEveryOutputFormat) {
     const std::string launch = "orbextract ! hashmatch ! mosaicstitch location=" + dir + "/m.png";
     GstHarness* h = gst_harness_new_parse(launch.c_str());
     gst_harness_set_src_caps_str(h, caps_string("BGR", frame.cols, frame.rows).c_str());
-    gst_harness_set_sink_caps_str(h, caps_string(format, 200, 180).c_str());
+    gst_harness_set_sink_caps_str(h, (std::string("video/x-raw,format=") + format + ",width=200,height=180").c_str());
     GstBuffer* preview = push_pull(h, frame, "BGR");
     ASSERT_NE(preview, nullptr);
     GstVideoInfo info;
@@ -734,7 +734,13 @@ TEST(MosaicStitch, AMosaicThatCannotBeWrittenGoesToTheTemporaryFolder) {
     gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
     EXPECT_EQ(gst_harness_push(h, buffer_from(texture(640, 480), &info)), GST_FLOW_OK);
     std::filesystem::remove_all(dir);  // after the start's check
-    EXPECT_FALSE(gst_harness_push_event(h, gst_event_new_eos()));
+    EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos())) << "EOS goes on, whatever the write did";
+    bool eos_reached = false;
+    while (GstEvent* e = gst_harness_try_pull_event(h)) {
+      eos_reached |= GST_EVENT_TYPE(e) == GST_EVENT_EOS;
+      gst_event_unref(e);
+    }
+    EXPECT_TRUE(eos_reached) << "downstream waits for EOS";
     const Posted posted = pop_posted(h->element);
     const std::string& error = posted.error;
     EXPECT_NE(error.find(dir + "/m.png"), std::string::npos) << error;
@@ -771,7 +777,7 @@ Stitched stitch_frames(const std::string& launch_head, const std::string& dir,
   const std::string loc = dir + "/m.png";
   GstHarness* h = gst_harness_new_parse((launch_head + " location=" + loc).c_str());
   gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
-  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200,framerate=30/1");
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200");
   GstVideoInfo info;
   gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
   Stitched out;
@@ -858,8 +864,7 @@ TEST(MosaicStitch, CudaBackendDrawsTheCpuMosaicOrFailsClearlyWithoutGpu) {
 // cudaupload shares the CUDA extractor's context or has its own (the CPU
 // extractor shares none, so the frame is copied between contexts), and
 // downloaded for backend=cpu.
-TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+GPU_TEST(MosaicStitch, CudaMemoryInputDrawsTheMosaicOfSystemMemory) {
   GstElementFactory* upload = gst_element_factory_find("cudaupload");
   if (!upload) GTEST_SKIP() << "no cudaupload (GStreamer's nvcodec plugin)";
   gst_object_unref(upload);
@@ -900,8 +905,7 @@ TEST(MosaicStitch, PaddedFramesDrawTheMosaicOfTightOnes) {
 
 // A device canvas has upstream allocate page-locked frames (uploaded by
 // direct DMA); a host canvas plain memory.
-TEST(MosaicStitch, CudaBackendOffersPinnedMemoryUpstream) {
-  if (!cuda_available()) GTEST_SKIP() << "no CUDA device";
+GPU_TEST(MosaicStitch, CudaBackendOffersPinnedMemoryUpstream) {
   for (const char* backend : {"cuda", "cpu"}) {
     GstHarness* h = gst_harness_new_parse((std::string("mosaicstitch backend=") + backend).c_str());
     gst_harness_set_src_caps_str(h, caps_string("BGR", 320, 240).c_str());
@@ -932,6 +936,115 @@ TEST(MosaicStitch, AsksUpstreamPoolsForTheFrameItHolds) {
   gst_query_unref(q);
   gst_caps_unref(caps);
   gst_harness_teardown(h);
+}
+
+// The preview comes only for stitched frames (keyframes, by default): its
+// caps say a variable rate (framerate=0/1), not the input's 30/1 that most
+// frames never get. Upstream may send padded frames: the allocation answer
+// says the element reads a video meta's strides.
+TEST(MosaicStitch, PreviewCapsSayAVariableRateAndTheSinkTakesVideoMeta) {
+  GstHarness* h = gst_harness_new_parse("orbextract ! hashmatch ! mosaicstitch backend=cpu");
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 480).c_str());
+  GstBuffer* out = push_pull(h, texture(640, 480), "BGR");
+  ASSERT_NE(out, nullptr);
+  gst_buffer_unref(out);
+  GstCaps* preview = gst_pad_get_current_caps(h->sinkpad);
+  ASSERT_NE(preview, nullptr);
+  gint num = -1, den = -1;
+  EXPECT_TRUE(gst_structure_get_fraction(gst_caps_get_structure(preview, 0), "framerate", &num, &den));
+  EXPECT_EQ(num, 0);
+  EXPECT_EQ(den, 1);
+  gst_caps_unref(preview);
+  gst_harness_teardown(h);
+
+  // The preview's rate is its own: a source upstream still picks its usual
+  // rate (30/1 for videotestsrc), not 0/1, which would make it send one still.
+  GstElement* p = gst_parse_launch("videotestsrc name=src num-buffers=1 ! mosaicstitch ! fakesink", nullptr);
+  ASSERT_NE(p, nullptr);
+  ASSERT_NE(gst_element_set_state(p, GST_STATE_PAUSED), GST_STATE_CHANGE_FAILURE);
+  gst_element_get_state(p, nullptr, nullptr, 10 * GST_SECOND);
+  GstElement* src = gst_bin_get_by_name(GST_BIN(p), "src");
+  GstPad* pad = gst_element_get_static_pad(src, "src");
+  GstCaps* upstream = gst_pad_get_current_caps(pad);
+  ASSERT_NE(upstream, nullptr);
+  EXPECT_TRUE(gst_structure_get_fraction(gst_caps_get_structure(upstream, 0), "framerate", &num, &den));
+  EXPECT_EQ(num, 30);
+  EXPECT_EQ(den, 1);
+  gst_caps_unref(upstream);
+  gst_object_unref(pad);
+  gst_object_unref(src);
+  gst_element_set_state(p, GST_STATE_NULL);
+  gst_object_unref(p);
+
+  GstHarness* s = gst_harness_new_parse("mosaicstitch backend=cpu");
+  gst_harness_set_src_caps_str(s, caps_string("BGR", 320, 240).c_str());
+  GstCaps* caps = gst_caps_from_string(caps_string("BGR", 320, 240).c_str());
+  GstQuery* q = gst_query_new_allocation(caps, TRUE);
+  ASSERT_TRUE(gst_pad_peer_query(s->srcpad, q));
+  EXPECT_TRUE(gst_query_find_allocation_meta(q, GST_VIDEO_META_API_TYPE, nullptr));
+  gst_query_unref(q);
+  gst_caps_unref(caps);
+  gst_harness_teardown(s);
+}
+
+// What a stop without EOS posts about the write (in PAUSED to READY, before
+// the change completes): an application that sets READY before NULL reads
+// it, the error naming where the mosaic went, ahead of mosaicstitch's own
+// state change to READY.
+TEST(MosaicStitch, AWriteAtStopThatFailsIsAnErrorTheApplicationReads) {
+  const char* old = g_getenv("TMPDIR");
+  const std::string saved = old ? old : "";
+  const std::string rescue_dir = temp_dir("stop-rescue");
+  const std::string dir = temp_dir("stop-gone");
+  g_setenv("TMPDIR", rescue_dir.c_str(), TRUE);
+  const std::string launch = "appsrc name=src format=time caps=" + caps_string("BGR", 640, 480) +
+                             " ! orbextract ! hashmatch ! mosaicstitch name=ms location=" + dir +
+                             "/m.png ! appsink name=out sync=false";
+  GstElement* p = gst_parse_launch(launch.c_str(), nullptr);
+  ASSERT_NE(p, nullptr);
+  GstElement* src = gst_bin_get_by_name(GST_BIN(p), "src");
+  GstElement* sink = gst_bin_get_by_name(GST_BIN(p), "out");
+  ASSERT_NE(gst_element_set_state(p, GST_STATE_PLAYING), GST_STATE_CHANGE_FAILURE);
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 480);
+  GstBuffer* b = buffer_from(texture(640, 480), &info);
+  ASSERT_EQ(gst_app_src_push_buffer(GST_APP_SRC(src), b), GST_FLOW_OK);
+  GstSample* preview = gst_app_sink_try_pull_sample(GST_APP_SINK(sink), 30 * GST_SECOND);
+  ASSERT_NE(preview, nullptr) << "the frame was stitched";
+  gst_sample_unref(preview);
+  std::filesystem::remove_all(dir);  // after the start's check
+  GstBus* bus = gst_element_get_bus(p);
+  gst_bus_set_flushing(bus, TRUE);  // what came before the stop is not this test's
+  gst_bus_set_flushing(bus, FALSE);
+  EXPECT_EQ(gst_element_set_state(p, GST_STATE_READY), GST_STATE_CHANGE_SUCCESS);
+  std::string error;
+  bool ms_ready = false, error_first = false;
+  while (GstMessage* m = gst_bus_pop(bus)) {
+    if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_ERROR && error.empty()) {
+      GError* err = nullptr;
+      gst_message_parse_error(m, &err, nullptr);
+      error = err ? err->message : "";
+      error_first = !ms_ready;
+      g_clear_error(&err);
+    } else if (GST_MESSAGE_TYPE(m) == GST_MESSAGE_STATE_CHANGED && g_str_equal(GST_MESSAGE_SRC_NAME(m), "ms")) {
+      GstState from, to;
+      gst_message_parse_state_changed(m, &from, &to, nullptr);
+      ms_ready |= to == GST_STATE_READY;
+    }
+    gst_message_unref(m);
+  }
+  const std::string rescued = rescue_dir + "/m-" + std::to_string(::getpid()) + ".png";
+  EXPECT_NE(error.find("written to \"" + rescued + "\" instead"), std::string::npos) << error;
+  EXPECT_TRUE(error_first) << "posted before mosaicstitch reached READY";
+  EXPECT_TRUE(std::filesystem::exists(rescued));
+  gst_element_set_state(p, GST_STATE_NULL);
+  gst_object_unref(bus);
+  gst_object_unref(sink);
+  gst_object_unref(src);
+  gst_object_unref(p);
+  if (old) g_setenv("TMPDIR", saved.c_str(), TRUE);
+  else g_unsetenv("TMPDIR");
+  std::filesystem::remove_all(rescue_dir);
 }
 
 TEST(MosaicStitch, EosWithoutFramesWarnsAndWritesNothing) {
@@ -1009,11 +1122,43 @@ TEST(Pipeline, RenderedFlightFromJpegSequenceMatchesTruth) {
   std::filesystem::remove_all(dir);
 }
 
+// gst-inspect-1.0 shows each property's blurb on one line: one sentence,
+// units and ranges where they apply; the details are in docs/elements.md.
+TEST(Inspect, EveryPropertyBlurbIsOneShortSentence) {
+  for (const char* factory : {"orbextract", "hashmatch", "mosaicstitch"}) {
+    GstElement* e = gst_element_factory_make(factory, nullptr);
+    ASSERT_NE(e, nullptr) << factory;
+    guint n = 0;
+    GParamSpec** specs = g_object_class_list_properties(G_OBJECT_GET_CLASS(e), &n);
+    for (guint i = 0; i < n; ++i) {
+      if (specs[i]->owner_type != G_OBJECT_TYPE(e)) continue;  // GstObject's and GstBaseTransform's own
+      const std::string name = g_param_spec_get_name(specs[i]);
+      const char* blurb = g_param_spec_get_blurb(specs[i]);
+      ASSERT_NE(blurb, nullptr) << factory << " " << name;
+      const std::string b = blurb;
+      EXPECT_FALSE(b.empty()) << factory << " " << name;
+      EXPECT_LE(b.size(), 120u) << factory << " " << name << ": " << b;
+      EXPECT_EQ(b.find(';'), std::string::npos) << factory << " " << name << ": " << b;
+      EXPECT_EQ(b.find(". "), std::string::npos) << factory << " " << name << ": " << b;
+    }
+    g_free(specs);
+    gst_object_unref(e);
+  }
+}
+
+// A GLib critical (here a g_return_if_fail on a null element, and one
+// raised by an element's own GStreamer call) or warning fails the test that
+// raised it (tests/gst/main.cpp).
+void set_unknown_property() {
+  GstElement* e = gst_element_factory_make("fakesink", nullptr);
+  g_object_set(e, "no-such-property", 1, nullptr);
+  gst_object_unref(e);
+}
+
+TEST(Check, GLibCriticalsAndWarningsFailTheTest) {
+  EXPECT_NONFATAL_FAILURE(gst_element_set_state(nullptr, GST_STATE_NULL), "GST_IS_ELEMENT");
+  EXPECT_NONFATAL_FAILURE(set_unknown_property(), "no-such-property");
+}
+
 }  // namespace
 }  // namespace aeromosaic
-
-int main(int argc, char** argv) {
-  gst_init(&argc, &argv);
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

@@ -107,7 +107,7 @@ class Rig {
     const std::string launch = chain + "hashmatch trajectory-location=" + trajectory_path() +
                                " ! mosaicstitch stitch-mode=all location=" + mosaic_path();
     h_ = harness_with_bus(launch.c_str());
-    gst_harness_set_sink_caps_str(h_, "video/x-raw,format=BGRx,width=160,height=90,framerate=30/1");
+    gst_harness_set_sink_caps_str(h_, "video/x-raw,format=BGRx,width=160,height=90");
     set_caps("BGR", kW, kH);
   }
   ~Rig() {
@@ -455,15 +455,22 @@ TEST(Faults, AFlushingSeekBackRelocalisesInTheSameSegment) {
 }
 
 // Row 14: an application sets the pipeline to NULL mid-flight and back to
-// PLAYING: the mosaic is written at the stop, the flight then continues
+// PLAYING. The mosaic is written at the stop either way. By default the
+// stop frees the flight (tracker, keyframes, mosaic) and the next start is
+// a new one: frames numbered from 0, the trajectory and the mosaic written
+// anew. With resume-flight on both elements the flight continues instead
 // (frame numbers, keyframes, the same trajectory file, the same mosaic),
 // also with another hashmatch n-threads (a speed setting, not a matching one).
-TEST(Faults, NullAndBackMidFlightContinuesTheSameFlight) {
-  const std::string dir = temp_dir("null-and-back");
+class NullAndBack : public ::testing::TestWithParam<bool> {};
+
+TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
+  const bool resume = GetParam();
+  const std::string dir = temp_dir(resume ? "null-and-back-resume" : "null-and-back");
   const std::string traj = dir + "/t.jsonl", loc = dir + "/m.png";
+  const std::string keep = resume ? " resume-flight=true" : "";
   const std::string launch = "appsrc name=src format=time caps=" + caps_string("BGR", kW, kH) +
-                             " ! orbextract ! hashmatch name=hm trajectory-location=" + traj +
-                             " ! mosaicstitch stitch-mode=all location=" + loc + " ! fakesink";
+                             " ! orbextract ! hashmatch name=hm trajectory-location=" + traj + keep +
+                             " ! mosaicstitch stitch-mode=all location=" + loc + keep + " ! fakesink";
   GError* err = nullptr;
   GstElement* p = gst_parse_launch(launch.c_str(), &err);
   ASSERT_NE(p, nullptr) << (err ? err->message : "");
@@ -508,20 +515,34 @@ TEST(Faults, NullAndBackMidFlightContinuesTheSameFlight) {
   g_object_set(hm, "n-threads", 2u, nullptr);
   gst_object_unref(hm);
   run(12, 24, true);
-  EXPECT_EQ(read_text(traj).compare(0, first_part.size(), first_part), 0) << "appended, not truncated";
   const auto t = read_trajectory(traj);
-  ASSERT_EQ(t.size(), 24u);
-  for (std::size_t i = 0; i < t.size(); ++i) {
-    EXPECT_EQ(t[i].frame, std::int64_t(i));
-    EXPECT_EQ(t[i].segment, 0) << "the same flight, frame " << i;
-    EXPECT_NE(t[i].status, FrameStatus::Lost);
-  }
   ASSERT_TRUE(parse_json(read_text(loc + ".json"), side));
-  EXPECT_EQ(side.find("frames_stitched")->number, 24) << "both parts in one mosaic";
+  if (resume) {
+    EXPECT_EQ(read_text(traj).compare(0, first_part.size(), first_part), 0) << "appended, not truncated";
+    ASSERT_EQ(t.size(), 24u);
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      EXPECT_EQ(t[i].frame, std::int64_t(i));
+      EXPECT_EQ(t[i].segment, 0) << "the same flight, frame " << i;
+      EXPECT_NE(t[i].status, FrameStatus::Lost);
+    }
+    EXPECT_EQ(side.find("frames_stitched")->number, 24) << "both parts in one mosaic";
+  } else {
+    ASSERT_EQ(t.size(), 12u) << "a new trajectory for the new flight";
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      EXPECT_EQ(t[i].frame, std::int64_t(i)) << "numbered from 0 again";
+      EXPECT_EQ(t[i].segment, 0);
+      EXPECT_NE(t[i].status, FrameStatus::Lost);
+    }
+    EXPECT_TRUE(t[0].keyframe) << "the new flight's first keyframe: nothing of the old one was kept";
+    EXPECT_EQ(side.find("frames_stitched")->number, 12) << "a new mosaic of the second part";
+  }
   gst_object_unref(src);
   gst_object_unref(p);
   std::filesystem::remove_all(dir);
 }
+
+INSTANTIATE_TEST_SUITE_P(Faults, NullAndBack, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& i) { return i.param ? "ResumeFlight" : "Default"; });
 
 }  // namespace
 }  // namespace aeromosaic

@@ -8,6 +8,7 @@
 #include <gst/video/video.h>
 #include <gtest/gtest.h>
 
+#include "core/parallel.h"
 #include "frameconvert.h"
 
 namespace aeromosaic::gst {
@@ -55,6 +56,17 @@ std::vector<guint8> reference(const GstVideoFrame* in, GstVideoFormat format, in
   gst_buffer_unref(b);
   gst_video_converter_free(c);
   return bytes;
+}
+
+// The converter's threads come from the engine's one thread budget (up to
+// 8), not from the cores: a process limited to one thread converts on one.
+TEST(FrameConverter, ThreadsFollowTheEnginesBudget) {
+  const int saved = thread_budget();
+  for (const int budget : {1, 2, 5, 12}) {
+    set_thread_budget(budget);
+    EXPECT_EQ(converter_threads(), static_cast<guint>(std::min(budget, 8))) << "budget " << budget;
+  }
+  set_thread_budget(saved);
 }
 
 TEST(FrameConverter, GivesVideoconvertsBytesForEveryInputFormat) {

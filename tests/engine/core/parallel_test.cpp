@@ -4,10 +4,13 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <opencv2/core/utility.hpp>
 
 namespace aeromosaic {
 namespace {
@@ -119,10 +122,52 @@ TEST(Parallel, AnExceptionIsRethrownOnceTheCallsTasksHaveEnded) {
   }
 }
 
-TEST(Parallel, ZeroThreadsIsOnePerCore) {
-  EXPECT_GE(resolve_threads(0), 1);
-  EXPECT_LE(resolve_threads(0), kMaxThreads);
-  EXPECT_EQ(resolve_threads(3), 3);
+TEST(Parallel, ZeroThreadsIsTheThreadBudget) {
+  EXPECT_EQ(resolve_threads(0), thread_budget());
+  EXPECT_EQ(resolve_threads(3), 3) << "an explicit count splits the work so, whatever the budget";
+}
+
+// The budget is the environment's AEROMOSAIC_THREADS where it is set
+// (tests/meson.build runs these tests once more with it at 3), else the
+// cores, and OpenCV's pool follows it.
+TEST(Parallel, TheBudgetIsTheEnvironmentsElseTheCores) {
+  const char* env = std::getenv("AEROMOSAIC_THREADS");
+  const int expected = env ? std::atoi(env)
+                           : std::min(kMaxThreads, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  EXPECT_EQ(thread_budget(), expected);
+  EXPECT_EQ(cv::getNumThreads(), expected);
+}
+
+// Most tasks running at once in one call of `threads` threads.
+int most_at_once(int threads) {
+  std::atomic<int> running{0}, most{0};
+  run_parallel(64, threads, [&](int, int) {
+    const int now = ++running;
+    for (int m = most; now > m && !most.compare_exchange_weak(m, now);) {
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    --running;
+  });
+  return most;
+}
+
+// One budget for the process: a call asking for more threads than the
+// budget runs on the budget (the work is still split as asked), calls from
+// several threads share it, and OpenCV's pool is set with it.
+TEST(Parallel, NoCallRunsOnMoreThreadsThanTheBudget) {
+  const int saved = thread_budget();
+  set_thread_budget(2);
+  EXPECT_EQ(cv::getNumThreads(), 2);
+  EXPECT_LE(most_at_once(kMaxThreads), 2);
+  EXPECT_EQ(most_at_once(2), 2) << "the budget is used";
+  set_thread_budget(3);
+  EXPECT_EQ(cv::getNumThreads(), 3);
+  EXPECT_LE(most_at_once(16), 3);
+  set_thread_budget(0);
+  EXPECT_EQ(thread_budget(), 1) << "clamped";
+  EXPECT_EQ(most_at_once(8), 1);
+  set_thread_budget(saved);
+  EXPECT_EQ(cv::getNumThreads(), saved);
 }
 
 }  // namespace

@@ -18,6 +18,7 @@
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
 #include "cuda_orb.h"
+#include "gpu.h"
 #endif
 
 namespace aeromosaic {
@@ -54,8 +55,7 @@ std::vector<Case> cases() {
   return c;
 }
 
-TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
   for (const Case& c : cases()) {
     const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(c.x, c.y, c.w, c.h)));
     Features cpu, gpu;
@@ -75,8 +75,7 @@ TEST(CudaOrb, SameFeaturesAsThePortableExtractor) {
 // Harris responses, so the caps cut through runs of equal strength (one
 // strength bin holding hundreds of equal candidates) and row and column
 // decide, as on the host.
-TEST(CudaOrb, EqualResponsesAreCutAsOnTheHost) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, EqualResponsesAreCutAsOnTheHost) {
   const cv::Mat patch = testing::to_gray(testing::terrain()(cv::Rect(600, 400, 64, 48)));
   cv::Mat tiled;
   cv::repeat(patch, 24, 24, tiled);  // 1536x1152
@@ -91,8 +90,7 @@ TEST(CudaOrb, EqualResponsesAreCutAsOnTheHost) {
 // into one strength bin, more than the caps' sort has places for at first:
 // the frame is sorted again with room, gives the host's features, and so
 // does a frame after it.
-TEST(CudaOrb, ACrowdedStrengthBinIsSortedAgain) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, ACrowdedStrengthBinIsSortedAgain) {
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(700, 700, 1280, 720)));
   const cv::Mat patch = testing::to_gray(testing::terrain()(cv::Rect(600, 400, 16, 16)));
   cv::Mat tiled;
@@ -112,8 +110,7 @@ TEST(CudaOrb, ACrowdedStrengthBinIsSortedAgain) {
   ASSERT_EQ(first.size(), after.size());
 }
 
-TEST(CudaOrb, RowStrideIsHonoured) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, RowStrideIsHonoured) {
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 300, 1100, 700)));
   cv::Mat wide(g.rows, g.cols + 37, CV_8UC1, cv::Scalar(0));
   g.copyTo(wide(cv::Rect(0, 0, g.cols, g.rows)));
@@ -126,8 +123,7 @@ TEST(CudaOrb, RowStrideIsHonoured) {
 
 // A frame already on the device gives the same features as from the host,
 // and the descriptors left on the device feed the CUDA matcher directly.
-TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
   const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(700, 700, 1280, 720)));
   CudaOrb orb{OrbOptions{}};
   Features from_host, from_device;
@@ -163,8 +159,7 @@ TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
 // crowded cells and empty ones, weak corners, the limit reached in the
 // first pass or the second, the grid off, counts that are no multiple of 32
 // and tens of thousands of candidates.
-TEST(CudaOrb, GridSelectionOnTheDeviceChoosesAsTheHost) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, GridSelectionOnTheDeviceChoosesAsTheHost) {
   std::mt19937 rng(11);
   for (int round = 0; round < 24; ++round) {
     OrbOptions o;
@@ -208,8 +203,7 @@ TEST(CudaOrb, GridSelectionOnTheDeviceChoosesAsTheHost) {
   }
 }
 
-TEST(CudaOrb, FeaturelessAndTinyFramesGiveNothing) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, FeaturelessAndTinyFramesGiveNothing) {
   auto ex = make_feature_extractor(OrbOptions{}, Backend::Cuda);
   Features f;
   const cv::Mat black(480, 640, CV_8UC1, cv::Scalar(0));
@@ -225,8 +219,7 @@ TEST(CudaOrb, FeaturelessAndTinyFramesGiveNothing) {
   EXPECT_GT(f.size(), 1000u);
 }
 
-TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaOrb, RegistersAFlightAsWellAsCvOrb) {
   const testing::FlightScore cv = testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cpu), "cv::ORB");
   const testing::FlightScore ours =
       testing::score_flight(make_feature_extractor(testing::flight_orb_options(), Backend::Cuda), "CUDA ORB", 900);

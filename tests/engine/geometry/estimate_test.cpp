@@ -12,6 +12,7 @@
 #include "sim/flight.h"
 #include "geometry/msac.h"
 #include "test_util.h"
+#include "gpu.h"
 
 namespace aeromosaic {
 namespace {
@@ -195,8 +196,7 @@ TEST(Ransac, BatchesForAScorerGiveTheResultOfOneAtATime) {
 // The CUDA scorer gives the host's scores to the last bit, so RANSAC on it
 // finds the host's result exactly, and a homography that sends points
 // behind the camera scores them at the threshold.
-TEST(CudaRansac, DeviceScoringGivesTheHostsResult) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaRansac, DeviceScoringGivesTheHostsResult) {
   for (const auto& [model, outliers] : scorer_cases())
     expect_scorer_agrees(model, outliers, 1500, 11, make_cuda_hypothesis_scorer());
   const Data d = make_data(truth_for(Model::Homography), 333, 0.3, 0.5, 13);

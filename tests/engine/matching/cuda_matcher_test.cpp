@@ -12,6 +12,7 @@
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
+#include "gpu.h"
 #endif
 
 namespace aeromosaic {
@@ -38,8 +39,7 @@ void expect_same(const std::vector<Nearest2>& cpu, const std::vector<cuda::Neare
   }
 }
 
-TEST(CudaMatcher, TablesHaveTheCpuLayout) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaMatcher, TablesHaveTheCpuLayout) {
   const auto d = terrain_descriptors(0, 0, 4000);
   const std::size_t n = d.size() / 4;
   for (int m : {1, 10, 32}) {
@@ -56,8 +56,7 @@ TEST(CudaMatcher, TablesHaveTheCpuLayout) {
   }
 }
 
-TEST(CudaMatcher, HashSearchIsBitIdenticalToCpu) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaMatcher, HashSearchIsBitIdenticalToCpu) {
   struct Case { std::vector<std::uint64_t> train, query; };
   std::vector<Case> cases;
   cases.push_back({testing::random_descriptors(5000, 1), testing::random_descriptors(5000, 2)});
@@ -80,8 +79,7 @@ TEST(CudaMatcher, HashSearchIsBitIdenticalToCpu) {
   }
 }
 
-TEST(CudaMatcher, BruteForceIsBitIdenticalToCpu) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaMatcher, BruteForceIsBitIdenticalToCpu) {
   const auto train = terrain_descriptors(0, 0, 3000), query = terrain_descriptors(70, 40, 3000);
   const DescriptorView t{train.data(), train.size() / 4}, q{query.data(), query.size() / 4};
   std::vector<Nearest2> cpu;
@@ -93,8 +91,7 @@ TEST(CudaMatcher, BruteForceIsBitIdenticalToCpu) {
   expect_same(cpu, out);
 }
 
-TEST(CudaMatcher, MatcherInterfaceGivesTheCpuMatches) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaMatcher, MatcherInterfaceGivesTheCpuMatches) {
   const auto train = terrain_descriptors(0, 0, 3000), query = terrain_descriptors(50, 30, 3000);
   for (MatcherKind k : {MatcherKind::HashTables, MatcherKind::BruteForce}) {
     for (bool mutual : {false, true}) {

@@ -23,6 +23,7 @@
 
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
+#include "gpu.h"
 #endif
 
 namespace aeromosaic {
@@ -99,7 +100,9 @@ enum class Tiles { Host, Cuda };
 class DeviceCanvas : public ::testing::TestWithParam<Tiles> {
  protected:
   void SetUp() override {
-    if (GetParam() == Tiles::Cuda) SKIP_WITHOUT_GPU();
+    if (GetParam() == Tiles::Cuda) {
+      SKIP_WITHOUT_GPU();
+    }
   }
   // A canvas whose tiles are on this test's device.
   std::unique_ptr<Canvas> canvas(CanvasOptions o) const {
@@ -389,8 +392,7 @@ INSTANTIATE_TEST_SUITE_P(TileDevices, DeviceCanvas, ::testing::Values(Tiles::Hos
 
 // The kernels compute what the host emulation computes, bit for bit (both
 // built without fused multiply-adds), through eviction and rendering.
-TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
   CanvasOptions o = options(Backend::Cpu, 128, BlendMode::Feather);
   o.device_memory_limit = 20 * 128 * 128 * 7;  // under the flight's tiles: some move to host memory
   Canvas host(o, std::make_unique<testing::HostTiles>(o.tile_size, o.device_memory_limit));
@@ -412,8 +414,7 @@ TEST(CudaCanvas, KernelsMatchTheHostEmulationExactly) {
 
 // A frame in device memory (of the runtime's context, named or not) draws
 // what the same frame from host memory draws, grey and NV12 alike.
-TEST(CudaCanvas, FramesInDeviceMemoryDrawAsFromHostMemory) {
-  SKIP_WITHOUT_GPU();
+GPU_TEST(CudaCanvas, FramesInDeviceMemoryDrawAsFromHostMemory) {
 #ifdef AEROMOSAIC_HAVE_CUDA
   const CanvasOptions o = options(Backend::Cuda, 128, BlendMode::Feather);
   const View v = view(2);
