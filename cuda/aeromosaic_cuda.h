@@ -28,10 +28,21 @@ const RuntimeContext& runtime_context();
 
 // Copies `rows` rows of `row_bytes` from device memory of another CUDA
 // context (`context` is its CUcontext, e.g. GstCuda's) into `dst`, memory
-// of the runtime's context, device to device, and waits for the copy.
+// of the runtime's context, device to device, once the work queued on that
+// context's default stream (where the frame was written) is done, and
+// waits for the copy.
 // Throws std::runtime_error when it fails.
 void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* context, const std::uint8_t* src,
                        std::size_t src_pitch, std::size_t row_bytes, std::size_t rows);
+
+// For tests: queues on the legacy default stream of `context` (a CUcontext;
+// null: the runtime's own) a kernel that runs for about `delay_ms`, then a
+// copy of `bytes` from page-locked `host_src` to `device_dst` (memory of
+// that context), and returns at once: a producer that hands over a frame it
+// is still writing, as a GStreamer 1.22 element writes on its context's
+// default stream. Throws std::runtime_error when it cannot.
+void write_behind_a_long_kernel(std::uint8_t* device_dst, const std::uint8_t* host_src, std::size_t bytes,
+                                float delay_ms, const void* context = nullptr);
 
 // Page-locked host memory (cudaMallocHost): copies from it to the device are
 // direct DMA, asynchronous to the host. pinned_alloc throws

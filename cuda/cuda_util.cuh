@@ -108,6 +108,15 @@ struct PinnedBuffer {
   }
 };
 
+// Makes `stream` (of the runtime's context) wait, without the host waiting,
+// for the work queued so far on the legacy default stream of `context` (a
+// CUcontext; null: the runtime's own). That is where a frame in device
+// memory was written by whoever handed it over: GStreamer 1.22's GstCuda
+// memory carries no stream, and its elements copy and decode into it on
+// their context's default stream, while the backends' streams are
+// non-blocking and would not otherwise wait for it.
+void wait_for_default_stream(cudaStream_t stream, const void* context);
+
 // A non-blocking stream with N events for timing its steps.
 template <int N>
 struct TimedStream {

@@ -90,25 +90,70 @@ const RuntimeContext& runtime_context() {
 
 namespace {
 
-// The driver calls a copy between contexts needs.
-struct PeerCopy {
+// The driver calls a copy between contexts, and a wait across them, need.
+struct Driver {
   PFN_cuMemcpy3DPeer_v4000 copy = driver_entry<PFN_cuMemcpy3DPeer_v4000>("cuMemcpy3DPeer", 4000);
   PFN_cuCtxPushCurrent_v4000 push = driver_entry<PFN_cuCtxPushCurrent_v4000>("cuCtxPushCurrent", 4000);
   PFN_cuCtxPopCurrent_v4000 pop = driver_entry<PFN_cuCtxPopCurrent_v4000>("cuCtxPopCurrent", 4000);
   PFN_cuStreamSynchronize_v2000 sync = driver_entry<PFN_cuStreamSynchronize_v2000>("cuStreamSynchronize", 2000);
+  PFN_cuEventCreate_v2000 event_create = driver_entry<PFN_cuEventCreate_v2000>("cuEventCreate", 2000);
+  PFN_cuEventRecord_v2000 event_record = driver_entry<PFN_cuEventRecord_v2000>("cuEventRecord", 2000);
+  PFN_cuEventDestroy_v4000 event_destroy = driver_entry<PFN_cuEventDestroy_v4000>("cuEventDestroy", 4000);
+  PFN_cuStreamWaitEvent_v3020 wait_event = driver_entry<PFN_cuStreamWaitEvent_v3020>("cuStreamWaitEvent", 3020);
   CUcontext primary = static_cast<CUcontext>(runtime_context().context);
 };
 
-const PeerCopy& peer_copy() {
-  static const PeerCopy p;
-  return p;
+const Driver& driver() {
+  static const Driver d;
+  return d;
+}
+
+void check_driver(CUresult r, const char* what) {
+  if (r != CUDA_SUCCESS) throw std::runtime_error(std::string("CUDA ") + what + " failed (CUresult " + std::to_string(r) + ")");
+}
+
+// Makes `stream` (null: the legacy default stream of the runtime's context)
+// wait for the work queued so far on the legacy default stream of another
+// context: an event recorded there, waited on here (a wait may cross
+// contexts), destroyed at once (the driver keeps it until it has fired).
+void wait_across_contexts(CUstream stream, CUcontext producer) {
+  const Driver& d = driver();
+  check_driver(d.push(producer), "making the frame's context current");
+  CUevent ev = nullptr;
+  CUresult r = d.event_create(&ev, CU_EVENT_DISABLE_TIMING);
+  if (r == CUDA_SUCCESS) r = d.event_record(ev, CU_STREAM_LEGACY);
+  CUcontext popped = nullptr;
+  d.pop(&popped);
+  if (r == CUDA_SUCCESS) r = d.wait_event(stream, ev, 0);
+  if (ev) d.event_destroy(ev);
+  check_driver(r, "waiting for the frame's producer");
 }
 
 }  // namespace
 
+void wait_for_default_stream(cudaStream_t stream, const void* context) {
+  const Driver& d = driver();
+  CUcontext producer = static_cast<CUcontext>(const_cast<void*>(context));
+  if (producer && producer != d.primary) {
+    wait_across_contexts(reinterpret_cast<CUstream>(stream), producer);
+    return;
+  }
+  // One event per thread of the runtime's context, recorded again each time
+  // (a wait takes the work recorded when it is issued).
+  thread_local struct Event {
+    cudaEvent_t e = nullptr;
+    Event() { check(cudaEventCreateWithFlags(&e, cudaEventDisableTiming), "event"); }
+    ~Event() {
+      if (e) cudaEventDestroy(e);
+    }
+  } ev;
+  check(cudaEventRecord(ev.e, cudaStreamLegacy), "recording the default stream");
+  check(cudaStreamWaitEvent(stream, ev.e, 0), "waiting for the default stream");
+}
+
 void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* context, const std::uint8_t* src,
                        std::size_t src_pitch, std::size_t row_bytes, std::size_t rows) {
-  const PeerCopy& peer = peer_copy();
+  const Driver& peer = driver();
   CUDA_MEMCPY3D_PEER c = {};
   c.srcMemoryType = CU_MEMORYTYPE_DEVICE;
   c.srcDevice = reinterpret_cast<CUdeviceptr>(src);
@@ -123,6 +168,10 @@ void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* con
   c.WidthInBytes = row_bytes;
   c.Height = rows;
   c.Depth = 1;
+  // The copy runs on the legacy default stream of the runtime's context,
+  // after what the producer queued on its context's one (where the frame
+  // was written).
+  wait_across_contexts(nullptr, c.srcContext);
   // With the runtime's context current for the call, whatever context the
   // calling thread had (a GStreamer element's, say).
   if (peer.push(peer.primary) != CUDA_SUCCESS) throw std::runtime_error("CUDA: cannot make the primary context current");
@@ -133,6 +182,33 @@ void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* con
   CUcontext popped = nullptr;
   peer.pop(&popped);
   if (r != CUDA_SUCCESS) throw std::runtime_error("CUDA frame copy between contexts failed (CUresult " + std::to_string(r) + ")");
+}
+
+// ---- for tests ----
+
+namespace {
+
+__global__ void spin_kernel(long long cycles) {
+  const long long start = clock64();
+  while (clock64() - start < cycles) {
+  }
+}
+
+}  // namespace
+
+void write_behind_a_long_kernel(std::uint8_t* device_dst, const std::uint8_t* host_src, std::size_t bytes,
+                                float delay_ms, const void* context) {
+  int khz = 0;  // the SM clock: cycles per millisecond
+  check(cudaDeviceGetAttribute(&khz, cudaDevAttrClockRate, 0), "clock rate");
+  const Driver& d = driver();
+  CUcontext target = context ? static_cast<CUcontext>(const_cast<void*>(context)) : d.primary;
+  check_driver(d.push(target), "making the frame's context current");
+  spin_kernel<<<1, 1, 0, cudaStreamLegacy>>>(static_cast<long long>(delay_ms * static_cast<float>(khz)));
+  cudaError_t e = cudaGetLastError();
+  if (e == cudaSuccess) e = cudaMemcpyAsync(device_dst, host_src, bytes, cudaMemcpyHostToDevice, cudaStreamLegacy);
+  CUcontext popped = nullptr;
+  d.pop(&popped);
+  check(e, "writing behind a long kernel");
 }
 
 }  // namespace aeromosaic::cuda

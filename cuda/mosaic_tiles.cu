@@ -112,6 +112,11 @@ class CudaTiles final : public TileDevice {
     }
     jobs_.reserve(jobs.size());
     stream_.record(0);
+    // A frame handed over in device memory of the runtime's context may
+    // still be being written on its default stream: read it after that (one
+    // of another context: copy_from_context waits for that one's).
+    const bool ours = frame.on_device && !(frame.device_context && frame.device_context != cuda::runtime_context().context);
+    if (ours) cuda::wait_for_default_stream(stream_.stream, nullptr);
     for (int i = 0; i < planes; ++i) {
       on_device.plane[i] = frame_.ptr + offset[i];
       if (frame.on_device && frame.device_context && frame.device_context != cuda::runtime_context().context)

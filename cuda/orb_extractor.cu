@@ -711,6 +711,9 @@ void DeviceOrb::extract(const std::uint8_t* frame, std::size_t stride, bool on_d
   constexpr int T = 256;
 
   d.record(0);
+  // A frame handed over in device memory may still be being written on the
+  // default stream (a GstCuda element's): read it after that.
+  if (on_device) wait_for_default_stream(d.stream, nullptr);
   check(cudaMemcpy2DAsync(d.pix.ptr, static_cast<std::size_t>(L.pitch[0]), frame, stride,
                           static_cast<std::size_t>(L.width[0]), static_cast<std::size_t>(L.height[0]),
                           on_device ? cudaMemcpyDeviceToDevice : cudaMemcpyHostToDevice, d.stream),

@@ -12,7 +12,12 @@
 # each kernel's device time summed by kernel (profile.md). STAGES picks
 # what runs (default "tests pipelines bench soak", in that order; "profile"
 # when named), so a short device lease can go where it is needed;
-# SOAK_SECONDS cuts the soak short, PROFILE_SECONDS the profile.
+# SOAK_SECONDS cuts the soak short, PROFILE_SECONDS the profile. The rates
+# stage measures the steady frame rate of the stitched 2.7K chain
+# at RATE_SIZE (default 2704x1521) (RATE_FRAMES, default 1100, of which the first RATE_WARMUP, default 100,
+# are warm-up) three times, CUDA with frames from device memory and from
+# system memory, beside the CPU chain (CPU_RATE_FRAMES, default 200), each
+# element on its own thread (rates.md).
 set -uo pipefail
 stages=" ${STAGES:-tests pipelines bench soak} "
 want() { [[ $stages == *" $1 "* ]]; }
@@ -126,6 +131,58 @@ aeromosaic-bench-matcher > "$out/bench-matcher.md" 2> "$out/bench-matcher.err" |
 aeromosaic-bench-registration --frames "$frames" > "$out/bench-registration.md" 2> "$out/bench-registration.err" || status=1
 tail -n 3 "$out/bench-matcher.err" "$out/bench-registration.err"
 cat "$out/bench-matcher.md" "$out/bench-registration.md"
+pack
+fi
+if want rates; then
+size=${RATE_SIZE:-2704x1521}
+w=${size%x*} h=${size#*x}
+rf=${RATE_FRAMES:-1100} rw=${RATE_WARMUP:-100} cf=${CPU_RATE_FRAMES:-200}
+fb=$((w * h))
+# A circle, so that 1,100 frames stay over the map; raw GRAY8, no decoding.
+aeromosaic-render-flight --out /tmp/rate --frames "$rf" --size ${w}x${h} --path circle --format gray > /dev/null 2>&1 || status=1
+head -c $((fb * rw)) /tmp/rate/frames.gray > /tmp/rate/warm.gray
+head -c $((fb * cf)) /tmp/rate/frames.gray > /tmp/rate/cpu.gray
+Q="queue max-size-buffers=4 max-size-time=0 max-size-bytes=0"
+src() { echo "filesrc location=$1 blocksize=$fb ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1 ! $Q"; }
+# No location: writing a mosaic of 1,100 frames at EOS would be in the time.
+cuda_dev="cudaupload ! video/x-raw(memory:CUDAMemory) ! $Q ! orbextract backend=cuda ! $Q ! hashmatch backend=cuda ! $Q ! mosaicstitch stitch-mode=all backend=cuda ! fakesink"
+cuda_sys="orbextract backend=cuda ! $Q ! hashmatch backend=cuda ! $Q ! mosaicstitch stitch-mode=all backend=cuda ! fakesink"
+cpu="orbextract backend=cpu ! $Q ! hashmatch backend=cpu ! $Q ! mosaicstitch stitch-mode=all backend=cpu ! fakesink"
+wall() {  # pipeline -> seconds
+  local t0 t1
+  t0=$(date +%s.%N)
+  gst-launch-1.0 -q $1 > /tmp/rate/last.log 2>&1 || { cat /tmp/rate/last.log >&2; return 1; }
+  t1=$(date +%s.%N)
+  awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.4f", b-a}'
+}
+steady() {  # name, frames, warm file, full file, tail: one row of three runs
+  local name=$1 n=$2 a b r rates=()
+  for run in 1 2 3; do
+    a=$(wall "$(src "$3") ! $5") && b=$(wall "$(src "$4") ! $5") || { echo "| $name | failed | | | |"; return; }
+    r=$(awk -v n="$n" -v m="$rw" -v a="$a" -v b="$b" 'BEGIN{printf "%.1f", (b > a) ? (n-m)/(b-a) : 0}')
+    rates+=("$r")
+  done
+  printf '%s\n' "${rates[@]}" | sort -g | awk -v name="$name" -v n="$n" -v m="$rw" \
+    '{v[NR]=$1} END{printf "| %s | %d | %s, %s, %s | %.1f | %.1f |\n", name, n-m, v[1], v[2], v[3], v[2], v[3]-v[1]}'
+}
+{
+  echo "### Steady rate of the stitched chain at $size (stitch-mode=all, a queue after each element)"
+  echo
+  echo "Each run: the frames after the first $rw over the time they add to a run of the first $rw"
+  echo "(start-up, the CUDA context and the warm-up cancel out); three runs."
+  echo
+  echo "| chain | frames timed | frames/s, three runs | median | spread |"
+  echo "| --- | --- | --- | --- | --- |"
+  steady "CUDA, frames in device memory (cudaupload)" "$rf" /tmp/rate/warm.gray /tmp/rate/frames.gray "$cuda_dev"
+  steady "CUDA, frames in system memory" "$rf" /tmp/rate/warm.gray /tmp/rate/frames.gray "$cuda_sys"
+  steady "CPU" "$cf" /tmp/rate/warm.gray /tmp/rate/cpu.gray "$cpu"
+  echo
+  echo "### Time per element, CUDA with frames in device memory (\`pipelines/element-times.sh\`)"
+  echo
+  bash "$(dirname "$0")/../element-times.sh" --skip "$rw" "$(src /tmp/rate/frames.gray) ! $cuda_dev" 2> "$out/rates-element-times.err" ||
+    echo "failed (see rates-element-times.err)"
+} | tee "$out/rates.md"
+grep -q '| failed' "$out/rates.md" && status=1
 pack
 fi
 if want soak && [ "$sframes" -gt 0 ]; then

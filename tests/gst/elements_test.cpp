@@ -18,6 +18,8 @@
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
 #include <gst/cuda/gstcudacontext.h>
 #include <gst/cuda/gstcudamemory.h>
+
+#include "aeromosaic_cuda.h"
 #endif
 
 #include "core/backend.h"
@@ -264,6 +266,92 @@ GPU_TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
     gst_buffer_unref(out);
     gst_harness_teardown(h);
   }
+}
+
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+// A GRAY8 frame in CUDA memory of `ctx` that its producer is still writing:
+// `img` copied in on the context's default stream behind a kernel of
+// `delay_ms` (where GStreamer 1.22's GstCuda elements write).
+GstBuffer* cuda_frame_written_late(GstCudaContext* ctx, const cv::Mat& img, float delay_ms) {
+  gst_cuda_memory_init_once();
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_GRAY8, img.cols, img.rows);
+  GstAllocator* alloc = gst_allocator_find(GST_CUDA_MEMORY_TYPE_NAME);
+  GstMemory* mem = gst_cuda_allocator_alloc(GST_CUDA_ALLOCATOR(alloc), ctx, &info);
+  gst_object_unref(alloc);
+  EXPECT_NE(mem, nullptr);
+  const std::size_t pitch = static_cast<std::size_t>(GST_CUDA_MEMORY_CAST(mem)->info.stride[0]);
+  GstBuffer* buf = gst_buffer_new();
+  gst_buffer_append_memory(buf, mem);
+  gst_buffer_add_video_meta_full(buf, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_GRAY8, img.cols, img.rows, 1,
+                                 GST_CUDA_MEMORY_CAST(mem)->info.offset, GST_CUDA_MEMORY_CAST(mem)->info.stride);
+  cv::Mat grey;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  auto* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(pitch * img.rows));
+  for (int r = 0; r < img.rows; ++r) std::memcpy(staged + r * pitch, grey.ptr(r), static_cast<std::size_t>(img.cols));
+  GstMapInfo map;
+  EXPECT_TRUE(gst_memory_map(mem, &map, static_cast<GstMapFlags>(GST_MAP_WRITE | GST_MAP_CUDA)));
+  cuda::write_behind_a_long_kernel(map.data, staged, pitch * img.rows, delay_ms, gst_cuda_context_get_handle(ctx));
+  gst_memory_unmap(mem, &map);
+  // The copy reads the staging memory until it has run: it goes with the buffer.
+  gst_mini_object_set_qdata(GST_MINI_OBJECT(buf), g_quark_from_static_string("staged"), staged,
+                            [](gpointer p) { cuda::pinned_free(p); });
+  GST_BUFFER_PTS(buf) = 0;
+  return buf;
+}
+#endif
+
+// A frame in CUDA memory of a context of its own (not the extractor's) that
+// its producer hands over while still writing it on that context's default
+// stream, behind a 200 ms kernel: orbextract backend=cuda waits for it, and
+// the features are those of the frame as written.
+GPU_TEST(OrbExtract, ACudaFrameStillBeingWrittenIsReadOnceWritten) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  const cv::Mat img = texture(640, 480);
+  const Features ref = features_of(img, *make_portable_orb_extractor(OrbOptions{}));
+  GstCudaContext* ctx = gst_cuda_context_new(0);
+  ASSERT_NE(ctx, nullptr);
+  GstHarness* h = harness_with_bus("orbextract backend=cuda");
+  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=GRAY8,width=640,height=480,framerate=30/1");
+  ASSERT_EQ(gst_harness_push(h, cuda_frame_written_late(ctx, img, 200.0f)), GST_FLOW_OK);
+  GstBuffer* out = gst_harness_pull(h);
+  ASSERT_NE(out, nullptr);
+  GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  expect_same_features(ref, features_of(m), "written behind a long kernel");
+  gst_buffer_unref(out);
+  gst_harness_teardown(h);
+  gst_object_unref(ctx);
+#else
+  GTEST_SKIP() << "a build without GstCuda";
+#endif
+}
+
+// The same for mosaicstitch backend=cuda: the frame is drawn as written.
+GPU_TEST(MosaicStitch, ACudaFrameStillBeingWrittenIsDrawnOnceWritten) {
+#ifdef AEROMOSAIC_HAVE_GSTCUDA
+  const cv::Mat img = texture(640, 480);
+  const std::string dir = temp_dir("late-cuda-frame");
+  GstCudaContext* ctx = gst_cuda_context_new(0);
+  ASSERT_NE(ctx, nullptr);
+  GstHarness* h = harness_with_bus(
+      ("orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch backend=cuda location=" + dir + "/m.png").c_str());
+  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=GRAY8,width=640,height=480,framerate=30/1");
+  ASSERT_EQ(gst_harness_push(h, cuda_frame_written_late(ctx, img, 200.0f)), GST_FLOW_OK);
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  gst_harness_teardown(h);
+  gst_object_unref(ctx);
+  const cv::Mat m = cv::imread(dir + "/m.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(m.cols, 640);
+  ASSERT_EQ(m.rows, 480);
+  cv::Mat grey, drawn;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(m, drawn, cv::COLOR_BGRA2GRAY);
+  EXPECT_LE(cv::norm(grey, drawn, cv::NORM_INF), 1.0) << "the frame as written, not the memory before";
+  std::filesystem::remove_all(dir);
+#else
+  GTEST_SKIP() << "a build without GstCuda";
+#endif
 }
 
 // cudaupload asks its neighbours for a CUDA context: orbextract backend=cuda

@@ -155,6 +155,27 @@ GPU_TEST(CudaOrb, FrameAndDescriptorsStayOnTheDevice) {
   }
 }
 
+// A frame handed over in device memory while its producer is still writing
+// it on the default stream (where a GstCuda element of GStreamer 1.22
+// writes; the extractor's stream is non-blocking): the features are those of
+// the frame as written, not of the black it held under a 200 ms kernel.
+GPU_TEST(CudaOrb, AFrameStillBeingWrittenIsReadOnceWritten) {
+  const cv::Mat g = testing::to_gray(testing::terrain()(cv::Rect(300, 500, 1280, 720)));
+  auto extractor = make_feature_extractor(OrbOptions{}, Backend::Cuda);
+  Features expected, got;
+  extractor->extract(testing::gray_view(g), expected);
+  ASSERT_GT(expected.size(), 1000u);
+  cuda::DeviceFrame frame;
+  const cv::Mat black = cv::Mat::zeros(g.size(), CV_8UC1);
+  frame.upload(black.data, black.cols, black.rows, black.step[0]);
+  std::uint8_t* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(frame.pitch() * g.rows));
+  for (int r = 0; r < g.rows; ++r) std::memcpy(staged + r * frame.pitch(), g.ptr(r), g.cols);
+  cuda::write_behind_a_long_kernel(const_cast<std::uint8_t*>(frame.data()), staged, frame.pitch() * g.rows, 200.0f);
+  extractor->extract_device({frame.data(), g.cols, g.rows, frame.pitch()}, nullptr, got);
+  cuda::pinned_free(staged);
+  expect_same_features(expected, got, "written behind a long kernel");
+}
+
 // The device's grid selection against the host's on random candidates:
 // crowded cells and empty ones, weak corners, the limit reached in the
 // first pass or the second, the grid off, counts that are no multiple of 32

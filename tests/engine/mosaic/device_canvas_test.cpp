@@ -451,6 +451,34 @@ GPU_TEST(CudaCanvas, FramesInDeviceMemoryDrawAsFromHostMemory) {
 #endif
 }
 
+// A frame handed over in device memory while its producer is still writing
+// it on the default stream (a GstCuda element of GStreamer 1.22 writes
+// there; the canvas's stream is non-blocking): it is drawn as written, not
+// as the memory held before, here black under a 200 ms kernel.
+GPU_TEST(CudaCanvas, AFrameStillBeingWrittenIsDrawnOnceWritten) {
+#ifdef AEROMOSAIC_HAVE_CUDA
+  const CanvasOptions o = options(Backend::Cuda, 128, BlendMode::Overwrite);
+  const View v = view(2);
+  const cv::Mat bgr = v.bgr(cv::Rect(0, 0, 320, 200)).clone();
+  cv::Mat grey;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  cuda::DeviceFrame g;
+  const cv::Mat black = cv::Mat::zeros(grey.size(), CV_8UC1);
+  g.upload(black.data, black.cols, black.rows, black.step);
+  // The frame's rows at the device pitch, in page-locked memory.
+  std::uint8_t* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(g.pitch() * grey.rows));
+  for (int r = 0; r < grey.rows; ++r) std::memcpy(staged + r * g.pitch(), grey.ptr(r), grey.cols);
+  cuda::write_behind_a_long_kernel(const_cast<std::uint8_t*>(g.data()), staged, g.pitch() * grey.rows, 200.0f);
+  FrameView dg = grey_view(g.data(), g.pitch(), grey.cols, grey.rows);
+  dg.on_device = true;
+  Canvas a(o), b(o);
+  a.warp(dg, v.H);
+  b.warp(grey_view(grey.data, grey.step, grey.cols, grey.rows), v.H);
+  expect_identical_mosaics(a, b);
+  cuda::pinned_free(staged);
+#endif
+}
+
 // The device's conversion of one YUV sample: BT.601 studio range within a
 // level of OpenCV's (which rounds its fixed-point coefficients; it also
 // takes luma below 16 as 16, where the standard's equations go on below
