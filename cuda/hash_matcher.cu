@@ -74,6 +74,12 @@ __global__ void __launch_bounds__(kFillThreads)
 // SearchHashingMatching: blockDim = (Q queries, M tables). Thread (q, t)
 // scans query q's bucket in table t; then thread (q, 0) merges the M partial
 // results of its query. Query descriptors are staged in shared memory.
+// A bucket is scanned kInFlight candidates at a time: their indices, then
+// their descriptors, loaded before the first is compared, so a thread waits
+// on memory once per group rather than twice per candidate; they are
+// offered in bucket order, so the result is the serial scan's.
+constexpr int kInFlight = 4;
+
 __global__ void search_hash_kernel(const ulonglong2* __restrict__ train, int n_train, const unsigned* __restrict__ offsets,
                                    const unsigned* __restrict__ indices, int m, const ulonglong2* __restrict__ query,
                                    int n_query, int4* __restrict__ out) {
@@ -96,9 +102,23 @@ __global__ void search_hash_kernel(const ulonglong2* __restrict__ train, int n_t
     const unsigned long long* a = qd + 4 * lq;
     const unsigned long long w = a[t >> 3];
     const int k = static_cast<int>((w >> ((t & 7) * 8)) & 0xffu);
-    const unsigned begin = offsets[t * kOffsets + k], end = offsets[t * kOffsets + k + 1];
+    const unsigned begin = __ldg(offsets + t * kOffsets + k), end = __ldg(offsets + t * kOffsets + k + 1);
     const unsigned* idx = indices + static_cast<size_t>(t) * n_train;
-    for (unsigned e = begin; e < end; ++e) {
+    unsigned e = begin;
+    for (; e + kInFlight <= end; e += kInFlight) {
+      int i[kInFlight];
+      ulonglong2 lo[kInFlight], hi[kInFlight];
+#pragma unroll
+      for (int j = 0; j < kInFlight; ++j) i[j] = static_cast<int>(__ldg(idx + e + j));
+#pragma unroll
+      for (int j = 0; j < kInFlight; ++j) {
+        lo[j] = __ldg(train + 2 * i[j]);
+        hi[j] = __ldg(train + 2 * i[j] + 1);
+      }
+#pragma unroll
+      for (int j = 0; j < kInFlight; ++j) best.offer(i[j], hamming(a, lo[j], hi[j]));
+    }
+    for (; e < end; ++e) {
       const int i = static_cast<int>(__ldg(idx + e));
       const ulonglong2 lo = __ldg(train + 2 * i), hi = __ldg(train + 2 * i + 1);
       best.offer(i, hamming(a, lo, hi));
@@ -247,7 +267,11 @@ void DeviceMatcher::search_hash(const std::uint64_t* q, std::size_t n, std::vect
   if (d.n_tables <= 0) throw std::logic_error("search_hash before train with tables");
   timing_ = run_search(d, q, n, on_device, out, [&](const ulonglong2* query) {
     const int m = d.n_tables;
-    const int Q = m <= 16 ? 64 : 32;  // Q x M threads per block, at most 1024
+    // Q x M threads per block. A frame's few thousand queries in blocks of
+    // 64 were 79 blocks for the H100's 132 multiprocessors, each thread's
+    // scan a chain of dependent loads with too few warps to hide them:
+    // blocks of 16 queries (8 past 16 tables) fill the device several times.
+    const int Q = m <= 16 ? 16 : 8;
     const dim3 block(Q, m);
     const std::size_t shmem = Q * 4 * sizeof(unsigned long long) + Q * m * sizeof(int4);
     const int blocks = static_cast<int>((n + Q - 1) / Q);

@@ -137,13 +137,14 @@ if want rates; then
 size=${RATE_SIZE:-2704x1521}
 w=${size%x*} h=${size#*x}
 rf=${RATE_FRAMES:-1100} rw=${RATE_WARMUP:-100} cf=${CPU_RATE_FRAMES:-200}
-fb=$((w * h))
-# A circle, so that 1,100 frames stay over the map; raw GRAY8, no decoding.
-aeromosaic-render-flight --out /tmp/rate --frames "$rf" --size ${w}x${h} --path circle --format gray > /dev/null 2>&1 || status=1
-head -c $((fb * rw)) /tmp/rate/frames.gray > /tmp/rate/warm.gray
-head -c $((fb * cf)) /tmp/rate/frames.gray > /tmp/rate/cpu.gray
+fb=$((w * h * 3 / 2))
+# A circle, so that 1,100 frames stay over the map; raw NV12 (cudaupload of
+# GStreamer 1.22 takes no GRAY8), no decoding.
+aeromosaic-render-flight --out /tmp/rate --frames "$rf" --size ${w}x${h} --path circle --format nv12 > /dev/null 2>&1 || status=1
+head -c $((fb * rw)) /tmp/rate/frames.nv12 > /tmp/rate/warm.nv12
+head -c $((fb * cf)) /tmp/rate/frames.nv12 > /tmp/rate/cpu.nv12
 Q="queue max-size-buffers=4 max-size-time=0 max-size-bytes=0"
-src() { echo "filesrc location=$1 blocksize=$fb ! rawvideoparse format=gray8 width=$w height=$h framerate=30/1 ! $Q"; }
+src() { echo "filesrc location=$1 blocksize=$fb ! rawvideoparse format=nv12 width=$w height=$h framerate=30/1 ! $Q"; }
 # No location: writing a mosaic of 1,100 frames at EOS would be in the time.
 cuda_dev="cudaupload ! video/x-raw(memory:CUDAMemory) ! $Q ! orbextract backend=cuda ! $Q ! hashmatch backend=cuda ! $Q ! mosaicstitch stitch-mode=all backend=cuda ! fakesink"
 cuda_sys="orbextract backend=cuda ! $Q ! hashmatch backend=cuda ! $Q ! mosaicstitch stitch-mode=all backend=cuda ! fakesink"
@@ -173,13 +174,13 @@ steady() {  # name, frames, warm file, full file, tail: one row of three runs
   echo
   echo "| chain | frames timed | frames/s, three runs | median | spread |"
   echo "| --- | --- | --- | --- | --- |"
-  steady "CUDA, frames in device memory (cudaupload)" "$rf" /tmp/rate/warm.gray /tmp/rate/frames.gray "$cuda_dev"
-  steady "CUDA, frames in system memory" "$rf" /tmp/rate/warm.gray /tmp/rate/frames.gray "$cuda_sys"
-  steady "CPU" "$cf" /tmp/rate/warm.gray /tmp/rate/cpu.gray "$cpu"
+  steady "CUDA, frames in device memory (cudaupload)" "$rf" /tmp/rate/warm.nv12 /tmp/rate/frames.nv12 "$cuda_dev"
+  steady "CUDA, frames in system memory" "$rf" /tmp/rate/warm.nv12 /tmp/rate/frames.nv12 "$cuda_sys"
+  steady "CPU" "$cf" /tmp/rate/warm.nv12 /tmp/rate/cpu.nv12 "$cpu"
   echo
   echo "### Time per element, CUDA with frames in device memory (\`pipelines/element-times.sh\`)"
   echo
-  bash "$(dirname "$0")/../element-times.sh" --skip "$rw" "$(src /tmp/rate/frames.gray) ! $cuda_dev" 2> "$out/rates-element-times.err" ||
+  bash "$(dirname "$0")/../element-times.sh" --skip "$rw" "$(src /tmp/rate/frames.nv12) ! $cuda_dev" 2> "$out/rates-element-times.err" ||
     echo "failed (see rates-element-times.err)"
 } | tee "$out/rates.md"
 grep -q '| failed' "$out/rates.md" && status=1

@@ -269,29 +269,34 @@ GPU_TEST(OrbExtract, CudaMemoryInputGivesTheFeaturesOfSystemMemory) {
 }
 
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
-// A GRAY8 frame in CUDA memory of `ctx` that its producer is still writing:
-// `img` copied in on the context's default stream behind a kernel of
-// `delay_ms` (where GStreamer 1.22's GstCuda elements write).
+// An NV12 frame in CUDA memory of `ctx` (GstCuda 1.22 allocates no GRAY8)
+// that its producer is still writing: `img`'s luma and grey chroma copied in
+// on the context's default stream behind a kernel of `delay_ms` (where
+// GStreamer 1.22's GstCuda elements write).
 GstBuffer* cuda_frame_written_late(GstCudaContext* ctx, const cv::Mat& img, float delay_ms) {
   gst_cuda_memory_init_once();
   GstVideoInfo info;
-  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_GRAY8, img.cols, img.rows);
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_NV12, img.cols, img.rows);
   GstAllocator* alloc = gst_allocator_find(GST_CUDA_MEMORY_TYPE_NAME);
   GstMemory* mem = gst_cuda_allocator_alloc(GST_CUDA_ALLOCATOR(alloc), ctx, &info);
   gst_object_unref(alloc);
   EXPECT_NE(mem, nullptr);
-  const std::size_t pitch = static_cast<std::size_t>(GST_CUDA_MEMORY_CAST(mem)->info.stride[0]);
+  const GstVideoInfo& layout = GST_CUDA_MEMORY_CAST(mem)->info;
+  const std::size_t pitch = static_cast<std::size_t>(layout.stride[0]);
+  const std::size_t chroma = static_cast<std::size_t>(layout.offset[1]);
+  const std::size_t bytes = chroma + static_cast<std::size_t>(layout.stride[1]) * ((img.rows + 1) / 2);
   GstBuffer* buf = gst_buffer_new();
   gst_buffer_append_memory(buf, mem);
-  gst_buffer_add_video_meta_full(buf, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_GRAY8, img.cols, img.rows, 1,
-                                 GST_CUDA_MEMORY_CAST(mem)->info.offset, GST_CUDA_MEMORY_CAST(mem)->info.stride);
+  gst_buffer_add_video_meta_full(buf, GST_VIDEO_FRAME_FLAG_NONE, GST_VIDEO_FORMAT_NV12, img.cols, img.rows, 2,
+                                 const_cast<gsize*>(layout.offset), const_cast<gint*>(layout.stride));
   cv::Mat grey;
   cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
-  auto* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(pitch * img.rows));
+  auto* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(bytes));
+  std::memset(staged, 128, bytes);
   for (int r = 0; r < img.rows; ++r) std::memcpy(staged + r * pitch, grey.ptr(r), static_cast<std::size_t>(img.cols));
   GstMapInfo map;
   EXPECT_TRUE(gst_memory_map(mem, &map, static_cast<GstMapFlags>(GST_MAP_WRITE | GST_MAP_CUDA)));
-  cuda::write_behind_a_long_kernel(map.data, staged, pitch * img.rows, delay_ms, gst_cuda_context_get_handle(ctx));
+  cuda::write_behind_a_long_kernel(map.data, staged, bytes, delay_ms, gst_cuda_context_get_handle(ctx));
   gst_memory_unmap(mem, &map);
   // The copy reads the staging memory until it has run: it goes with the buffer.
   gst_mini_object_set_qdata(GST_MINI_OBJECT(buf), g_quark_from_static_string("staged"), staged,
@@ -312,7 +317,7 @@ GPU_TEST(OrbExtract, ACudaFrameStillBeingWrittenIsReadOnceWritten) {
   GstCudaContext* ctx = gst_cuda_context_new(0);
   ASSERT_NE(ctx, nullptr);
   GstHarness* h = harness_with_bus("orbextract backend=cuda");
-  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=GRAY8,width=640,height=480,framerate=30/1");
+  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=NV12,width=640,height=480,framerate=30/1");
   ASSERT_EQ(gst_harness_push(h, cuda_frame_written_late(ctx, img, 200.0f)), GST_FLOW_OK);
   GstBuffer* out = gst_harness_pull(h);
   ASSERT_NE(out, nullptr);
@@ -336,7 +341,7 @@ GPU_TEST(MosaicStitch, ACudaFrameStillBeingWrittenIsDrawnOnceWritten) {
   ASSERT_NE(ctx, nullptr);
   GstHarness* h = harness_with_bus(
       ("orbextract backend=cuda ! hashmatch backend=cuda ! mosaicstitch backend=cuda location=" + dir + "/m.png").c_str());
-  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=GRAY8,width=640,height=480,framerate=30/1");
+  gst_harness_set_src_caps_str(h, "video/x-raw(memory:CUDAMemory),format=NV12,width=640,height=480,framerate=30/1");
   ASSERT_EQ(gst_harness_push(h, cuda_frame_written_late(ctx, img, 200.0f)), GST_FLOW_OK);
   EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
   gst_harness_teardown(h);
@@ -347,7 +352,11 @@ GPU_TEST(MosaicStitch, ACudaFrameStillBeingWrittenIsDrawnOnceWritten) {
   cv::Mat grey, drawn;
   cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
   cv::cvtColor(m, drawn, cv::COLOR_BGRA2GRAY);
-  EXPECT_LE(cv::norm(grey, drawn, cv::NORM_INF), 1.0) << "the frame as written, not the memory before";
+  // The frame's luma, converted by the caps' BT.601 studio range: a few
+  // levels from the grey of full range, far from the memory before.
+  cv::Mat expected;
+  grey.convertTo(expected, CV_8U, 255.0 / 219.0, -16.0 * 255.0 / 219.0);
+  EXPECT_LE(cv::norm(expected, drawn, cv::NORM_INF), 3.0) << "the frame as written, not the memory before";
   std::filesystem::remove_all(dir);
 #else
   GTEST_SKIP() << "a build without GstCuda";

@@ -15,10 +15,11 @@
 #include "same_features.h"
 #include "test_util.h"
 
+#include "gpu.h"
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
 #include "cuda_orb.h"
-#include "gpu.h"
 #endif
 
 namespace aeromosaic {

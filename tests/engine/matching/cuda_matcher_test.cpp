@@ -10,9 +10,10 @@
 #include "matching/nearest.h"
 #include "test_util.h"
 
+#include "gpu.h"
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
-#include "gpu.h"
 #endif
 
 namespace aeromosaic {

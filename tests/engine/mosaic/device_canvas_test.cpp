@@ -21,9 +21,10 @@
 #include "test_util.h"
 #include "mosaic/tile_device.h"
 
+#include "gpu.h"
+
 #ifdef AEROMOSAIC_HAVE_CUDA
 #include "aeromosaic_cuda.h"
-#include "gpu.h"
 #endif
 
 namespace aeromosaic {
