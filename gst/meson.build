@@ -3,8 +3,10 @@ gst_dep = dependency('gstreamer-1.0', version: '>= 1.22', required: true)
 gst_base_dep = dependency('gstreamer-base-1.0', version: '>= 1.22')
 gst_video_dep = dependency('gstreamer-video-1.0', version: '>= 1.22')
 
+# libm: gst_aero_keypoint_scale_size's sqrt.
+libm_dep = meson.get_compiler('c').find_library('m', required: false)
 meta_lib = library('gstaeromosaicmeta-1.0', 'meta/aeromosaicmeta.c',
-  dependencies: [gst_dep, gst_video_dep],
+  dependencies: [gst_dep, gst_video_dep, libm_dep],
   version: '0.1.0',
   install: true)
 install_headers('meta/aeromosaicmeta.h', subdir: 'gstreamer-1.0/gst/aeromosaic')

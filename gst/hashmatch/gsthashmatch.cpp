@@ -295,7 +295,8 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
   GstAeroFeaturesMeta* fm = gst_buffer_get_aero_features_meta(buf);
   if (!fm) {
     GST_ELEMENT_ERROR(self, STREAM, FORMAT,
-                      ("hashmatch received a frame without ORB features: put orbextract upstream of hashmatch"),
+                      ("hashmatch received a frame without ORB features: put orbextract upstream of hashmatch (a scaler "
+                       "between them that changes the display aspect ratio drops them)"),
                       ("buffer %" GST_PTR_FORMAT " has no GstAeroFeaturesMeta", buf));
     return GST_FLOW_ERROR;
   }
@@ -328,7 +329,7 @@ static GstFlowReturn gst_hash_match_transform_ip(GstBaseTransform* trans, GstBuf
     for (aeromosaic::Keypoint& k : f.keypoints) {
       k.x = static_cast<float>(k.x * sx);
       k.y = static_cast<float>(k.y * sy);
-      k.size = static_cast<float>(k.size * std::sqrt(sx * sy));
+      k.size = static_cast<float>(gst_aero_keypoint_scale_size(k.size, sx, sy));
     }
   }
   f.width = st.base_width;

@@ -1,6 +1,7 @@
 /* gst-aeromosaic buffer metas. */
 #include "aeromosaicmeta.h"
 
+#include <math.h>
 #include <string.h>
 
 #include <gst/video/video.h>
@@ -8,6 +9,56 @@
 static const gchar *meta_tags[] = { GST_META_TAG_VIDEO_STR,
   GST_META_TAG_VIDEO_SIZE_STR, GST_META_TAG_VIDEO_ORIENTATION_STR, NULL
 };
+
+/* ---- scaling ---- */
+
+/* The scale factors of a video scale transform for a meta whose coordinates
+ * are pixels of a width x height frame, or FALSE where the meta cannot
+ * follow the transform and is to be dropped.
+ *
+ * videoscale and videoconvertscale (GStreamer 1.22) call the transform with
+ * nothing but the input and output video infos. When the display aspect
+ * ratio (width x par_n / par_d over height) of the two differs, they
+ * letterbox the picture into a centred part of the output by default
+ * (add-borders=true, borders computed from the two ratios), and stretch it
+ * over the whole output with add-borders=false: the infos are the same
+ * either way, so the transform cannot tell where the picture went. Scaling
+ * by out/in per axis would be wrong in the first case, offsetting by the
+ * borders wrong in the second; so such a scale drops the metas ("a meta is
+ * dropped rather than wrong"), and hashmatch and mosaicstitch say so when a
+ * frame comes without them. The ratios are compared as the scaler compares
+ * them, reduced fractions, equal or not; when they are equal it adds no
+ * borders and the picture fills the output, so out/in per axis is exact
+ * (with the same ratio but other pixels, 640x360 at 1:1 to 640x640 at 16:9,
+ * the two factors differ, and that is still exact). */
+static gboolean
+scale_factors (const GstVideoMetaTransform * t, guint width, guint height,
+    gdouble * sx, gdouble * sy)
+{
+  const GstVideoInfo *in = t->in_info, *out = t->out_info;
+  gint in_n, in_d, out_n, out_d;
+
+  if (width == 0 || height == 0)
+    return FALSE;
+  if (!gst_util_fraction_multiply (GST_VIDEO_INFO_WIDTH (in),
+          GST_VIDEO_INFO_HEIGHT (in), GST_VIDEO_INFO_PAR_N (in),
+          GST_VIDEO_INFO_PAR_D (in), &in_n, &in_d)
+      || !gst_util_fraction_multiply (GST_VIDEO_INFO_WIDTH (out),
+          GST_VIDEO_INFO_HEIGHT (out), GST_VIDEO_INFO_PAR_N (out),
+          GST_VIDEO_INFO_PAR_D (out), &out_n, &out_d))
+    return FALSE;               /* no ratio to compare: cannot tell */
+  if (in_n != out_n || in_d != out_d)
+    return FALSE;
+  *sx = (gdouble) GST_VIDEO_INFO_WIDTH (out) / width;
+  *sy = (gdouble) GST_VIDEO_INFO_HEIGHT (out) / height;
+  return TRUE;
+}
+
+gdouble
+gst_aero_keypoint_scale_size (gdouble size, gdouble sx, gdouble sy)
+{
+  return size * sqrt (sx * sy);
+}
 
 /* ---- features meta ---- */
 
@@ -132,16 +183,17 @@ features_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
     GstVideoMetaTransform *t = data;
     gdouble sx, sy;
     guint i;
-    if (src->width == 0 || src->height == 0)
+    if (!scale_factors (t, src->width, src->height, &sx, &sy))
       return FALSE;
-    sx = (gdouble) GST_VIDEO_INFO_WIDTH (t->out_info) / src->width;
-    sy = (gdouble) GST_VIDEO_INFO_HEIGHT (t->out_info) / src->height;
     dst = features_copy (dest, src, GST_VIDEO_INFO_WIDTH (t->out_info),
         GST_VIDEO_INFO_HEIGHT (t->out_info));
+    if (dst == NULL)
+      return FALSE;             /* dest not writable */
     for (i = 0; i < dst->n_features; i++) {
-      dst->keypoints[i].x = (gfloat) (src->keypoints[i].x * sx);
-      dst->keypoints[i].y = (gfloat) (src->keypoints[i].y * sy);
-      dst->keypoints[i].size = (gfloat) (src->keypoints[i].size * (sx + sy) / 2);
+      GstAeroKeypoint *k = &dst->keypoints[i];
+      k->x = (gfloat) (k->x * sx);
+      k->y = (gfloat) (k->y * sy);
+      k->size = (gfloat) gst_aero_keypoint_scale_size (k->size, sx, sy);
     }
     return TRUE;
   }
@@ -239,23 +291,24 @@ transform_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
 {
   GstAeroTransformMeta *src = (GstAeroTransformMeta *) meta;
   GstAeroTransformMeta *dst;
+  gdouble sx = 1.0, sy = 1.0;
   (void) buffer;
 
   if (GST_META_TRANSFORM_IS_COPY (type)) {
     GstMetaTransformCopy *copy = data;
     if (copy->region)
       return FALSE;
-  } else if (!GST_VIDEO_META_TRANSFORM_IS_SCALE (type) || src->width == 0
-      || src->height == 0) {
+  } else if (!GST_VIDEO_META_TRANSFORM_IS_SCALE (type)
+      || !scale_factors (data, src->width, src->height, &sx, &sy)) {
     return FALSE;
   }
   dst = gst_buffer_add_aero_transform_meta (dest);
+  if (dst == NULL)
+    return FALSE;               /* dest not writable */
   memcpy (((guint8 *) dst) + sizeof (GstMeta), ((guint8 *) src) + sizeof (GstMeta),
       sizeof (GstAeroTransformMeta) - sizeof (GstMeta));
   if (GST_VIDEO_META_TRANSFORM_IS_SCALE (type)) {
     GstVideoMetaTransform *t = data;
-    gdouble sx = (gdouble) GST_VIDEO_INFO_WIDTH (t->out_info) / src->width;
-    gdouble sy = (gdouble) GST_VIDEO_INFO_HEIGHT (t->out_info) / src->height;
     dst->width = GST_VIDEO_INFO_WIDTH (t->out_info);
     dst->height = GST_VIDEO_INFO_HEIGHT (t->out_info);
     scale_homography (dst->H_ref, sx, sy);

@@ -4,8 +4,9 @@
  * so that applications can read what orbextract and hashmatch attach.
  *
  * Both metas are tagged "video", "size" and "orientation": they are copied on
- * a whole-buffer copy, rescaled by a video scale transform, and dropped by any
- * other transform (rather than kept wrong).
+ * a whole-buffer copy, rescaled by a video scale transform that keeps the
+ * display aspect ratio, and dropped by one that changes it and by any other
+ * transform (rather than kept wrong).
  */
 #ifndef __GST_AEROMOSAIC_META_H__
 #define __GST_AEROMOSAIC_META_H__
@@ -193,6 +194,23 @@ GstAeroFeaturesMeta *gst_buffer_add_aero_features_meta (GstBuffer * buffer,
 void gst_aero_features_meta_set_device_descriptors (GstAeroFeaturesMeta * meta,
     gpointer device_descriptors, gpointer owner, GBoxedCopyFunc owner_ref,
     GDestroyNotify owner_unref);
+
+/**
+ * gst_aero_keypoint_scale_size:
+ * @size: a keypoint's @size (patch diameter), pixels
+ * @sx: horizontal scale factor
+ * @sy: vertical scale factor
+ *
+ * The one rule for a keypoint's size when its frame is scaled by @sx and
+ * @sy: a patch of diameter @size becomes an ellipse of axes @sx x @size and
+ * @sy x @size, and the size kept is the diameter of the circle of the same
+ * area, sqrt (@sx x @sy) x @size. For a uniform scale that is @sx x @size.
+ * The metas' scale transform and hashmatch (which registers frames of a
+ * stream whose size changes at its first frame's size) both use it.
+ *
+ * Returns: the scaled size, pixels
+ */
+gdouble gst_aero_keypoint_scale_size (gdouble size, gdouble sx, gdouble sy);
 
 #define gst_buffer_get_aero_features_meta(b) \
   ((GstAeroFeaturesMeta *) gst_buffer_get_meta ((b), GST_AERO_FEATURES_META_API_TYPE))

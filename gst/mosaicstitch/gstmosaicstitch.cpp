@@ -584,7 +584,8 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   const GstAeroTransformMeta* tm = gst_buffer_get_aero_transform_meta(inbuf);
   if (!tm) {
     GST_ELEMENT_ERROR(self, STREAM, FORMAT,
-                      ("mosaicstitch received a frame without a transform: put orbextract ! hashmatch upstream"),
+                      ("mosaicstitch received a frame without a transform: put orbextract ! hashmatch upstream (a scaler "
+                       "between them that changes the display aspect ratio drops it)"),
                       ("buffer %" GST_PTR_FORMAT " has no GstAeroTransformMeta", inbuf));
     return GST_FLOW_ERROR;
   }

@@ -1,4 +1,5 @@
 // GstHarness and pipeline tests of orbextract, hashmatch and mosaicstitch.
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -433,6 +434,170 @@ TEST(Metas, VideoScaleRescalesKeypointsAndTransforms) {
   gst_harness_teardown(h);
 }
 
+// How many metas of `api` a buffer carries.
+int count_metas(GstBuffer* buf, GType api) {
+  gpointer state = nullptr;
+  int n = 0;
+  while (gst_buffer_iterate_meta_filtered(buf, &state, api)) ++n;
+  return n;
+}
+
+// A homography with every entry set, perspective terms included.
+constexpr gdouble kHomography[9] = {0.98, -0.17, 30.0, 0.19, 1.02, -12.0, 2e-5, -3e-5, 1.0};
+
+// A 640x360 BGR frame carrying both metas with known values, pushed through
+// `launch` (a scaler and the caps it scales to): the buffer that comes out.
+GstBuffer* scaled_frame_with_metas(const char* launch) {
+  GstHarness* h = gst_harness_new_parse(launch);
+  gst_harness_set_src_caps_str(h, caps_string("BGR", 640, 360).c_str());
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, 640, 360);
+  GstBuffer* in = buffer_from(texture(640, 360), &info);
+  const GstAeroKeypoint kp[2] = {{100.f, 50.f, 31.f, 90.f, 0.5f, 0}, {600.f, 300.f, 62.f, 10.f, 0.25f, 2}};
+  const guint8 desc[2 * GST_AERO_DESCRIPTOR_BYTES] = {1, 2, 3};
+  gst_buffer_add_aero_features_meta(in, 4, 640, 360, 2, kp, desc);
+  GstAeroTransformMeta* t = gst_buffer_add_aero_transform_meta(in);
+  t->frame_id = 4;
+  t->status = GST_AERO_TRANSFORM_OK;
+  t->width = 640;
+  t->height = 360;
+  std::memcpy(t->H_ref, kHomography, sizeof kHomography);
+  std::memcpy(t->H_world, kHomography, sizeof kHomography);
+  EXPECT_EQ(gst_harness_push(h, in), GST_FLOW_OK);
+  GstBuffer* out = gst_harness_pull(h);
+  gst_harness_teardown(h);
+  return out;
+}
+
+// S H S^-1 for S = diag(sx, sy, 1), entry by entry.
+void expect_scaled_homography(const gdouble* h, double sx, double sy) {
+  const double expected[9] = {kHomography[0],      kHomography[1] * sx / sy, kHomography[2] * sx,
+                              kHomography[3] * sy / sx, kHomography[4],      kHomography[5] * sy,
+                              kHomography[6] / sx, kHomography[7] / sy,      kHomography[8]};
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(h[i], expected[i], 1e-12 * std::abs(expected[i])) << "entry " << i;
+}
+
+// Same display aspect ratio, half the size: every coordinate halves, and
+// exactly one meta of each kind comes out.
+TEST(Metas, AspectPreservingScaleIsExactAndKeepsOneOfEach) {
+  GstBuffer* out = scaled_frame_with_metas("videoscale ! capsfilter caps=video/x-raw,width=320,height=180");
+  ASSERT_NE(out, nullptr);
+  EXPECT_EQ(count_metas(out, GST_AERO_FEATURES_META_API_TYPE), 1);
+  EXPECT_EQ(count_metas(out, GST_AERO_TRANSFORM_META_API_TYPE), 1);
+  const GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr);
+  EXPECT_EQ(m->frame_id, 4u);
+  EXPECT_EQ(m->width, 320u);
+  EXPECT_EQ(m->height, 180u);
+  ASSERT_EQ(m->n_features, 2u);
+  EXPECT_EQ(m->keypoints[0].x, 50.f);
+  EXPECT_EQ(m->keypoints[0].y, 25.f);
+  EXPECT_EQ(m->keypoints[0].size, 15.5f);
+  EXPECT_EQ(m->keypoints[0].angle, 90.f);
+  EXPECT_EQ(m->keypoints[1].x, 300.f);
+  EXPECT_EQ(m->keypoints[1].y, 150.f);
+  EXPECT_EQ(m->keypoints[1].size, 31.f);
+  EXPECT_EQ(m->keypoints[1].octave, 2);
+  EXPECT_EQ(m->descriptors[2], 3);
+  const GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(t->width, 320u);
+  EXPECT_EQ(t->height, 180u);
+  const gdouble half[9] = {0.98, -0.17, 15.0, 0.19, 1.02, -6.0, 4e-5, -6e-5, 1.0};
+  for (int i = 0; i < 9; ++i) {
+    EXPECT_DOUBLE_EQ(t->H_world[i], half[i]) << "entry " << i;
+    EXPECT_DOUBLE_EQ(t->H_ref[i], half[i]) << "entry " << i;
+  }
+  gst_buffer_unref(out);
+}
+
+// 640x360 to 640x640 with the pixel aspect ratio left free: videoscale keeps
+// the picture's shape with 16:9 pixels, no borders. Each axis scales on its
+// own, and a keypoint's size by the one rule, the geometric mean.
+TEST(Metas, AnamorphicScaleKeepsThemWithOneSizeRule) {
+  GstBuffer* out = scaled_frame_with_metas("videoscale ! capsfilter caps=video/x-raw,width=640,height=640");
+  ASSERT_NE(out, nullptr);
+  const double sy = 640.0 / 360.0;
+  const GstAeroFeaturesMeta* m = gst_buffer_get_aero_features_meta(out);
+  ASSERT_NE(m, nullptr) << "the display aspect ratio did not change: kept";
+  EXPECT_EQ(count_metas(out, GST_AERO_FEATURES_META_API_TYPE), 1);
+  EXPECT_EQ(m->height, 640u);
+  ASSERT_EQ(m->n_features, 2u);
+  EXPECT_EQ(m->keypoints[0].x, 100.f);
+  EXPECT_FLOAT_EQ(m->keypoints[0].y, static_cast<float>(50.0 * sy));
+  EXPECT_FLOAT_EQ(m->keypoints[0].size, 31.f * 4.f / 3.f) << "sqrt(sx * sy) = 4/3";
+  EXPECT_FLOAT_EQ(gst_aero_keypoint_scale_size(31.0, 1.0, sy), 31.f * 4.f / 3.f);
+  const GstAeroTransformMeta* t = gst_buffer_get_aero_transform_meta(out);
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(count_metas(out, GST_AERO_TRANSFORM_META_API_TYPE), 1);
+  expect_scaled_homography(t->H_world, 1.0, sy);
+  expect_scaled_homography(t->H_ref, 1.0, sy);
+  gst_buffer_unref(out);
+}
+
+// 640x360 to 640x640 square pixels: videoscale letterboxes by default
+// (add-borders), and stretches with add-borders=false, and a meta's
+// transform cannot tell which. The metas are dropped, not wrong.
+TEST(Metas, AspectChangingScaleDropsThem) {
+  for (const char* launch : {"videoscale ! capsfilter caps=video/x-raw,width=640,height=640,pixel-aspect-ratio=1/1",
+                             "videoscale add-borders=false ! "
+                             "capsfilter caps=video/x-raw,width=640,height=640,pixel-aspect-ratio=1/1",
+                             "videoconvertscale ! capsfilter caps=video/x-raw,width=640,height=360,pixel-aspect-ratio=2/1"}) {
+    GstBuffer* out = scaled_frame_with_metas(launch);
+    ASSERT_NE(out, nullptr) << launch;
+    EXPECT_EQ(count_metas(out, GST_AERO_FEATURES_META_API_TYPE), 0) << launch;
+    EXPECT_EQ(count_metas(out, GST_AERO_TRANSFORM_META_API_TYPE), 0) << launch;
+    gst_buffer_unref(out);
+  }
+}
+
+// Counts the criticals GLib logs while it is alive (a g_return_val_if_fail).
+class CriticalCounter {
+ public:
+  CriticalCounter() { previous_ = g_log_set_default_handler(count, &n_); }
+  ~CriticalCounter() { g_log_set_default_handler(previous_, nullptr); }
+  int count() const { return n_; }
+
+ private:
+  static void count(const gchar*, GLogLevelFlags level, const gchar*, gpointer n) {
+    if (level & G_LOG_LEVEL_CRITICAL) ++*static_cast<int*>(n);
+  }
+  GLogFunc previous_;
+  int n_ = 0;
+};
+
+// A transform into a buffer that is not writable adds nothing and says so
+// (FALSE), for a copy and for a scale, rather than writing through NULL.
+TEST(Metas, TransformIntoUnwritableBufferFailsCleanly) {
+  GstBuffer* src = gst_buffer_new();
+  gst_buffer_add_aero_features_meta(src, 1, 640, 360, 2, nullptr, nullptr);
+  GstAeroTransformMeta* tm = gst_buffer_add_aero_transform_meta(src);
+  tm->width = 640;
+  tm->height = 360;
+  GstBuffer* dest = gst_buffer_new();
+  gst_buffer_ref(dest);  // two references: not writable
+  GstVideoInfo in, out;
+  gst_video_info_set_format(&in, GST_VIDEO_FORMAT_BGR, 640, 360);
+  gst_video_info_set_format(&out, GST_VIDEO_FORMAT_BGR, 320, 180);
+  GstVideoMetaTransform scale = {&in, &out};
+  GstMetaTransformCopy copy = {FALSE, 0, static_cast<gsize>(-1)};
+  const GQuark scale_quark = gst_video_meta_transform_scale_get_quark();
+  const GQuark copy_quark = g_quark_from_static_string("gst-copy");
+  for (const GType api : {GST_AERO_FEATURES_META_API_TYPE, GST_AERO_TRANSFORM_META_API_TYPE}) {
+    GstMeta* meta = gst_buffer_get_meta(src, api);
+    ASSERT_NE(meta, nullptr);
+    CriticalCounter criticals;
+    EXPECT_FALSE(meta->info->transform_func(dest, meta, src, scale_quark, &scale)) << g_type_name(api);
+    EXPECT_FALSE(meta->info->transform_func(dest, meta, src, copy_quark, &copy)) << g_type_name(api);
+    EXPECT_GT(criticals.count(), 0) << "adding a meta to a buffer that is not writable is refused loudly";
+  }
+  EXPECT_EQ(gst_buffer_get_n_meta(dest, GST_AERO_FEATURES_META_API_TYPE), 0u);
+  EXPECT_EQ(gst_buffer_get_n_meta(dest, GST_AERO_TRANSFORM_META_API_TYPE), 0u);
+  gst_buffer_unref(dest);
+  gst_buffer_unref(dest);
+  gst_buffer_unref(src);
+}
+
 // backend=cuda registers frames exactly as the CPU does; without a GPU it is
 // a clear error at start.
 TEST(HashMatch, CudaBackendMatchesCpuOrFailsClearlyWithoutGpu) {
@@ -449,7 +614,9 @@ TEST(HashMatch, FrameWithoutFeaturesIsAnErrorNamingOrbextract) {
   GstHarness* h = harness_with_bus("hashmatch");
   gst_harness_set_src_caps_str(h, caps_string("BGR", 64, 64).c_str());
   EXPECT_EQ(gst_harness_push(h, gst_buffer_new_allocate(nullptr, 64 * 64 * 3, nullptr)), GST_FLOW_ERROR);
-  EXPECT_NE(pop_error(h->element).find("orbextract"), std::string::npos);
+  const std::string error = pop_error(h->element);
+  EXPECT_NE(error.find("orbextract"), std::string::npos);
+  EXPECT_NE(error.find("aspect ratio"), std::string::npos) << "names the scaler that drops features";
   gst_harness_teardown(h);
 }
 
@@ -488,7 +655,9 @@ TEST(MosaicStitch, FrameWithoutTransformIsAnError) {
   GstHarness* h = harness_with_bus("mosaicstitch");
   gst_harness_set_src_caps_str(h, caps_string("BGR", 64, 64).c_str());
   EXPECT_EQ(gst_harness_push(h, gst_buffer_new_allocate(nullptr, 64 * 64 * 3, nullptr)), GST_FLOW_ERROR);
-  EXPECT_NE(pop_error(h->element).find("hashmatch"), std::string::npos);
+  const std::string error = pop_error(h->element);
+  EXPECT_NE(error.find("hashmatch"), std::string::npos);
+  EXPECT_NE(error.find("aspect ratio"), std::string::npos) << "names the scaler that drops transforms";
   gst_harness_teardown(h);
 }
 
