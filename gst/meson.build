@@ -37,13 +37,19 @@ endif
 frameconvert_src = files('common/frameconvert.cpp')
 gst_common_inc = include_directories('common')
 
-# Installed where GStreamer looks without GST_PLUGIN_PATH, whatever the
-# prefix (the meta library and the tools follow the prefix; the plugin finds
-# the library through its run path).
+# Installed under the prefix as upstream plugins are, in LIBDIR/gstreamer-1.0:
+# GStreamer's own folder for a /usr prefix, one for GST_PLUGIN_PATH for any
+# other (-Dgst-plugins-dir puts it elsewhere). The run path is relative
+# ($ORIGIN), to the meta library in the same prefix: no absolute path in the
+# binary, and an installed tree that works wherever it is moved.
 plugins_install_dir = get_option('gst-plugins-dir')
 if plugins_install_dir == ''
-  plugins_install_dir = gst_dep.get_variable(pkgconfig: 'pluginsdir')
+  plugins_install_dir = get_option('libdir') / 'gstreamer-1.0'
 endif
+plugin_rpath = run_command(import('python').find_installation(), '-c',
+  'import os, sys; print(os.path.relpath(sys.argv[1], sys.argv[2]))',
+  get_option('prefix') / get_option('libdir'), get_option('prefix') / plugins_install_dir,
+  check: true).stdout().strip()
 gst_plugin = shared_library('gstaeromosaic',
   'plugin.cpp',
   'common/aeroenums.cpp',
@@ -58,6 +64,6 @@ gst_plugin = shared_library('gstaeromosaic',
   link_language: 'cpp',
   install: true,
   install_dir: plugins_install_dir,
-  install_rpath: get_option('prefix') / get_option('libdir'))
+  install_rpath: '$ORIGIN' / plugin_rpath)
 gst_plugin_built = true
 plugin_dir = meson.current_build_dir()

@@ -77,8 +77,8 @@ if get_option('b_sanitize') == 'none'
 endif
 
 # meson install into a scratch DESTDIR, and the plugin loaded from there
-# (not in sanitizer builds: gst-inspect-1.0 would load an instrumented
-# plugin without the sanitizer runtime).
+# through GST_PLUGIN_PATH (not in sanitizer builds: gst-inspect-1.0 would
+# load an instrumented plugin without the sanitizer runtime).
 if get_option('b_sanitize') == 'none'
   test('install', find_program('bash'),
     args: [meson.current_source_dir() / 'install_test.sh', meson.project_build_root(), plugins_install_dir,
