@@ -40,5 +40,6 @@ summary({
   'CUDA architectures': cuda_enabled ? get_option('cuda-arch') : '-',
   'GStreamer plugin': gst_plugin_built,
   'CUDA memory input (GstCuda)': gst_cuda_dep.found(),
+  'Meta library introspection (GstAeromosaic-1.0)': meta_gir_built,
   'Fuzzing': fuzzing,
 }, section: 'gst-aeromosaic')

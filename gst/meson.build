@@ -19,6 +19,37 @@ pkg.generate(meta_lib,
   subdirs: 'gstreamer-1.0',
   requires: ['gstreamer-1.0', 'gstreamer-video-1.0'])
 
+# GObject introspection of the meta library, GstAeromosaic-1.0 (the .gir
+# under datadir/gir-1.0, the .typelib under libdir/girepository-1.0): what
+# lets Python and other bindings read the metas (tests/gst/follow_flight.py).
+# Not in sanitizer builds by default: the scanner runs a program linked to the
+# instrumented library.
+introspection = get_option('introspection').disable_auto_if(get_option('b_sanitize') != 'none')
+gir_dep = dependency('gobject-introspection-1.0', required: introspection)
+gir_scanner = find_program('g-ir-scanner', required: introspection)
+meta_gir_built = gir_dep.found() and gir_scanner.found()
+if meta_gir_built
+  import('gnome').generate_gir(meta_lib,
+    sources: files('meta/aeromosaicmeta.h', 'meta/aeromosaicmeta.c'),
+    namespace: 'GstAeromosaic',
+    nsversion: '1.0',
+    identifier_prefix: 'Gst',
+    symbol_prefix: 'gst',
+    includes: ['Gst-1.0', 'GstVideo-1.0'],
+    header: 'gst/aeromosaic/aeromosaicmeta.h',
+    export_packages: 'gstreamer-aeromosaic-meta-1.0',
+    dependencies: [gst_dep, gst_video_dep],
+    # The scanner's dump program calls the *_get_type functions, and
+    # registering a meta API needs GStreamer initialised (as
+    # gst-plugins-base's own .gir files do), with no plugins loaded.
+    extra_args: ['--add-init-section=extern void gst_init(gint*,gchar**);' +
+      'g_setenv("GST_REGISTRY_1_0", "@0@", TRUE);'.format(meson.current_build_dir() / 'gir-registry.bin') +
+      'g_setenv("GST_PLUGIN_PATH_1_0", "", TRUE);g_setenv("GST_PLUGIN_SYSTEM_PATH_1_0", "", TRUE);' +
+      'gst_init(NULL,NULL);'],
+    fatal_warnings: true,
+    install: true)
+endif
+
 # video/x-raw(memory:CUDAMemory) input through GstCuda, in CUDA builds where
 # gst-plugins-bad's CUDA library (libgstreamer-plugins-bad1.0-dev) is present.
 plugin_args = ['-DAEROMOSAIC_VERSION="@0@"'.format(meson.project_version()), '-DPACKAGE="gst-aeromosaic"']

@@ -234,6 +234,32 @@ gst_buffer_add_aero_features_meta (GstBuffer * buffer, guint64 frame_id,
   return m;
 }
 
+GstAeroFeaturesMeta *
+gst_buffer_get_aero_features_meta (GstBuffer * buffer)
+{
+  g_return_val_if_fail (GST_IS_BUFFER (buffer), NULL);
+  return (GstAeroFeaturesMeta *) gst_buffer_get_meta (buffer,
+      GST_AERO_FEATURES_META_API_TYPE);
+}
+
+const GstAeroKeypoint *
+gst_aero_features_meta_get_keypoints (const GstAeroFeaturesMeta * meta,
+    guint * n_keypoints)
+{
+  g_return_val_if_fail (meta != NULL && n_keypoints != NULL, NULL);
+  *n_keypoints = meta->n_features;
+  return meta->keypoints;
+}
+
+const guint8 *
+gst_aero_features_meta_get_descriptors (const GstAeroFeaturesMeta * meta,
+    gsize * n_bytes)
+{
+  g_return_val_if_fail (meta != NULL && n_bytes != NULL, NULL);
+  *n_bytes = (gsize) meta->n_features * GST_AERO_DESCRIPTOR_BYTES;
+  return meta->descriptors;
+}
+
 /* ---- transform meta ---- */
 
 GType
@@ -337,6 +363,14 @@ gst_buffer_add_aero_transform_meta (GstBuffer * buffer)
   g_return_val_if_fail (gst_buffer_is_writable (buffer), NULL);
   return (GstAeroTransformMeta *) gst_buffer_add_meta (buffer,
       GST_AERO_TRANSFORM_META_INFO, NULL);
+}
+
+GstAeroTransformMeta *
+gst_buffer_get_aero_transform_meta (GstBuffer * buffer)
+{
+  g_return_val_if_fail (GST_IS_BUFFER (buffer), NULL);
+  return (GstAeroTransformMeta *) gst_buffer_get_meta (buffer,
+      GST_AERO_TRANSFORM_META_API_TYPE);
 }
 
 const gchar *

@@ -7,6 +7,10 @@
  * a whole-buffer copy, rescaled by a video scale transform that keeps the
  * display aspect ratio, and dropped by one that changes it and by any other
  * transform (rather than kept wrong).
+ *
+ * The functions are real exported symbols with GObject-introspection
+ * annotations: the library's GstAeromosaic-1.0 typelib lets Python and other
+ * bindings read the metas (tests/gst/follow_flight.py).
  */
 #ifndef __GST_AEROMOSAIC_META_H__
 #define __GST_AEROMOSAIC_META_H__
@@ -161,7 +165,7 @@ const GstMetaInfo *gst_aero_transform_meta_get_info (void);
 #define GST_AERO_TRANSFORM_META_INFO (gst_aero_transform_meta_get_info ())
 
 /**
- * gst_buffer_add_aero_features_meta:
+ * gst_buffer_add_aero_features_meta: (skip)
  * @buffer: a writable #GstBuffer
  * @frame_id: frame index
  * @width: frame width the features were computed at
@@ -170,7 +174,9 @@ const GstMetaInfo *gst_aero_transform_meta_get_info (void);
  * @keypoints: (nullable): @n_features keypoints to copy, or NULL to leave them zeroed
  * @descriptors: (nullable): @n_features x 32 bytes to copy, or NULL to leave them zeroed
  *
- * Adds a features meta owning one allocation that holds both arrays.
+ * Adds a features meta owning one allocation that holds both arrays. Not
+ * introspected: the length of @descriptors, @n_features x 32, has no
+ * annotation (bindings read features metas; orbextract makes them).
  *
  * Returns: (transfer none): the new meta
  */
@@ -179,7 +185,7 @@ GstAeroFeaturesMeta *gst_buffer_add_aero_features_meta (GstBuffer * buffer,
     const GstAeroKeypoint * keypoints, const guint8 * descriptors);
 
 /**
- * gst_aero_features_meta_set_device_descriptors:
+ * gst_aero_features_meta_set_device_descriptors: (skip)
  * @meta: a features meta
  * @device_descriptors: a device copy of the meta's descriptors
  *     (@n_features x 32 bytes, see #GstAeroFeaturesMeta)
@@ -190,10 +196,50 @@ GstAeroFeaturesMeta *gst_buffer_add_aero_features_meta (GstBuffer * buffer,
  *
  * Records a device copy of the descriptors: @memory_type becomes CUDA. The
  * copy is shared, not duplicated, when the buffer or the meta is copied.
+ * Not introspected: device memory and its owner's functions are for C.
  */
 void gst_aero_features_meta_set_device_descriptors (GstAeroFeaturesMeta * meta,
     gpointer device_descriptors, gpointer owner, GBoxedCopyFunc owner_ref,
     GDestroyNotify owner_unref);
+
+/**
+ * gst_buffer_get_aero_features_meta:
+ * @buffer: a #GstBuffer
+ *
+ * Finds the features meta orbextract attached to @buffer.
+ *
+ * Returns: (transfer none) (nullable): the features meta of @buffer, or NULL
+ *     where it has none
+ */
+GstAeroFeaturesMeta *gst_buffer_get_aero_features_meta (GstBuffer * buffer);
+
+/**
+ * gst_aero_features_meta_get_keypoints:
+ * @meta: a features meta
+ * @n_keypoints: (out): where to store the number of keypoints, @n_features
+ *
+ * The keypoints as an array, for bindings that cannot follow the
+ * @keypoints pointer of the struct.
+ *
+ * Returns: (transfer none) (array length=n_keypoints): the meta's keypoints,
+ *     valid as long as the meta
+ */
+const GstAeroKeypoint *gst_aero_features_meta_get_keypoints (const
+    GstAeroFeaturesMeta * meta, guint * n_keypoints);
+
+/**
+ * gst_aero_features_meta_get_descriptors:
+ * @meta: a features meta
+ * @n_bytes: (out): where to store the size of the block, @n_features x 32
+ *
+ * The descriptors as one block of bytes, descriptor i at i x 32, for
+ * bindings that cannot follow the @descriptors pointer of the struct.
+ *
+ * Returns: (transfer none) (array length=n_bytes): the meta's descriptors,
+ *     valid as long as the meta
+ */
+const guint8 *gst_aero_features_meta_get_descriptors (const
+    GstAeroFeaturesMeta * meta, gsize * n_bytes);
 
 /**
  * gst_aero_keypoint_scale_size:
@@ -201,19 +247,17 @@ void gst_aero_features_meta_set_device_descriptors (GstAeroFeaturesMeta * meta,
  * @sx: horizontal scale factor
  * @sy: vertical scale factor
  *
- * The one rule for a keypoint's size when its frame is scaled by @sx and
- * @sy: a patch of diameter @size becomes an ellipse of axes @sx x @size and
- * @sy x @size, and the size kept is the diameter of the circle of the same
- * area, sqrt (@sx x @sy) x @size. For a uniform scale that is @sx x @size.
+ * The one rule for a keypoint's size when its frame is scaled by @sx
+ * horizontally and @sy vertically: a patch of diameter @size becomes an
+ * ellipse of axes @sx x @size and @sy x @size, and the size kept is the
+ * diameter of the circle of the same area, sqrt (@sx x @sy) x @size. For a
+ * uniform scale that is @sx x @size.
  * The metas' scale transform and hashmatch (which registers frames of a
  * stream whose size changes at its first frame's size) both use it.
  *
  * Returns: the scaled size, pixels
  */
 gdouble gst_aero_keypoint_scale_size (gdouble size, gdouble sx, gdouble sy);
-
-#define gst_buffer_get_aero_features_meta(b) \
-  ((GstAeroFeaturesMeta *) gst_buffer_get_meta ((b), GST_AERO_FEATURES_META_API_TYPE))
 
 /**
  * gst_buffer_add_aero_transform_meta:
@@ -226,11 +270,33 @@ gdouble gst_aero_keypoint_scale_size (gdouble size, gdouble sx, gdouble sy);
  */
 GstAeroTransformMeta *gst_buffer_add_aero_transform_meta (GstBuffer * buffer);
 
-#define gst_buffer_get_aero_transform_meta(b) \
-  ((GstAeroTransformMeta *) gst_buffer_get_meta ((b), GST_AERO_TRANSFORM_META_API_TYPE))
+/**
+ * gst_buffer_get_aero_transform_meta:
+ * @buffer: a #GstBuffer
+ *
+ * Finds the transform meta hashmatch attached to @buffer.
+ *
+ * Returns: (transfer none) (nullable): the transform meta of @buffer, or NULL
+ *     where it has none
+ */
+GstAeroTransformMeta *gst_buffer_get_aero_transform_meta (GstBuffer * buffer);
 
-/* Human-readable names: "ok", "lost", "new-segment"; "rigid", ... */
+/**
+ * gst_aero_transform_status_to_string:
+ * @status: a #GstAeroTransformStatus
+ *
+ * Returns: the status's name as the trajectory file writes it: "ok", "lost",
+ *     "new-segment"
+ */
 const gchar *gst_aero_transform_status_to_string (GstAeroTransformStatus status);
+
+/**
+ * gst_aero_transform_model_to_string:
+ * @model: a #GstAeroTransformModel
+ *
+ * Returns: the model's name as the trajectory file writes it: "rigid",
+ *     "similarity", "affine", "homography"
+ */
 const gchar *gst_aero_transform_model_to_string (GstAeroTransformModel model);
 
 G_END_DECLS

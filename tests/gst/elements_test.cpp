@@ -598,6 +598,27 @@ TEST(Metas, TransformIntoUnwritableBufferFailsCleanly) {
   gst_buffer_unref(src);
 }
 
+// The getters are functions the library exports (bindings call them), not
+// macros; the array accessors bindings use give the struct's arrays.
+TEST(Metas, GettersAreExportedFunctions) {
+  GstAeroFeaturesMeta* (*get_features)(GstBuffer*) = &gst_buffer_get_aero_features_meta;
+  GstAeroTransformMeta* (*get_transform)(GstBuffer*) = &gst_buffer_get_aero_transform_meta;
+  GstBuffer* buf = gst_buffer_new();
+  EXPECT_EQ(get_features(buf), nullptr);
+  EXPECT_EQ(get_transform(buf), nullptr);
+  GstAeroFeaturesMeta* f = gst_buffer_add_aero_features_meta(buf, 0, 8, 8, 3, nullptr, nullptr);
+  GstAeroTransformMeta* t = gst_buffer_add_aero_transform_meta(buf);
+  EXPECT_EQ(get_features(buf), f);
+  EXPECT_EQ(get_transform(buf), t);
+  guint n_keypoints = 0;
+  gsize n_bytes = 0;
+  EXPECT_EQ(gst_aero_features_meta_get_keypoints(f, &n_keypoints), f->keypoints);
+  EXPECT_EQ(n_keypoints, 3u);
+  EXPECT_EQ(gst_aero_features_meta_get_descriptors(f, &n_bytes), f->descriptors);
+  EXPECT_EQ(n_bytes, 3u * GST_AERO_DESCRIPTOR_BYTES);
+  gst_buffer_unref(buf);
+}
+
 // backend=cuda registers frames exactly as the CPU does; without a GPU it is
 // a clear error at start.
 TEST(HashMatch, CudaBackendMatchesCpuOrFailsClearlyWithoutGpu) {

@@ -5,14 +5,17 @@
  *   ./follow-flight 'DIR/frame_%05d.jpg' [TRAJECTORY.jsonl]
  *
  * It runs multifilesrc ! jpegdec ! videoconvert ! orbextract ! hashmatch !
- * fakesink, reads each frame's GstAeroTransformMeta in a probe on the
- * sink's pad, and prints one line per frame: its status, segment, whether
- * it is a keyframe, its inliers, and where its centre lands in the segment
- * (H_world applied to it). The tracking events hashmatch posts on the bus
- * (lost, recovered, new-segment) get a line each. With a second argument,
- * hashmatch also writes the trajectory there. Exits 1 on a pipeline error.
+ * fakesink, reads each frame's metas in a probe on the sink's pad, and
+ * prints two lines per frame: from the GstAeroFeaturesMeta its number of
+ * features, its first and last keypoints and its first descriptor; from the
+ * GstAeroTransformMeta its status, segment, whether it is a keyframe, its
+ * inliers, and where its centre lands in the segment (H_world applied to
+ * it). The tracking events hashmatch posts on the bus (lost, recovered,
+ * new-segment) get a line each. With a second argument, hashmatch also
+ * writes the trajectory there. Exits 1 on a pipeline error.
  * tests/gst/install_test.sh builds it against an installed tree and checks
- * its lines against that trajectory; docs/metas.md describes the metas.
+ * its lines against that trajectory and against those of its Python twin,
+ * follow_flight.py; docs/metas.md describes the metas.
  */
 #include <stdio.h>
 
@@ -21,9 +24,18 @@
 
 static GstPadProbeReturn on_buffer(GstPad *pad, GstPadProbeInfo *info, gpointer user_data) {
   GstBuffer *buffer = GST_PAD_PROBE_INFO_BUFFER(info);
+  const GstAeroFeaturesMeta *f = gst_buffer_get_aero_features_meta(buffer);
   const GstAeroTransformMeta *t = gst_buffer_get_aero_transform_meta(buffer);
   (void) pad;
   (void) user_data;
+  if (f != NULL && f->n_features > 0) {
+    /* One printf a line: the bus is read, and printed, on the main thread. */
+    const GstAeroKeypoint *first = &f->keypoints[0], *last = &f->keypoints[f->n_features - 1];
+    char hex[2 * GST_AERO_DESCRIPTOR_BYTES + 1];
+    for (int i = 0; i < GST_AERO_DESCRIPTOR_BYTES; i++) snprintf(hex + 2 * i, 3, "%02x", f->descriptors[i]);
+    printf("features %" G_GUINT64_FORMAT " n %u first %.3f %.3f last %.3f %.3f descriptor %s\n", f->frame_id,
+           f->n_features, first->x, first->y, last->x, last->y, hex);
+  }
   if (t == NULL) return GST_PAD_PROBE_OK;
   if (t->status == GST_AERO_TRANSFORM_LOST) {
     printf("frame %" G_GUINT64_FORMAT " lost\n", t->frame_id);

@@ -78,11 +78,25 @@ endif
 
 # meson install into a scratch DESTDIR, and the plugin loaded from there
 # through GST_PLUGIN_PATH (not in sanitizer builds: gst-inspect-1.0 would
-# load an instrumented plugin without the sanitizer runtime).
+# load an instrumented plugin without the sanitizer runtime). With
+# introspection, tests/gst/follow_flight.py too, through a python3 that has
+# gi: the first on PATH, else the system's (python3-gi installs there, and a
+# pyenv or venv python3 first on PATH does not see it).
 if get_option('b_sanitize') == 'none'
+  python_gi = ''
+  if meta_gir_built
+    pymod = import('python')
+    foreach name : ['python3', '/usr/bin/python3']
+      py = pymod.find_installation(name, modules: ['gi'], required: false)
+      if python_gi == '' and py.found()
+        python_gi = py.full_path()
+      endif
+    endforeach
+  endif
   test('install', find_program('bash'),
     args: [meson.current_source_dir() / 'install_test.sh', meson.project_build_root(), plugins_install_dir,
-           get_option('prefix'), get_option('libdir'), test_plugins_dir, get_option('gst-plugins-dir')],
+           get_option('prefix'), get_option('libdir'), test_plugins_dir, get_option('gst-plugins-dir'),
+           meta_gir_built.to_string(), python_gi],
     timeout: 120, depends: [gst_plugin, render_flight, metrics_tool])
 endif
 
