@@ -551,19 +551,19 @@ TEST(Metas, AspectChangingScaleDropsThem) {
   }
 }
 
-// Counts the criticals GLib logs while it is alive (a g_return_val_if_fail).
+// Counts the criticals of the meta library (no log domain: a
+// g_return_val_if_fail) while it is alive: the newest handler of a domain
+// takes its messages, and removing it gives them back to the one before.
 class CriticalCounter {
  public:
-  CriticalCounter() { previous_ = g_log_set_default_handler(count, &n_); }
-  ~CriticalCounter() { g_log_set_default_handler(previous_, nullptr); }
+  CriticalCounter() : id_(g_log_set_handler(nullptr, G_LOG_LEVEL_CRITICAL, count, &n_)) {}
+  ~CriticalCounter() { g_log_remove_handler(nullptr, id_); }
   int count() const { return n_; }
 
  private:
-  static void count(const gchar*, GLogLevelFlags level, const gchar*, gpointer n) {
-    if (level & G_LOG_LEVEL_CRITICAL) ++*static_cast<int*>(n);
-  }
-  GLogFunc previous_;
+  static void count(const gchar*, GLogLevelFlags, const gchar*, gpointer n) { ++*static_cast<int*>(n); }
   int n_ = 0;
+  guint id_;
 };
 
 // A transform into a buffer that is not writable adds nothing and says so
