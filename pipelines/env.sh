@@ -7,7 +7,8 @@ if [ -f "$build/gst/libgstaeromosaic.so" ]; then
   export GST_PLUGIN_PATH="$build/gst${GST_PLUGIN_PATH:+:$GST_PLUGIN_PATH}"
 fi
 if ! gst-inspect-1.0 aeromosaic >/dev/null 2>&1; then
-  echo "the aeromosaic plugin is not found: run pipelines/build.sh first" >&2
+  echo "the aeromosaic plugin is not found: run pipelines/build.sh first, or set GST_PLUGIN_PATH to the" \
+    "folder an install put it in (LIBDIR/gstreamer-1.0 under its prefix)" >&2
   exit 1
 fi
 # A tool of the build folder, else the installed one of that name.
