@@ -44,6 +44,24 @@ void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* con
 void write_behind_a_long_kernel(std::uint8_t* device_dst, const std::uint8_t* host_src, std::size_t bytes,
                                 float delay_ms, const void* context = nullptr);
 
+}  // namespace aeromosaic::cuda
+
+#include <memory>
+
+#include "core/image.h"
+
+namespace aeromosaic::cuda {
+
+// A frame's planes copied once into device memory of the runtime's context
+// (each row 256-byte aligned), the copy queued on that context's default
+// stream, where the backends wait for it before they read (so it is queued,
+// not waited for). Every CUDA stage reads the one copy: the extractor its
+// luma, the device canvas all its planes. The memory goes back to a pool
+// when the last holder lets go. `host` is in host memory (from page-locked
+// memory the copy is a direct DMA, and `host` must stay until a stage has
+// read the copy). Throws std::runtime_error on a CUDA failure.
+std::shared_ptr<const FrameView> upload_frame(const FrameView& host);
+
 // Page-locked host memory (cudaMallocHost): copies from it to the device are
 // direct DMA, asynchronous to the host. pinned_alloc throws
 // std::runtime_error on failure; is_pinned says whether `p` lies in such

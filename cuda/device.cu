@@ -2,6 +2,10 @@
 #include <cudaTypedefs.h>
 #include <cuda_runtime.h>
 
+#include <algorithm>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
@@ -182,6 +186,88 @@ void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* con
   CUcontext popped = nullptr;
   peer.pop(&popped);
   if (r != CUDA_SUCCESS) throw std::runtime_error("CUDA frame copy between contexts failed (CUresult " + std::to_string(r) + ")");
+}
+
+// ---- frames uploaded once ----
+
+namespace {
+
+// Device blocks of uploaded frames, kept for reuse by size: a pipeline has a
+// few frames in flight, each of the same size, so after the first few frames
+// no upload allocates. At most kKept blocks wait unused.
+class FramePool {
+ public:
+  static constexpr std::size_t kKept = 8;
+
+  std::uint8_t* take(std::size_t bytes) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      const auto it = free_.find(bytes);
+      if (it != free_.end()) {
+        std::uint8_t* p = it->second;
+        free_.erase(it);
+        return p;
+      }
+    }
+    void* p = nullptr;
+    check(cudaMalloc(&p, bytes), "allocating an uploaded frame");
+    return static_cast<std::uint8_t*>(p);
+  }
+  void give(std::uint8_t* p, std::size_t bytes) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (free_.size() < kKept) {
+      free_.emplace(bytes, p);
+      return;
+    }
+    cudaFree(p);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::multimap<std::size_t, std::uint8_t*> free_;
+};
+
+// Never destroyed: frames may be let go of while the process exits.
+FramePool& frame_pool() {
+  static FramePool* const p = new FramePool;
+  return *p;
+}
+
+struct UploadedFrame {
+  FrameView view;
+  std::uint8_t* block = nullptr;
+  std::size_t bytes = 0;
+  ~UploadedFrame() {
+    if (block) frame_pool().give(block, bytes);
+  }
+};
+
+}  // namespace
+
+std::shared_ptr<const FrameView> upload_frame(const FrameView& host) {
+  if (host.on_device) throw std::invalid_argument("upload_frame takes a frame in host memory");
+  const int planes = frame_planes(host.layout);
+  std::size_t row[3] = {}, offset[3] = {}, total = 0;
+  int rows[3] = {};
+  auto up = std::make_shared<UploadedFrame>();
+  up->view = host;
+  for (int i = 0; i < planes; ++i) {
+    frame_plane_size(host.layout, host.width, host.height, i, row[i], rows[i]);
+    up->view.pitch[i] = (row[i] + 255) / 256 * 256;
+    offset[i] = total;
+    total += up->view.pitch[i] * std::size_t(rows[i]);
+  }
+  up->bytes = std::max<std::size_t>(total, 1);
+  up->block = frame_pool().take(up->bytes);
+  for (int i = 0; i < planes; ++i) {
+    up->view.plane[i] = up->block + offset[i];
+    check(cudaMemcpy2DAsync(up->block + offset[i], up->view.pitch[i], host.plane[i], host.pitch[i], row[i],
+                            std::size_t(rows[i]), cudaMemcpyHostToDevice, cudaStreamLegacy),
+          "uploading a frame");
+  }
+  up->view.on_device = true;
+  up->view.device_context = nullptr;  // the runtime's
+  return std::shared_ptr<const FrameView>(up, &up->view);
 }
 
 // ---- for tests ----

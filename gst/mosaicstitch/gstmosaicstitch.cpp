@@ -84,6 +84,7 @@
 
 #include "core/files.h"
 #include "common/aeroenums.h"
+#include "common/deviceframemeta.h"
 #include "common/frameconvert.h"
 #include "common/pinnedallocator.h"
 #include "meta/aeromosaicmeta.h"
@@ -310,8 +311,15 @@ static gboolean gst_mosaic_stitch_propose_allocation(GstBaseTransform* trans, Gs
   GstCaps* caps = nullptr;
   gst_query_parse_allocation(query, &caps, nullptr);
   // Frames are mapped as GstVideoFrames: a video meta's strides and offsets
-  // (padded rows, a decoder's or camera's pitch) are read as they are.
+  // (padded rows, a decoder's or camera's pitch) are read as they are. A
+  // device canvas draws from orbextract's device copy of a frame where
+  // there is one, so it asks for it.
   gst_query_add_allocation_meta(query, GST_VIDEO_META_API_TYPE, nullptr);
+  {
+    const State& st = *GST_MOSAIC_STITCH(trans)->state;
+    if (st.mosaic && st.mosaic->canvas().takes_device_memory())
+      gst_query_add_allocation_meta(query, GST_AERO_DEVICE_FRAME_META_API_TYPE, nullptr);
+  }
   if (gst_aero_caps_have_cuda_memory(caps)) return TRUE;
   const gboolean answered =
       GST_BASE_TRANSFORM_CLASS(gst_mosaic_stitch_parent_class)->propose_allocation(trans, decide, query);
@@ -547,8 +555,17 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
     device_context = gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context);
   }
 #endif
+  // orbextract's device copy of the frame, where it made one: nothing to map
+  // or upload.
+  std::shared_ptr<const aeromosaic::FrameView> uploaded;
+  if (!device_context && st.mosaic->canvas().takes_device_memory()) {
+    uploaded = gst_buffer_get_aero_device_frame(inbuf);
+    if (uploaded && (uploaded->width != GST_VIDEO_INFO_WIDTH(&st.in_info) ||
+                     uploaded->height != GST_VIDEO_INFO_HEIGHT(&st.in_info) || !st.mosaic->canvas().takes(uploaded->layout)))
+      uploaded.reset();
+  }
   GstVideoFrame in;
-  if (!gst_video_frame_map(&in, &st.in_info, inbuf, map)) {
+  if (!uploaded && !gst_video_frame_map(&in, &st.in_info, inbuf, map)) {
     GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot read the video frame"), (nullptr));
     return false;
   }
@@ -557,7 +574,9 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
     // The device canvas takes grey and YUV frames as they are (and converts
     // each sample where it reads it); the CPU canvas takes BGR.
     aeromosaic::FrameView frame;
-    if (device_context) {
+    if (uploaded) {
+      frame = *uploaded;
+    } else if (device_context) {
       // Only the layouts of CUDA_SINK_FORMATS negotiate in CUDA memory.
       if (!aeromosaic::gst::frame_view(&in, frame))
         throw std::runtime_error(std::string("no device layout for ") +
@@ -577,11 +596,11 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
     }
     stats = st.mosaic->add(frame, tm->segment_id, H);
   } catch (const std::exception& e) {
-    gst_video_frame_unmap(&in);
+    if (!uploaded) gst_video_frame_unmap(&in);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));
     return false;
   }
-  gst_video_frame_unmap(&in);
+  if (!uploaded) gst_video_frame_unmap(&in);
   if (stats.tiles_touched > 0) st.dirty = true;
   const aeromosaic::Canvas& canvas = st.mosaic->canvas();
   if (stats.tiles_evicted > 0 && !st.warned_device_limit) {

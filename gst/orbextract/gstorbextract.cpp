@@ -17,7 +17,12 @@
  * downloaded. For system memory, backend=cuda offers upstream page-locked
  * memory, from which a frame's upload is a direct DMA. With backend=cuda the
  * descriptors also stay on the device, recorded in the meta for hashmatch
- * backend=cuda. backend=auto (the default) is cuda where a device is present.
+ * backend=cuda. Where downstream asks for it (mosaicstitch backend=cuda does,
+ * in its allocation answer), a grey, NV12 or I420 frame in system memory is
+ * uploaded whole, once: the features come from that copy's luma and the copy
+ * goes on with the buffer, so mosaicstitch draws from it and the frame
+ * crosses to the device once. backend=auto (the default) is cuda where a
+ * device is present.
  *
  * With `grid` on (the default), the frame is cut into `grid-cols` x
  * `grid-rows` cells with an equal share of `max-features` each, and cells left
@@ -60,6 +65,7 @@
 #endif
 
 #include "common/aeroenums.h"
+#include "common/deviceframemeta.h"
 #include "common/featuresmeta.h"
 #include "common/frameconvert.h"
 #include "common/pinnedallocator.h"
@@ -98,6 +104,8 @@ struct State {
   aeromosaic::gst::FrameConverter converter;
   guint64 frame_id = 0;
   bool cuda_input = false;                   // the caps say memory:CUDAMemory
+  bool share_frame = false;                  // downstream asked for the device copy of the frame
+  bool ask_share = false;                    // ask it at the next frame
   int warned_small[3] = {0, 0, 0};           // width, height, edge threshold last warned about
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   std::mutex cuda_context_lock;              // (GStreamer's debug log takes the object lock)
@@ -220,6 +228,7 @@ static gboolean gst_orb_extract_update(GstOrbExtract* self) {
                     aeromosaic::to_string(self->state->extractor->backend()), options.max_features, options.n_levels,
                     options.scale_factor, options.fast_threshold, options.grid ? "on" : "off", options.threads);
     warn_if_frames_small(self, options, GST_VIDEO_FILTER(self)->in_info);
+    self->state->ask_share = true;  // another backend may share differently
     return TRUE;
   } catch (const std::invalid_argument& e) {
     GST_ELEMENT_ERROR(self, LIBRARY, SETTINGS, ("Invalid orbextract settings: %s", e.what()), (nullptr));
@@ -254,6 +263,10 @@ static gboolean gst_orb_extract_set_info(GstVideoFilter* filter, GstCaps* incaps
   const aeromosaic::OrbOptions options = self->state->options;
   GST_OBJECT_UNLOCK(self);
   warn_if_frames_small(self, options, *in_info);  // (the filter's in_info is set after this returns)
+  // Whether downstream draws from the device copy of a frame is asked at
+  // the next frame, once downstream has these caps too.
+  self->state->share_frame = false;
+  self->state->ask_share = true;
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (self->state->cuda_input) {
     gst_cuda_memory_init_once();
@@ -372,11 +385,29 @@ static bool extract_on_device(GstOrbExtract* self, GstBuffer* buf) {
 }
 
 // A frame in system memory (or CUDA memory for a CPU extractor, downloaded
-// by the map), as gray through the converter.
+// by the map), as gray through the converter; for a CUDA extractor whose
+// downstream draws from the device copy, uploaded whole once, the features
+// from that copy's luma and the copy attached for downstream.
 static void extract_on_host(GstOrbExtract* self, GstBuffer* buf) {
   GstVideoFrame frame;
   if (!gst_video_frame_map(&frame, &GST_VIDEO_FILTER(self)->in_info, buf, GST_MAP_READ))
     throw std::runtime_error("cannot read the video frame");
+  aeromosaic::FrameView view;
+  if (self->state->share_frame && self->state->extractor->backend() == aeromosaic::Backend::Cuda &&
+      aeromosaic::gst::frame_view(&frame, view) && view.layout != aeromosaic::FrameLayout::Bgr) {
+    std::shared_ptr<const aeromosaic::FrameView> device;
+    try {
+      device = aeromosaic::cuda_upload_frame(view);
+      self->state->extractor->extract_device({device->plane[0], device->width, device->height, device->pitch[0]},
+                                             nullptr, self->state->features);
+    } catch (...) {
+      gst_video_frame_unmap(&frame);
+      throw;
+    }
+    gst_video_frame_unmap(&frame);
+    gst_buffer_add_aero_device_frame_meta(buf, std::move(device));
+    return;
+  }
   try {
     const cv::Mat gray = self->state->converter.view(&frame, GST_VIDEO_FORMAT_GRAY8);
     self->state->extractor->extract({gray.data, gray.cols, gray.rows, gray.step[0]}, self->state->features);
@@ -387,9 +418,33 @@ static void extract_on_host(GstOrbExtract* self, GstBuffer* buf) {
   gst_video_frame_unmap(&frame);
 }
 
+// A CUDA extractor shares its upload of a grey, NV12 or I420 frame in
+// system memory when downstream says it draws from one: an allocation query
+// of our own (an in-place filter need not be asked one by upstream), sent
+// once downstream has the caps, so at the first frame after them.
+static void ask_whether_downstream_draws_from_the_device_copy(GstOrbExtract* self) {
+  State& st = *self->state;
+  st.ask_share = false;
+  st.share_frame = false;
+  const GstVideoInfo& info = GST_VIDEO_FILTER(self)->in_info;
+  const GstVideoFormat format = GST_VIDEO_INFO_FORMAT(&info);
+  if (st.cuda_input || st.extractor->backend() != aeromosaic::Backend::Cuda ||
+      !(format == GST_VIDEO_FORMAT_GRAY8 || format == GST_VIDEO_FORMAT_NV12 || format == GST_VIDEO_FORMAT_I420))
+    return;
+  GstCaps* caps = gst_pad_get_current_caps(GST_BASE_TRANSFORM_SRC_PAD(self));
+  if (!caps) return;
+  GstQuery* q = gst_query_new_allocation(caps, FALSE);
+  if (gst_pad_peer_query(GST_BASE_TRANSFORM_SRC_PAD(self), q))
+    st.share_frame = gst_query_find_allocation_meta(q, GST_AERO_DEVICE_FRAME_META_API_TYPE, nullptr);
+  gst_query_unref(q);
+  gst_caps_unref(caps);
+  GST_INFO_OBJECT(self, "downstream %s from the device copy of a frame", st.share_frame ? "draws" : "does not draw");
+}
+
 static GstFlowReturn gst_orb_extract_transform_ip(GstBaseTransform* trans, GstBuffer* buf) {
   GstOrbExtract* self = GST_ORB_EXTRACT(trans);
   if (!gst_orb_extract_update(self)) return GST_FLOW_ERROR;
+  if (self->state->ask_share) ask_whether_downstream_draws_from_the_device_copy(self);
   try {
     if (!extract_on_device(self, buf)) extract_on_host(self, buf);
   } catch (const std::exception& e) {

@@ -43,6 +43,13 @@ void cuda_pinned_free(void* p) { cuda::pinned_free(p); }
 
 bool cuda_is_pinned(const void* p) { return cuda_available() && cuda::is_pinned(p); }
 
+std::shared_ptr<const FrameView> cuda_upload_frame(const FrameView& host) {
+  if (!cuda_available()) throw std::runtime_error("no device to upload a frame to: " + cuda_unavailable_reason());
+  if (host.layout == FrameLayout::Bgr || host.on_device)
+    throw std::invalid_argument("cuda_upload_frame takes a grey, NV12 or I420 frame in host memory");
+  return cuda::upload_frame(host);
+}
+
 CudaContext cuda_context() {
   if (!cuda_available()) return {};
   const cuda::RuntimeContext& c = cuda::runtime_context();
@@ -69,6 +76,10 @@ void* cuda_pinned_alloc(std::size_t) {
 void cuda_pinned_free(void*) {}
 
 bool cuda_is_pinned(const void*) { return false; }
+
+std::shared_ptr<const FrameView> cuda_upload_frame(const FrameView&) {
+  throw std::runtime_error("no device to upload a frame to: " + cuda_unavailable_reason());
+}
 
 std::string cuda_unavailable_reason() {
   return "this build has no CUDA backends (configure with -Dcuda=enabled where nvcc is installed)";

@@ -2,7 +2,10 @@
 #pragma once
 
 #include <cstddef>
+#include <memory>
 #include <string>
+
+#include "core/image.h"
 
 namespace aeromosaic {
 
@@ -38,6 +41,14 @@ CudaContext cuda_context();
 void* cuda_pinned_alloc(std::size_t bytes);
 void cuda_pinned_free(void* p);
 bool cuda_is_pinned(const void* p);
+
+// A grey, NV12 or I420 frame in host memory uploaded once to the CUDA
+// backends' device memory, for all their stages to read (the extractor its
+// luma through extract_device, the device canvas its planes): the copy is
+// queued, and the stages wait for it before they read. The memory is reused
+// once the last holder lets go. Throws std::runtime_error where CUDA is not
+// available, std::invalid_argument for a BGR frame or one in device memory.
+std::shared_ptr<const FrameView> cuda_upload_frame(const FrameView& host);
 
 const char* to_string(Backend backend);
 

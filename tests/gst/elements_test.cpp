@@ -364,6 +364,52 @@ GPU_TEST(MosaicStitch, ACudaFrameStillBeingWrittenIsDrawnOnceWritten) {
 #endif
 }
 
+// A frame in system memory crosses to the device once: orbextract
+// backend=cuda uploads it whole when mosaicstitch backend=cuda says (in its
+// allocation answer) that it draws from that copy, and mosaicstitch draws
+// from it. The mosaic is the one mosaicstitch draws from its own upload
+// (here behind an identity that forwards no allocation query, so orbextract
+// is never told and attaches nothing).
+GPU_TEST(MosaicStitch, DrawsFromOrbextractsUploadOfTheFrame) {
+  const std::string dir = temp_dir("one-upload");
+  int with_copy[2] = {0, 0};
+  for (int shared = 0; shared < 2; ++shared) {
+    const std::string launch = std::string("orbextract backend=cuda ! hashmatch backend=cuda ! ") +
+                               (shared ? "" : "identity drop-allocation=true ! ") +
+                               "mosaicstitch name=ms stitch-mode=all backend=cuda location=" + dir + "/m" +
+                               std::to_string(shared) + ".png";
+    GstHarness* h = harness_with_bus(launch.c_str());
+    GstElement* ms = gst_bin_get_by_name(GST_BIN(h->element), "ms");
+    ASSERT_NE(ms, nullptr);
+    GstPad* pad = gst_element_get_static_pad(ms, "sink");
+    gst_pad_add_probe(
+        pad, GST_PAD_PROBE_TYPE_BUFFER,
+        [](GstPad*, GstPadProbeInfo* info, gpointer counter) {
+          const GType api = g_type_from_name("GstAeroDeviceFrameMetaAPI");
+          if (api && gst_buffer_get_meta(GST_PAD_PROBE_INFO_BUFFER(info), api)) ++*static_cast<int*>(counter);
+          return GST_PAD_PROBE_OK;
+        },
+        &with_copy[shared], nullptr);
+    gst_object_unref(pad);
+    gst_object_unref(ms);
+    gst_harness_set_src_caps_str(h, caps_string("NV12", 640, 480).c_str());
+    GstVideoInfo info;
+    gst_video_info_set_format(&info, GST_VIDEO_FORMAT_NV12, 640, 480);
+    for (int i = 0; i < 4; ++i)
+      ASSERT_EQ(gst_harness_push(h, buffer_from(texture(640, 480, 100 + 60 * i, 100), &info)), GST_FLOW_OK);
+    EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+    EXPECT_EQ(pop_error(h->element), "");
+    gst_harness_teardown(h);
+  }
+  EXPECT_EQ(with_copy[1], 4) << "every frame came with orbextract's device copy";
+  EXPECT_EQ(with_copy[0], 0) << "no copy where orbextract was not asked";
+  const cv::Mat a = cv::imread(dir + "/m0.png", cv::IMREAD_UNCHANGED), b = cv::imread(dir + "/m1.png", cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(a.empty());
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "the same mosaic from one upload as from two";
+  std::filesystem::remove_all(dir);
+}
+
 // cudaupload asks its neighbours for a CUDA context: orbextract backend=cuda
 // offers the extractor's own, so the frames arrive in memory the kernels
 // read where it is (no copy between contexts).
