@@ -19,6 +19,8 @@ endif
 
 opencv_dep = dependency('opencv4', version: '>= 4.5').as_system()
 eigen_dep = dependency('eigen3', version: '>= 3.3').as_system()
+# Header-only (nlohmann-json3-dev): the JSON the engine writes and reads (src/io).
+json_dep = dependency('nlohmann_json', version: '>= 3.11').as_system()
 threads_dep = dependency('threads')
 
 # CUDA backends: kernels in a static library behind host headers without CUDA

@@ -9,7 +9,7 @@ set -euo pipefail
 # decoders and cudaupload for CUDA-memory input).
 # gobject-introspection and libgirepository1.0-dev build the meta library's
 # GstAeromosaic-1.0 .gir and .typelib (for Python and other bindings).
-packages=(meson ninja-build pkg-config g++ libopencv-dev libeigen3-dev
+packages=(meson ninja-build pkg-config g++ libopencv-dev libeigen3-dev nlohmann-json3-dev
   libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev libgstreamer-plugins-bad1.0-dev
   gstreamer1.0-tools gstreamer1.0-plugins-base gstreamer1.0-plugins-good
   gstreamer1.0-plugins-bad gstreamer1.0-libav gobject-introspection libgirepository1.0-dev)

@@ -7,7 +7,7 @@
 #   geometry  RANSAC and the transform models
 #   tracking  keyframes, registration, segments
 #   mosaic    the tiled canvas and the mosaic
-#   io        the trajectory format and JSON
+#   io        the trajectory format and JSON (nlohmann-json)
 # sim/ (rendered flights, accuracy metrics) is a library of its own that
 # only the tests and tools link; tools/ are the programs.
 engine_sources = []
@@ -22,7 +22,7 @@ if host_machine.cpu_family() == 'x86_64' and cxx.has_argument('-mpopcnt')
 endif
 
 engine_inc = include_directories('.')
-engine_deps = [opencv_dep, eigen_dep, threads_dep]
+engine_deps = [opencv_dep, eigen_dep, json_dep, threads_dep]
 engine_link = []
 if cuda_enabled
   engine_args += '-DAEROMOSAIC_HAVE_CUDA'

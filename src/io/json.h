@@ -1,58 +1,47 @@
-// Minimal JSON: a streaming writer for the files the project writes
-// (trajectory lines, sidecars) and a strict parser for the files it reads back.
+// JSON for the files the project writes (trajectory lines, the mosaic
+// sidecar, reports) and reads back: nlohmann::json (Debian's
+// nlohmann-json3-dev) behind one writer and one strict reader, so that
+// numbers are written and read as JSON has them, whatever the C and C++
+// locales of the application the elements run in.
 #pragma once
 
-#include <cstdint>
-#include <map>
-#include <memory>
+#include <cstddef>
 #include <string>
-#include <vector>
+
+#include <nlohmann/json.hpp>
 
 namespace aeromosaic {
 
-class JsonWriter {
- public:
-  JsonWriter& begin_object();
-  JsonWriter& end_object();
-  JsonWriter& begin_array();
-  JsonWriter& end_array();
-  JsonWriter& key(const std::string& k);
-  JsonWriter& value(const std::string& s);
-  JsonWriter& value(const char* s);
-  JsonWriter& value(double d);  // non-finite values are written as null
-  JsonWriter& value(std::int64_t i);
-  JsonWriter& value(int i) { return value(static_cast<std::int64_t>(i)); }
-  JsonWriter& value(bool b);
-  JsonWriter& null();
-  // A value already written as JSON by another JsonWriter, inserted as is.
-  JsonWriter& raw(const std::string& json);
-  const std::string& str() const { return out_; }
-  void clear();
+// Objects keep their keys in the order they were set: the files' documented
+// order.
+using Json = nlohmann::ordered_json;
 
- private:
-  void separate();
-  void write_string(const std::string& s);
-  std::string out_;
-  std::vector<bool> first_;  // per open container: nothing written yet
-  bool after_key_ = false;
+// Deepest nesting of arrays and objects the reader accepts.
+constexpr int kJsonMaxDepth = 64;
+
+// One line of compact JSON: numbers in their shortest form that reads back
+// to the same double, non-finite numbers as null, bytes that are not UTF-8
+// as U+FFFD. Never throws.
+std::string dump_json(const Json& j);
+
+// Why a text is not JSON, and where: the 1-based line and column of the
+// character the parser stopped at (0 where the fault has no one place: a
+// number beyond a double's range, nesting too deep), and what it found.
+struct JsonError {
+  std::size_t line = 0;
+  std::size_t column = 0;
+  std::string what;
 };
 
-struct JsonValue {
-  enum class Type { Null, Bool, Number, String, Array, Object };
-  Type type = Type::Null;
-  bool boolean = false;
-  double number = 0.0;
-  std::string string;
-  std::vector<JsonValue> array;
-  std::map<std::string, JsonValue> object;
+// Parses one JSON document strictly (RFC 8259: no comments, nothing after
+// it but whitespace, at most kJsonMaxDepth nested arrays and objects, UTF-8
+// strings). Returns false with `error` set on malformed input; never throws
+// (but std::bad_alloc).
+bool parse_json(const std::string& text, Json& out, JsonError* error = nullptr);
 
-  bool is_null() const { return type == Type::Null; }
-  // Member lookup; nullptr when absent or when this is not an object.
-  const JsonValue* find(const std::string& k) const;
-};
-
-// Parses one JSON document (trailing whitespace allowed). Returns false and
-// sets `error` on malformed input; never throws, bounded nesting depth.
-bool parse_json(const std::string& text, JsonValue& out, std::string* error = nullptr);
+// A file holding one JSON document (the mosaic sidecar). Throws
+// std::runtime_error when it cannot be read, or "PATH:LINE:COLUMN: what"
+// when it is not JSON.
+Json read_json_file(const std::string& path);
 
 }  // namespace aeromosaic

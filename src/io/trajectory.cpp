@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -48,53 +49,47 @@ TrajectoryRecord make_record(const FrameResult& r, std::optional<std::int64_t> p
 }
 
 std::string to_json_line(const TrajectoryRecord& r) {
-  JsonWriter j;
-  j.begin_object();
-  j.key("frame").value(r.frame);
-  j.key("pts");
-  if (r.pts) j.value(*r.pts);
-  else j.null();
-  j.key("status").value(to_string(r.status));
-  j.key("keyframe").value(r.keyframe);
-  j.key("segment").value(r.segment);
-  j.key("ref").value(r.ref);
-  j.key("features").value(r.features);
-  j.key("matches").value(r.matches);
-  j.key("inliers").value(r.inliers);
-  j.key("rms").value(r.rms);
-  j.key("model").value(r.model);
-  j.key("recovered").value(r.recovered);
-  j.key("lost_run").value(r.lost_run);
-  for (const auto& [name, h] : {std::pair<const char*, const std::optional<std::array<double, 9>>*>{"H_ref", &r.H_ref},
-                                {"H_world", &r.H_world}}) {
-    j.key(name);
-    if (*h) {
-      j.begin_array();
-      for (double v : **h) j.value(v);
-      j.end_array();
-    } else {
-      j.null();
-    }
-  }
-  j.end_object();
-  return j.str();
+  const auto matrix = [](const std::optional<std::array<double, 9>>& h) { return h ? Json(*h) : Json(nullptr); };
+  Json j;
+  j["frame"] = r.frame;
+  j["pts"] = r.pts ? Json(*r.pts) : Json(nullptr);
+  j["status"] = to_string(r.status);
+  j["keyframe"] = r.keyframe;
+  j["segment"] = r.segment;
+  j["ref"] = r.ref;
+  j["features"] = r.features;
+  j["matches"] = r.matches;
+  j["inliers"] = r.inliers;
+  j["rms"] = r.rms;
+  j["model"] = r.model;
+  j["recovered"] = r.recovered;
+  j["lost_run"] = r.lost_run;
+  j["H_ref"] = matrix(r.H_ref);
+  j["H_world"] = matrix(r.H_world);
+  return dump_json(j);
 }
 
 namespace {
 
-bool get_int(const JsonValue& o, const char* k, std::int64_t& out, std::string& err) {
-  const JsonValue* v = o.find(k);
-  if (!v || v->type != JsonValue::Type::Number || !std::isfinite(v->number) ||
-      v->number != std::floor(v->number) || std::abs(v->number) > 9.0e15) {
+// The member `k` of an object; nullptr when absent.
+const Json* member(const Json& o, const char* k) {
+  const auto it = o.find(k);
+  return it == o.end() ? nullptr : &*it;
+}
+
+bool get_int(const Json& o, const char* k, std::int64_t& out, std::string& err) {
+  const Json* v = member(o, k);
+  const double d = v && v->is_number() ? v->get<double>() : std::numeric_limits<double>::quiet_NaN();
+  if (!std::isfinite(d) || d != std::floor(d) || std::abs(d) > 9.0e15) {
     err = std::string("missing or non-integer \"") + k + "\"";
     return false;
   }
-  out = static_cast<std::int64_t>(v->number);
+  out = static_cast<std::int64_t>(d);
   return true;
 }
 
 // An integer key that must fit an int within [lo, hi].
-bool get_int_in(const JsonValue& o, const char* k, std::int64_t lo, std::int64_t hi, int& out, std::string& err) {
+bool get_int_in(const Json& o, const char* k, std::int64_t lo, std::int64_t hi, int& out, std::string& err) {
   std::int64_t i = 0;
   if (!get_int(o, k, i, err)) return false;
   if (i < lo || i > hi) {
@@ -108,8 +103,8 @@ bool get_int_in(const JsonValue& o, const char* k, std::int64_t lo, std::int64_t
 
 constexpr std::int64_t kIntMax = 2147483647;
 
-bool get_matrix(const JsonValue& o, const char* k, std::optional<std::array<double, 9>>& out, std::string& err) {
-  const JsonValue* v = o.find(k);
+bool get_matrix(const Json& o, const char* k, std::optional<std::array<double, 9>>& out, std::string& err) {
+  const Json* v = member(o, k);
   if (!v) {
     err = std::string("missing \"") + k + "\"";
     return false;
@@ -118,17 +113,18 @@ bool get_matrix(const JsonValue& o, const char* k, std::optional<std::array<doub
     out.reset();
     return true;
   }
-  if (v->type != JsonValue::Type::Array || v->array.size() != 9) {
+  if (!v->is_array() || v->size() != 9) {
     err = std::string("\"") + k + "\" is not an array of 9 numbers";
     return false;
   }
   std::array<double, 9> a{};
   for (std::size_t i = 0; i < 9; ++i) {
-    if (v->array[i].type != JsonValue::Type::Number || !std::isfinite(v->array[i].number)) {
+    const Json& e = (*v)[i];
+    if (!e.is_number() || !std::isfinite(e.get<double>())) {
       err = std::string("\"") + k + "\" holds a non-number";
       return false;
     }
-    a[i] = v->array[i].number;
+    a[i] = e.get<double>();
   }
   out = a;
   return true;
@@ -138,47 +134,49 @@ bool get_matrix(const JsonValue& o, const char* k, std::optional<std::array<doub
 
 bool parse_trajectory_line(const std::string& line, TrajectoryRecord& out, std::string* error) {
   std::string err;
-  JsonValue v;
+  Json v;
   auto fail = [&](const std::string& e) {
     if (error) *error = e;
     return false;
   };
-  if (!parse_json(line, v, &err)) return fail("not JSON: " + err);
-  if (v.type != JsonValue::Type::Object) return fail("not a JSON object");
+  if (JsonError e; !parse_json(line, v, &e))
+    return fail(e.column ? "not JSON at column " + std::to_string(e.column) + ": " + e.what : "not JSON: " + e.what);
+  if (!v.is_object()) return fail("not a JSON object");
   TrajectoryRecord r;
   std::int64_t i = 0;
   if (!get_int(v, "frame", r.frame, err)) return fail(err);
-  const JsonValue* pts = v.find("pts");
+  const Json* pts = member(v, "pts");
   if (!pts) return fail("missing \"pts\"");
   if (!pts->is_null()) {
     if (!get_int(v, "pts", i, err)) return fail(err);
     r.pts = i;
   }
-  const JsonValue* status = v.find("status");
-  if (!status || status->type != JsonValue::Type::String) return fail("missing \"status\"");
-  if (status->string == "ok") r.status = FrameStatus::Ok;
-  else if (status->string == "lost") r.status = FrameStatus::Lost;
-  else if (status->string == "new-segment") r.status = FrameStatus::NewSegment;
-  else return fail("unknown status \"" + status->string + "\"");
-  const JsonValue* kf = v.find("keyframe");
-  if (!kf || kf->type != JsonValue::Type::Bool) return fail("missing \"keyframe\"");
-  r.keyframe = kf->boolean;
+  const Json* status = member(v, "status");
+  if (!status || !status->is_string()) return fail("missing \"status\"");
+  const std::string& s = status->get_ref<const std::string&>();
+  if (s == "ok") r.status = FrameStatus::Ok;
+  else if (s == "lost") r.status = FrameStatus::Lost;
+  else if (s == "new-segment") r.status = FrameStatus::NewSegment;
+  else return fail("unknown status \"" + s + "\"");
+  const Json* kf = member(v, "keyframe");
+  if (!kf || !kf->is_boolean()) return fail("missing \"keyframe\"");
+  r.keyframe = kf->get<bool>();
   if (!get_int_in(v, "segment", -1, kIntMax, r.segment, err)) return fail(err);
   if (!get_int(v, "ref", r.ref, err)) return fail(err);
   if (!get_int_in(v, "matches", 0, kIntMax, r.matches, err)) return fail(err);
   if (!get_int_in(v, "inliers", 0, kIntMax, r.inliers, err)) return fail(err);
-  if (v.find("features") && !get_int_in(v, "features", 0, kIntMax, r.features, err)) return fail(err);
-  if (const JsonValue* rms = v.find("rms")) {
-    if (rms->type != JsonValue::Type::Number || !std::isfinite(rms->number) || rms->number < 0)
+  if (member(v, "features") && !get_int_in(v, "features", 0, kIntMax, r.features, err)) return fail(err);
+  if (const Json* rms = member(v, "rms")) {
+    if (!rms->is_number() || !std::isfinite(rms->get<double>()) || rms->get<double>() < 0)
       return fail("\"rms\" is not a non-negative number");
-    r.rms = rms->number;
+    r.rms = rms->get<double>();
   }
-  if (const JsonValue* m = v.find("model"); m && m->type == JsonValue::Type::String) r.model = m->string;
-  if (const JsonValue* rec = v.find("recovered")) {
-    if (rec->type != JsonValue::Type::Bool) return fail("\"recovered\" is not a boolean");
-    r.recovered = rec->boolean;
+  if (const Json* m = member(v, "model"); m && m->is_string()) r.model = m->get<std::string>();
+  if (const Json* rec = member(v, "recovered")) {
+    if (!rec->is_boolean()) return fail("\"recovered\" is not a boolean");
+    r.recovered = rec->get<bool>();
   }
-  if (v.find("lost_run") && !get_int_in(v, "lost_run", 0, kIntMax, r.lost_run, err)) return fail(err);
+  if (member(v, "lost_run") && !get_int_in(v, "lost_run", 0, kIntMax, r.lost_run, err)) return fail(err);
   if (!get_matrix(v, "H_ref", r.H_ref, err) || !get_matrix(v, "H_world", r.H_world, err)) return fail(err);
   if (r.status != FrameStatus::Lost && (!r.H_ref || !r.H_world)) return fail("registered frame without H");
   out = r;

@@ -145,42 +145,45 @@ cv::Mat Mosaic::compose(double scale) const {
   return img;
 }
 
-std::string Mosaic::sidecar_json(const std::string& image_name, double scale, const std::string& pieces_json) const {
-  JsonWriter j;
-  j.begin_object();
-  j.key("format").value("gst-aeromosaic mosaic sidecar");
-  j.key("version").value(2);
-  j.key("image").value(image_name);
+std::string Mosaic::sidecar_json(const std::string& image_name, double scale, const std::vector<Piece>& pieces) const {
+  Json j;
+  j["format"] = "gst-aeromosaic mosaic sidecar";
+  j["version"] = 2;
+  j["image"] = image_name;
   // Image size and its scale: image px = full-resolution px * scale.
-  j.key("width").value(static_cast<std::int64_t>(std::ceil(double(width()) * scale)));
-  j.key("height").value(static_cast<std::int64_t>(std::ceil(double(height()) * scale)));
-  j.key("scale").value(scale);
-  j.key("full_width").value(width());
-  j.key("full_height").value(height());
-  j.key("tile_size").value(canvas_.options().tile_size);
-  j.key("tiles").value(static_cast<std::int64_t>(canvas_.tiles()));
-  j.key("blend").value(to_string(canvas_.options().blend));
-  j.key("frames_stitched").value(frames_);
-  j.key("memory_limit_bytes").value(static_cast<std::int64_t>(canvas_.options().memory_limit));
-  j.key("tiles_spilled_to_disk").value(static_cast<std::int64_t>(canvas_.spilled_tiles()));
-  j.key("segments").begin_array();
+  j["width"] = static_cast<std::int64_t>(std::ceil(double(width()) * scale));
+  j["height"] = static_cast<std::int64_t>(std::ceil(double(height()) * scale));
+  j["scale"] = scale;
+  j["full_width"] = width();
+  j["full_height"] = height();
+  j["tile_size"] = canvas_.options().tile_size;
+  j["tiles"] = static_cast<std::int64_t>(canvas_.tiles());
+  j["blend"] = to_string(canvas_.options().blend);
+  j["frames_stitched"] = frames_;
+  j["memory_limit_bytes"] = static_cast<std::int64_t>(canvas_.options().memory_limit);
+  j["tiles_spilled_to_disk"] = static_cast<std::int64_t>(canvas_.spilled_tiles());
+  Json& segments = j["segments"] = Json::array();
   for (const auto& kv : layout()) {
     const Eigen::Vector2d off = offset_of(kv.first, kv.second);
-    j.begin_object();
-    j.key("id").value(kv.first);
+    Json s;
+    s["id"] = kv.first;
     // Full-resolution px of the segment's world origin (its first keyframe's
     // pixel 0,0): image = H_world * frame + offset.
-    j.key("offset").begin_array().value(off.x()).value(off.y()).end_array();
+    s["offset"] = {off.x(), off.y()};
     // The segment's rectangle in the full-resolution image: x, y, w, h.
-    j.key("rect").begin_array().value(kv.second.x).value(std::int64_t(0)).value(kv.second.bounds.width())
-        .value(kv.second.bounds.height()).end_array();
-    j.key("frames").value(kv.second.frames);
-    j.end_object();
+    s["rect"] = {kv.second.x, std::int64_t(0), kv.second.bounds.width(), kv.second.bounds.height()};
+    s["frames"] = kv.second.frames;
+    segments.push_back(std::move(s));
   }
-  j.end_array();
-  if (!pieces_json.empty()) j.key("full_resolution_pieces").raw(pieces_json);
-  j.end_object();
-  return j.str() + "\n";
+  if (scale < 1.0) {
+    Json& p = j["full_resolution_pieces"];
+    p["folder"] = image_name + ".tiles";
+    Json& files = p["files"] = Json::array();
+    for (const Piece& piece : pieces)
+      files.push_back(
+          {{"file", piece.file}, {"x", piece.x}, {"y", piece.y}, {"width", piece.width}, {"height", piece.height}});
+  }
+  return dump_json(j) + "\n";
 }
 
 double Mosaic::export_scale() const {
@@ -193,17 +196,13 @@ double Mosaic::export_to(const std::string& path) const {
   if (bounds_.empty()) return 0.0;
   const double scale = export_scale();
   const std::string name = split_path(path).base;
-  std::string pieces;
+  std::vector<Piece> pieces;
   if (scale < 1.0) {
     // Nothing is lost to the scaled image: the full resolution goes out in
     // pieces, each composed and written on its own.
     const std::string dir = path + ".tiles";
     if (::mkdir(dir.c_str(), 0777) != 0 && errno != EEXIST)
       throw std::runtime_error("cannot create " + dir + ": " + std::strerror(errno));
-    JsonWriter p;
-    p.begin_object();
-    p.key("folder").value(name + ".tiles");
-    p.key("files").begin_array();
     for (const auto& kv : layout()) {
       const WorldRect& b = kv.second.bounds;
       for (std::int64_t y = b.y0; y < b.y1; y += kPieceSide) {
@@ -217,14 +216,10 @@ double Mosaic::export_to(const std::string& path) const {
           const std::int64_t ix = kv.second.x + (x - b.x0), iy = y - b.y0;
           const std::string file = "s" + std::to_string(kv.first) + "_" + std::to_string(ix) + "_" + std::to_string(iy) + ".png";
           write_image_atomic(dir + "/" + file, piece);
-          p.begin_object().key("file").value(file).key("x").value(ix).key("y").value(iy)
-              .key("width").value(r.width()).key("height").value(r.height()).end_object();
+          pieces.push_back({file, ix, iy, r.width(), r.height()});
         }
       }
     }
-    p.end_array();
-    p.end_object();
-    pieces = p.str();
   }
   write_image_atomic(path, compose(scale));
   write_text_atomic(path + ".json", sidecar_json(name, scale, pieces));

@@ -53,9 +53,16 @@ class Mosaic {
   // pieces of at most 4096 x 4096 px (the sidecar lists them). Returns the
   // scale written, 0 when nothing was stitched (nothing written).
   double export_to(const std::string& path) const;
-  // The sidecar's JSON text for an image written at `scale`.
+  // A full-resolution piece of a scaled export: its file in
+  // `<image>.tiles/` and where it lies in the full-resolution image.
+  struct Piece {
+    std::string file;
+    std::int64_t x = 0, y = 0, width = 0, height = 0;
+  };
+  // The sidecar's JSON text for an image written at `scale` (below 1 with
+  // the pieces of its full resolution).
   std::string sidecar_json(const std::string& image_name, double scale = 1.0,
-                           const std::string& pieces_json = "") const;
+                           const std::vector<Piece>& pieces = {}) const;
   // The scale export_to() will write at.
   double export_scale() const;
 

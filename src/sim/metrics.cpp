@@ -79,22 +79,20 @@ AccuracyReport evaluate(const std::vector<TrajectoryRecord>& records, const std:
 }
 
 std::string to_json(const AccuracyReport& r) {
-  JsonWriter j;
-  j.begin_object();
-  j.key("frames").value(r.frames);
-  j.key("registered").value(r.registered);
-  j.key("registered_fraction").value(r.registered_fraction);
-  j.key("segments").value(r.segments);
-  j.key("local_median_px").value(r.local_median);
-  j.key("local_p95_px").value(r.local_p95);
-  j.key("local_max_px").value(r.local_max);
-  j.key("drift_final_px").value(r.drift_final);
-  j.key("drift_max_px").value(r.drift_max);
-  j.key("drift_final_percent").value(r.drift_final_percent);
-  j.key("drift_max_percent").value(r.drift_max_percent);
-  j.key("path_length_px").value(r.path_length);
-  j.end_object();
-  return j.str();
+  Json j;
+  j["frames"] = r.frames;
+  j["registered"] = r.registered;
+  j["registered_fraction"] = r.registered_fraction;
+  j["segments"] = r.segments;
+  j["local_median_px"] = r.local_median;
+  j["local_p95_px"] = r.local_p95;
+  j["local_max_px"] = r.local_max;
+  j["drift_final_px"] = r.drift_final;
+  j["drift_max_px"] = r.drift_max;
+  j["drift_final_percent"] = r.drift_final_percent;
+  j["drift_max_percent"] = r.drift_max_percent;
+  j["path_length_px"] = r.path_length;
+  return dump_json(j);
 }
 
 ConsistencyReport consistency(const std::vector<TrajectoryRecord>& records) {
@@ -121,18 +119,16 @@ ConsistencyReport consistency(const std::vector<TrajectoryRecord>& records) {
 }
 
 std::string to_json(const ConsistencyReport& c) {
-  JsonWriter j;
-  j.begin_object();
-  j.key("frames").value(c.frames);
-  j.key("registered").value(c.registered);
-  j.key("registered_fraction").value(c.registered_fraction);
-  j.key("segments").value(c.segments);
-  j.key("keyframes").value(c.keyframes);
-  j.key("inlier_rms_median_px").value(c.rms_median);
-  j.key("inlier_rms_p95_px").value(c.rms_p95);
-  j.key("inliers_median").value(c.inliers_median);
-  j.end_object();
-  return j.str();
+  Json j;
+  j["frames"] = c.frames;
+  j["registered"] = c.registered;
+  j["registered_fraction"] = c.registered_fraction;
+  j["segments"] = c.segments;
+  j["keyframes"] = c.keyframes;
+  j["inlier_rms_median_px"] = c.rms_median;
+  j["inlier_rms_p95_px"] = c.rms_p95;
+  j["inliers_median"] = c.inliers_median;
+  return dump_json(j);
 }
 
 MatchQuality match_quality(const std::vector<Eigen::Vector2d>& q, const std::vector<Eigen::Vector2d>& t,

@@ -919,10 +919,8 @@ TEST(MosaicStitch, KeyframesModeStitchesFramesMadeKeyframesLater) {
   // both in one.
   EXPECT_GE(previews, keyframes.size());
   EXPECT_LE(previews, stitched.size());
-  JsonValue side;
-  ASSERT_TRUE(parse_json(read_text(dir + "/m.png.json"), side));
-  ASSERT_NE(side.find("frames_stitched"), nullptr);
-  EXPECT_EQ(side.find("frames_stitched")->number, static_cast<double>(stitched.size()));
+  const Json side = read_json_file(dir + "/m.png.json");
+  EXPECT_EQ(side.at("frames_stitched"), stitched.size());
   std::filesystem::remove_all(dir);
 }
 

@@ -68,14 +68,12 @@ void check_outputs(const std::string& traj, const std::string& mosaic, const std
   for (std::size_t i = 0; i < records.size(); ++i) EXPECT_EQ(records[i].frame, std::int64_t(i));
   const cv::Mat m = cv::imread(mosaic, cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(m.empty()) << "no mosaic written";
-  JsonValue side;
-  ASSERT_TRUE(parse_json(read_text(mosaic + ".json"), side));
-  const JsonValue* segs = side.find("segments");
-  ASSERT_TRUE(segs && !segs->array.empty());
-  const JsonValue& s0 = segs->array.front();
-  ASSERT_EQ(s0.find("id")->number, 0);
-  const int ox = int(std::lround(s0.find("offset")->array[0].number));
-  const int oy = int(std::lround(s0.find("offset")->array[1].number));
+  const Json side = read_json_file(mosaic + ".json");
+  ASSERT_FALSE(side.at("segments").empty());
+  const Json& s0 = side.at("segments").front();
+  ASSERT_EQ(s0.at("id"), 0);
+  const int ox = int(std::lround(s0.at("offset").at(0).get<double>()));
+  const int oy = int(std::lround(s0.at("offset").at(1).get<double>()));
   ASSERT_GE(ox, 0);
   ASSERT_GE(oy, 0);
   ASSERT_LE(ox + kW, m.cols);
@@ -507,16 +505,13 @@ TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
   };
   run(0, 12, false);
   const std::string first_part = read_text(traj);
-  JsonValue side;
-  ASSERT_TRUE(parse_json(read_text(loc + ".json"), side)) << "written at the stop";
-  const double frames_then = side.find("frames_stitched")->number;
-  EXPECT_EQ(frames_then, 12);
+  EXPECT_EQ(read_json_file(loc + ".json").at("frames_stitched"), 12) << "written at the stop";
   GstElement* hm = gst_bin_get_by_name(GST_BIN(p), "hm");
   g_object_set(hm, "n-threads", 2u, nullptr);
   gst_object_unref(hm);
   run(12, 24, true);
   const auto t = read_trajectory(traj);
-  ASSERT_TRUE(parse_json(read_text(loc + ".json"), side));
+  const Json side = read_json_file(loc + ".json");
   if (resume) {
     EXPECT_EQ(read_text(traj).compare(0, first_part.size(), first_part), 0) << "appended, not truncated";
     ASSERT_EQ(t.size(), 24u);
@@ -525,7 +520,7 @@ TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
       EXPECT_EQ(t[i].segment, 0) << "the same flight, frame " << i;
       EXPECT_NE(t[i].status, FrameStatus::Lost);
     }
-    EXPECT_EQ(side.find("frames_stitched")->number, 24) << "both parts in one mosaic";
+    EXPECT_EQ(side.at("frames_stitched"), 24) << "both parts in one mosaic";
   } else {
     ASSERT_EQ(t.size(), 12u) << "a new trajectory for the new flight";
     for (std::size_t i = 0; i < t.size(); ++i) {
@@ -534,7 +529,7 @@ TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
       EXPECT_NE(t[i].status, FrameStatus::Lost);
     }
     EXPECT_TRUE(t[0].keyframe) << "the new flight's first keyframe: nothing of the old one was kept";
-    EXPECT_EQ(side.find("frames_stitched")->number, 12) << "a new mosaic of the second part";
+    EXPECT_EQ(side.at("frames_stitched"), 12) << "a new mosaic of the second part";
   }
   gst_object_unref(src);
   gst_object_unref(p);

@@ -16,7 +16,7 @@ bash "$dir/synthetic-flight.sh" "$out/s" --frames 40 --size 320x180 > "$out/s.lo
   { cat "$out/s.log"; fail "synthetic-flight.sh failed"; }
 score=$(tail -1 "$out/s.log")
 echo "synthetic-flight: $score"
-grep -q '"registered_fraction":1,' <<<"$score" || fail "the synthetic flight is not all registered"
+grep -Eq '"registered_fraction":1(\.0)?,' <<<"$score" || fail "the synthetic flight is not all registered"
 [ -s "$out/s/mosaic.png" ] && [ -s "$out/s/mosaic.png.json" ] || fail "no mosaic from synthetic-flight.sh"
 
 bash "$dir/image-sequence.sh" "$out/s/flight/frame_%05d.jpg" "$out/i" > "$out/i.log" 2>&1 ||

@@ -376,14 +376,10 @@ TEST(Mosaic, ExportIsAtomicWithSidecarAndSegmentsSideBySide) {
   ASSERT_FALSE(img.empty());
   EXPECT_EQ(img.channels(), 4);
   EXPECT_EQ(img.cols, m.width());
-  std::ifstream in(path + ".json");
-  std::stringstream s;
-  s << in.rdbuf();
-  JsonValue v;
-  ASSERT_TRUE(parse_json(s.str(), v)) << s.str();
-  EXPECT_EQ(v.find("width")->number, img.cols);
-  EXPECT_EQ(v.find("segments")->array.size(), 2u);
-  EXPECT_EQ(v.find("frames_stitched")->number, 3);
+  const Json v = read_json_file(path + ".json");
+  EXPECT_EQ(v.at("width"), img.cols);
+  EXPECT_EQ(v.at("segments").size(), 2u);
+  EXPECT_EQ(v.at("frames_stitched"), 3);
   std::remove(path.c_str());
   std::remove((path + ".json").c_str());
   Mosaic empty;
@@ -480,21 +476,14 @@ TEST(Mosaic, ExportOfAHugeBoxIsScaledToTheMemoryLimit) {
   EXPECT_EQ(img.at<cv::Vec4b>(1, 1), cv::Vec4b(50, 100, 150, 255)) << "covered pixels keep their colour";
   EXPECT_EQ(img.at<cv::Vec4b>(img.rows / 2, img.cols / 2)[3], 0) << "the gap stays uncovered";
   // The full resolution is not lost: the pieces hold both frames exactly.
-  std::ifstream in(path + ".json");
-  std::stringstream text;
-  text << in.rdbuf();
-  JsonValue v;
-  ASSERT_TRUE(parse_json(text.str(), v)) << text.str();
-  const JsonValue* pieces = v.find("full_resolution_pieces");
-  ASSERT_NE(pieces, nullptr);
-  const JsonValue* files = pieces->find("files");
-  ASSERT_NE(files, nullptr);
-  ASSERT_EQ(files->array.size(), 2u) << "one piece per covered area, none for the empty gap";
-  for (const JsonValue& f : files->array) {
-    const std::string file = path + ".tiles/" + f.find("file")->string;
+  const Json v = read_json_file(path + ".json");
+  const Json& files = v.at("full_resolution_pieces").at("files");
+  ASSERT_EQ(files.size(), 2u) << "one piece per covered area, none for the empty gap";
+  for (const Json& f : files) {
+    const std::string file = path + ".tiles/" + f.at("file").get<std::string>();
     const cv::Mat piece = cv::imread(file, cv::IMREAD_UNCHANGED);
     ASSERT_FALSE(piece.empty()) << file;
-    const int lx = (64 * 300 + 64 - 1) - int(f.find("x")->number), ly = (64 * 200 + 64 - 1) - int(f.find("y")->number);
+    const int lx = (64 * 300 + 64 - 1) - f.at("x").get<int>(), ly = (64 * 200 + 64 - 1) - f.at("y").get<int>();
     const int px = lx >= 0 && lx < piece.cols ? lx : 0, py = ly >= 0 && ly < piece.rows ? ly : 0;
     EXPECT_EQ(piece.at<cv::Vec4b>(py, px), cv::Vec4b(50, 100, 150, 255)) << file;
     std::remove(file.c_str());
