@@ -1,10 +1,11 @@
 #include "sim/flight.h"
 
 #include <algorithm>
-#include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <locale>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -279,7 +280,10 @@ void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames) {
 }
 
 void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>& truth) {
+  // The classic locale: digits as a CSV reader expects them, whatever the
+  // application's global C++ locale (a decimal comma, thousands grouping).
   std::ostringstream s;
+  s.imbue(std::locale::classic());
   s.precision(17);
   s << "frame,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
   for (std::size_t i = 0; i < truth.size(); ++i) {
@@ -305,10 +309,10 @@ std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std:
     while (start <= line.size()) {
       const std::size_t comma = std::min(line.find(',', start), line.size());
       const std::string cell = line.substr(start, comma - start);
-      char* end = nullptr;
-      errno = 0;
-      const double d = std::strtod(cell.c_str(), &end);
-      if (cell.empty() || end != cell.c_str() + cell.size() || errno == ERANGE || !std::isfinite(d))
+      // from_chars: '.' whatever the C locale (strtod reads the locale's point).
+      double d = 0.0;
+      const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), d);
+      if (cell.empty() || ec != std::errc() || end != cell.data() + cell.size() || !std::isfinite(d))
         throw std::runtime_error(where + "not a finite number: \"" + cell + "\"");
       v.push_back(d);
       if (v.size() > 10) break;
