@@ -16,9 +16,10 @@ packages=(meson ninja-build pkg-config g++ libopencv-dev libeigen3-dev nlohmann-
 if [ "${1:-}" = "--tests" ]; then
   # GoogleTest; valgrind for the state-cycle test; clang with its runtime
   # (libFuzzer, sanitizers) for the fuzzing build; python3 for the summary;
-  # python3-gi and the GStreamer typelibs for follow_flight.py.
+  # python3-gi and the GStreamer typelibs for follow_flight.py; locales for
+  # the charmaps localedef compiles the locale tests' own locale with.
   packages+=(libgtest-dev valgrind clang libclang-rt-14-dev python3
-    python3-gi gir1.2-gstreamer-1.0 gir1.2-gst-plugins-base-1.0)
+    python3-gi gir1.2-gstreamer-1.0 gir1.2-gst-plugins-base-1.0 locales)
 fi
 
 missing=()

@@ -13,4 +13,5 @@ engine_test_sources = files(
   'mosaic/canvas_test.cpp',
   'mosaic/device_canvas_test.cpp',
   'io/json_test.cpp',
+  'io/locale_test.cpp',
 )

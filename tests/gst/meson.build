@@ -6,6 +6,7 @@ gtest_nomain_dep = dependency('gtest', main: false)
 
 gst_app_dep = dependency('gstreamer-app-1.0', version: '>= 1.22', required: get_option('tests'))
 element_tests = executable('element-tests', 'main.cpp', 'elements_test.cpp', 'faults_test.cpp', 'frameconvert_test.cpp',
+  'locale_test.cpp',
   frameconvert_src,
   include_directories: [gst_common_inc, include_directories('..')],
   dependencies: [aeromosaic_sim_dep, meta_dep, gst_check_dep, gst_app_dep, gtest_nomain_dep, gst_cuda_dep],
