@@ -43,13 +43,13 @@ inline ::testing::AssertionResult comma_decimal_point_in_force() {
   return ::testing::AssertionSuccess();
 }
 
-// While it lives, the process's C locale (all of it: LC_NUMERIC is the one
-// that differs) and the C++ global locale are a locale whose decimal point
-// is `decimal_point` (a localedef symbol such as "<U002C>"), as under
-// `LC_ALL=de_DE.UTF-8 gst-launch-1.0`, which calls setlocale(LC_ALL, ""),
-// or in an application that calls std::locale::global(std::locale("")).
-// Process-wide, since GStreamer's streaming threads see only that; restores
-// both locales and LOCPATH, and removes the folder, when it goes.
+// While it lives, the process's C locale is a locale whose decimal point
+// is `decimal_point` (a localedef symbol such as "<U002C>"), all of it, as
+// `LC_ALL=de_DE.UTF-8 gst-launch-1.0` has it (it calls setlocale(LC_ALL,
+// "")), and the C++ global locale writes numbers with the same point and
+// grouping, as after std::locale::global(std::locale("")). Process-wide,
+// since GStreamer's streaming threads see only that; restores both locales
+// and LOCPATH, and removes the folder, when it goes.
 class ScopedNumericLocale {
  public:
   // `charmap`: the decimal point's encoding ("UTF-8" for one beyond ASCII;
@@ -76,7 +76,8 @@ class ScopedNumericLocale {
     const int rc = std::system(cmd.c_str());
     if (!std::filesystem::exists(dir_ / kName / "LC_NUMERIC")) {
       std::stringstream why;
-      why << "localedef failed (status " << rc << "): " << std::ifstream(log).rdbuf();
+      why << "localedef failed (status " << rc << "; its charmaps come with the locales package, which "
+          << "pipelines/install-deps.sh --tests installs): " << std::ifstream(log).rdbuf();
       std::filesystem::remove_all(dir_);
       throw std::runtime_error(why.str());
     }
@@ -84,10 +85,23 @@ class ScopedNumericLocale {
     old_c_ = std::setlocale(LC_ALL, nullptr);
     old_cpp_ = std::locale();
     ::setenv("LOCPATH", dir_.c_str(), 1);
-    // Setting a named C++ global locale sets the C locale to it too.
-    std::locale::global(std::locale(kName));
+    if (!std::setlocale(LC_ALL, kName)) {
+      restore();
+      throw std::runtime_error(std::string("setlocale cannot load the locale localedef wrote in ") + dir_.string());
+    }
+    // A facet, not std::locale(kName): glibc 2.36's newlocale leaks its
+    // LOCPATH search list, which LeakSanitizer reports. The point and the
+    // separator are the C locale's first bytes, as libstdc++ takes them
+    // for a named locale.
+    const std::lconv* c = std::localeconv();
+    std::locale::global(std::locale(std::locale::classic(), new Numpunct(c->decimal_point[0], c->thousands_sep[0])));
   }
-  ~ScopedNumericLocale() {
+  ~ScopedNumericLocale() { restore(); }
+  ScopedNumericLocale(const ScopedNumericLocale&) = delete;
+  ScopedNumericLocale& operator=(const ScopedNumericLocale&) = delete;
+
+ private:
+  void restore() {
     std::locale::global(old_cpp_);
     std::setlocale(LC_ALL, old_c_.c_str());
     if (old_locpath_) ::setenv("LOCPATH", old_locpath_->c_str(), 1);
@@ -95,10 +109,20 @@ class ScopedNumericLocale {
     std::error_code ignored;
     std::filesystem::remove_all(dir_, ignored);
   }
-  ScopedNumericLocale(const ScopedNumericLocale&) = delete;
-  ScopedNumericLocale& operator=(const ScopedNumericLocale&) = delete;
 
- private:
+  class Numpunct : public std::numpunct<char> {
+   public:
+    Numpunct(char point, char separator) : point_(point), separator_(separator) {}
+
+   protected:
+    char do_decimal_point() const override { return point_; }
+    char do_thousands_sep() const override { return separator_; }
+    std::string do_grouping() const override { return "\3"; }
+
+   private:
+    char point_, separator_;
+  };
+
   static constexpr const char* kName = "aeromosaic_TEST";
   std::filesystem::path dir_;
   std::optional<std::string> old_locpath_;
