@@ -43,6 +43,10 @@ void copy_from_context(std::uint8_t* dst, std::size_t dst_pitch, const void* con
 // default stream. Throws std::runtime_error when it cannot.
 void write_behind_a_long_kernel(std::uint8_t* device_dst, const std::uint8_t* host_src, std::size_t bytes,
                                 float delay_ms, const void* context = nullptr);
+// For tests: copies `bytes` of device memory of the runtime's context to the
+// host on a non-blocking stream of its own, waiting for nothing else: what a
+// reader that does not wait for the producer sees.
+void read_without_waiting(std::uint8_t* host_dst, const std::uint8_t* device_src, std::size_t bytes);
 
 }  // namespace aeromosaic::cuda
 

@@ -297,4 +297,13 @@ void write_behind_a_long_kernel(std::uint8_t* device_dst, const std::uint8_t* ho
   check(e, "writing behind a long kernel");
 }
 
+void read_without_waiting(std::uint8_t* host_dst, const std::uint8_t* device_src, std::size_t bytes) {
+  cudaStream_t s = nullptr;
+  check(cudaStreamCreateWithFlags(&s, cudaStreamNonBlocking), "stream");
+  cudaError_t e = cudaMemcpyAsync(host_dst, device_src, bytes, cudaMemcpyDeviceToHost, s);
+  if (e == cudaSuccess) e = cudaStreamSynchronize(s);
+  cudaStreamDestroy(s);
+  check(e, "reading without waiting");
+}
+
 }  // namespace aeromosaic::cuda

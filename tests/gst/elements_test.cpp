@@ -141,7 +141,9 @@ TEST(OrbExtract, LateFramesAreKeptUnlessQosIsOn) {
       }
       // The sink is a second late with the first frame: the next ones
       // arrive too late for it.
-      if (i == 0) ASSERT_TRUE(gst_harness_push_upstream_event(h, gst_event_new_qos(GST_QOS_TYPE_UNDERFLOW, 0.5, GST_SECOND, 0)));
+      if (i == 0) {
+        ASSERT_TRUE(gst_harness_push_upstream_event(h, gst_event_new_qos(GST_QOS_TYPE_UNDERFLOW, 0.5, GST_SECOND, 0)));
+      }
     }
     if (qos) EXPECT_LT(out, 10);
     else EXPECT_EQ(out, 10);

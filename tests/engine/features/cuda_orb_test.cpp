@@ -172,6 +172,10 @@ GPU_TEST(CudaOrb, AFrameStillBeingWrittenIsReadOnceWritten) {
   std::uint8_t* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(frame.pitch() * g.rows));
   for (int r = 0; r < g.rows; ++r) std::memcpy(staged + r * frame.pitch(), g.ptr(r), g.cols);
   cuda::write_behind_a_long_kernel(const_cast<std::uint8_t*>(frame.data()), staged, frame.pitch() * g.rows, 200.0f);
+  // The race a reader that does not wait meets: the frame is still black.
+  std::vector<std::uint8_t> seen(frame.pitch() * g.rows, 1);
+  cuda::read_without_waiting(seen.data(), frame.data(), seen.size());
+  EXPECT_EQ(*std::max_element(seen.begin(), seen.end()), 0) << "the producer had finished already: no race shown";
   extractor->extract_device({frame.data(), g.cols, g.rows, frame.pitch()}, nullptr, got);
   cuda::pinned_free(staged);
   expect_same_features(expected, got, "written behind a long kernel");

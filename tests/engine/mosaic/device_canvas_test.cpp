@@ -470,6 +470,10 @@ GPU_TEST(CudaCanvas, AFrameStillBeingWrittenIsDrawnOnceWritten) {
   std::uint8_t* staged = static_cast<std::uint8_t*>(cuda::pinned_alloc(g.pitch() * grey.rows));
   for (int r = 0; r < grey.rows; ++r) std::memcpy(staged + r * g.pitch(), grey.ptr(r), grey.cols);
   cuda::write_behind_a_long_kernel(const_cast<std::uint8_t*>(g.data()), staged, g.pitch() * grey.rows, 200.0f);
+  // The race a reader that does not wait meets: the frame is still black.
+  std::vector<std::uint8_t> seen(g.pitch() * grey.rows, 1);
+  cuda::read_without_waiting(seen.data(), g.data(), seen.size());
+  EXPECT_EQ(*std::max_element(seen.begin(), seen.end()), 0) << "the producer had finished already: no race shown";
   FrameView dg = grey_view(g.data(), g.pitch(), grey.cols, grey.rows);
   dg.on_device = true;
   Canvas a(o), b(o);
