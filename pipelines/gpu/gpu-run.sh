@@ -121,6 +121,25 @@ run() {  # name, source, pipeline tail
   done
 } | tee "$out/pipelines.md"
 grep -q '| failed' "$out/pipelines.md" && status=1
+# A drone's H.264 file through pipelines/video-file.sh: decoded on the GPU
+# into CUDA memory (nvh264dec), the frames never on the host; the same
+# decoder into system memory (AEROMOSAIC_DECODE=cpu: decodebin, which
+# picks it too) gives the same trajectory.
+if [ -f /tmp/b/flight-h264.mp4 ]; then
+  {
+    echo
+    echo "### pipelines/video-file.sh on an H.264 MP4 (40 frames, 1280x720)"
+    echo
+    for d in auto cpu; do
+      AEROMOSAIC_DECODE=$d bash "$(dirname "$0")/../video-file.sh" /tmp/b/flight-h264.mp4 /tmp/vf-$d > "$out/video-file-$d.log" 2>&1 ||
+        echo "- $d: failed (see video-file-$d.log)"
+      echo "- AEROMOSAIC_DECODE=$d: $(grep -m1 '^decoding' "$out/video-file-$d.log"), $(wc -l < /tmp/vf-$d/trajectory.jsonl 2>/dev/null || echo 0) trajectory lines"
+    done
+    cmp -s /tmp/vf-auto/trajectory.jsonl /tmp/vf-cpu/trajectory.jsonl && echo "- the same trajectory both ways" ||
+      echo "- failed: the trajectories differ"
+  } | tee -a "$out/pipelines.md"
+  grep -q -- '- .*failed' "$out/pipelines.md" && status=1
+fi
 ls -la /tmp/m-cpu.png /tmp/m-cuda.png 2>/dev/null
 # The CUDA mosaic comes back for a look when it is small enough.
 [ -f /tmp/m-cuda.png ] && [ "$(stat -c %s /tmp/m-cuda.png)" -lt 12000000 ] && cp /tmp/m-cuda.png "$out/mosaic-cuda.png"

@@ -34,6 +34,16 @@ cp build-gpu/gst/libgstaeromosaic.so "$stage/gst/"
 # GStreamer's core tracers, for pipelines/element-times.sh there (the
 # libraries they link travel with libgstreamer already).
 cp "$(pkg-config --variable=pluginsdir gstreamer-1.0)/libgstcoretracers.so" "$stage/gst/"
+# parsebin and decodebin (GStreamer's playback plugin), for
+# pipelines/video-file.sh there; and an H.264 MP4 of a rendered flight for
+# it (encoded here: the H100 and H200 have no video encoder).
+cp "$(pkg-config --variable=pluginsdir gstreamer-1.0)/libgstplayback.so" "$stage/gst/"
+flight=$(mktemp -d)
+build-gpu/src/tools/aeromosaic-render-flight --out "$flight" --frames 40 --size 1280x720 > /dev/null 2>&1
+gst-launch-1.0 -q multifilesrc location="$flight/frame_%05d.jpg" caps=image/jpeg,framerate=30/1 ! jpegdec \
+  ! videoconvert ! video/x-raw,format=I420 ! openh264enc bitrate=8000000 ! h264parse ! mp4mux \
+  ! filesink location="$stage/flight-h264.mp4"
+rm -rf "$flight"
 mkdir -p .gpu
 # The carried folder must stay under 64 MiB: the strongest xz setting, in
 # 50 MiB blocks so that every core compresses one (on 2 cores 1.5 minutes
