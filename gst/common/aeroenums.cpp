@@ -39,6 +39,7 @@ GType gst_aero_blend_get_type(void) {
   static const GEnumValue values[] = {
       {GST_AERO_BLEND_OVERWRITE, "Newest frame wins", "overwrite"},
       {GST_AERO_BLEND_FEATHER, "Average weighted by distance to the frame edge", "feather"},
+      {GST_AERO_BLEND_NADIR, "Each pixel from the frame that sees it most directly, with narrow seams", "nadir"},
       {0, nullptr, nullptr}};
   if (g_once_init_enter(&type)) g_once_init_leave(&type, register_enum("GstAeroBlend", values));
   return type;

@@ -23,6 +23,7 @@ typedef enum {
 typedef enum {
   GST_AERO_BLEND_OVERWRITE = 0,
   GST_AERO_BLEND_FEATHER = 1,
+  GST_AERO_BLEND_NADIR = 2,
 } GstAeroBlend;
 
 typedef enum {

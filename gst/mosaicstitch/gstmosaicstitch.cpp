@@ -38,7 +38,15 @@
  * With `resume-flight` the application asks to continue instead: the mosaic
  * is kept across the stop, even in NULL, and the next write holds both
  * parts, unless `location`, `tile-size`, `blend`, `memory-limit`,
- * `spill-location`, `backend` or `device-memory-limit` changed in between.
+ * `spill-location`, `backend`, `device-memory-limit`,
+ * `exposure-compensation` or `vignetting` changed in between.
+ *
+ * `blend=nadir` takes each mosaic pixel from the frame that sees it most
+ * directly (nearest its centre), decided per pixel as frames arrive, with a
+ * transition a few pixels wide where frames meet; `exposure-compensation`
+ * estimates each frame's gain per channel from its overlap with the mosaic
+ * before drawing it (the gains go into the sidecar), and `vignetting`
+ * takes the camera's radial fall-off out of every frame.
  *
  * Past `memory-limit` the least recently used tiles spill to a file in
  * `spill-location` (an unlinked temporary, gone with the process) and are read
@@ -118,6 +126,8 @@ enum {
   PROP_BACKEND,
   PROP_DEVICE_MEMORY_LIMIT,
   PROP_RESUME_FLIGHT,
+  PROP_EXPOSURE_COMPENSATION,
+  PROP_VIGNETTING,
 };
 
 struct State {
@@ -131,6 +141,8 @@ struct State {
   int tile_size = kDefaults.tile_size;
   bool post_messages = DEFAULT_PROP_POST_MESSAGES;
   bool resume_flight = DEFAULT_PROP_RESUME_FLIGHT;
+  bool exposure_compensation = kDefaults.compensate_exposure;
+  double vignetting = kDefaults.vignetting;
   std::string spill_location;
   // Streaming state; with resume-flight the mosaic outlives a stop (see
   // start()).
@@ -206,6 +218,8 @@ static void gst_mosaic_stitch_set_property(GObject* object, guint prop_id, const
     case PROP_RESUME_FLIGHT: st.resume_flight = g_value_get_boolean(value); break;
     case PROP_BACKEND: st.backend = static_cast<GstAeroBackend>(g_value_get_enum(value)); break;
     case PROP_DEVICE_MEMORY_LIMIT: st.device_memory_limit_mib = g_value_get_uint64(value); break;
+    case PROP_EXPOSURE_COMPENSATION: st.exposure_compensation = g_value_get_boolean(value); break;
+    case PROP_VIGNETTING: st.vignetting = g_value_get_double(value); break;
     case PROP_SPILL_LOCATION: {
       const char* s = g_value_get_string(value);
       st.spill_location = s ? s : "";
@@ -230,6 +244,8 @@ static void gst_mosaic_stitch_get_property(GObject* object, guint prop_id, GValu
     case PROP_RESUME_FLIGHT: g_value_set_boolean(value, st.resume_flight); break;
     case PROP_BACKEND: g_value_set_enum(value, st.backend); break;
     case PROP_DEVICE_MEMORY_LIMIT: g_value_set_uint64(value, st.device_memory_limit_mib); break;
+    case PROP_EXPOSURE_COMPENSATION: g_value_set_boolean(value, st.exposure_compensation); break;
+    case PROP_VIGNETTING: g_value_set_double(value, st.vignetting); break;
     case PROP_SPILL_LOCATION:
       g_value_set_string(value, st.spill_location.empty() ? nullptr : st.spill_location.c_str());
       break;
@@ -245,7 +261,11 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   GST_OBJECT_LOCK(self);
   o.tile_size = st.tile_size;
   o.memory_limit = static_cast<std::size_t>(st.memory_limit_mib) << 20;
-  o.blend = st.blend == GST_AERO_BLEND_OVERWRITE ? aeromosaic::BlendMode::Overwrite : aeromosaic::BlendMode::Feather;
+  o.blend = st.blend == GST_AERO_BLEND_OVERWRITE ? aeromosaic::BlendMode::Overwrite
+            : st.blend == GST_AERO_BLEND_NADIR   ? aeromosaic::BlendMode::Nadir
+                                                 : aeromosaic::BlendMode::Feather;
+  o.compensate_exposure = st.exposure_compensation;
+  o.vignetting = static_cast<float>(st.vignetting);
   o.spill_dir = st.spill_location;
   o.backend = gst_aero_backend_to_engine(st.backend);
   o.device_memory_limit = static_cast<std::size_t>(st.device_memory_limit_mib) << 20;
@@ -262,7 +282,9 @@ static gboolean gst_mosaic_stitch_start(GstBaseTransform* trans) {
   if (st.mosaic && (!resume_flight || location != st.out_location || o.tile_size != st.options.tile_size ||
                     o.blend != st.options.blend || o.memory_limit != st.options.memory_limit ||
                     o.spill_dir != st.options.spill_dir || o.backend != st.options.backend ||
-                    o.device_memory_limit != st.options.device_memory_limit)) {
+                    o.device_memory_limit != st.options.device_memory_limit ||
+                    o.compensate_exposure != st.options.compensate_exposure ||
+                    o.vignetting != st.options.vignetting)) {
     GST_INFO_OBJECT(self, "%s: a new mosaic", resume_flight ? "settings changed since the last run" : "resume-flight is off");
     release_mosaic(st);
   }
@@ -594,7 +616,7 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
       S(1, 1) = double(tm->height) / frame.height;
       H = H * S;
     }
-    stats = st.mosaic->add(frame, tm->segment_id, H);
+    stats = st.mosaic->add(frame, tm->segment_id, H, static_cast<std::int64_t>(tm->frame_id));
   } catch (const std::exception& e) {
     if (!uploaded) gst_video_frame_unmap(&in);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));
@@ -729,6 +751,14 @@ static void gst_mosaic_stitch_class_init(GstMosaicStitchClass* klass) {
   g_object_class_install_property(gobject_class, PROP_BLEND,
       g_param_spec_enum("blend", "Blend mode", "How overlapping frames combine", GST_TYPE_AERO_BLEND, DEFAULT_PROP_BLEND,
                         flags));
+  g_object_class_install_property(gobject_class, PROP_EXPOSURE_COMPENSATION,
+      g_param_spec_boolean("exposure-compensation", "Exposure compensation",
+                           "Estimate each frame's gain per channel from its overlap with the mosaic and apply it",
+                           kDefaults.compensate_exposure, flags));
+  g_object_class_install_property(gobject_class, PROP_VIGNETTING,
+      g_param_spec_double("vignetting", "Vignetting",
+                          "The camera's radial fall-off k taken out of every frame, brightness 1 + k at the corners",
+                          -0.9, 2.0, kDefaults.vignetting, flags));
   g_object_class_install_property(gobject_class, PROP_MEMORY_LIMIT,
       g_param_spec_uint64("memory-limit", "Memory limit",
                           "MiB of tiles held in memory, past which the least recently used spill to disk", 1,

@@ -21,21 +21,45 @@
 
 namespace aeromosaic {
 
-const char* to_string(BlendMode mode) { return mode == BlendMode::Overwrite ? "overwrite" : "feather"; }
+const char* to_string(BlendMode mode) {
+  switch (mode) {
+    case BlendMode::Overwrite: return "overwrite";
+    case BlendMode::Nadir: return "nadir";
+    default: return "feather";
+  }
+}
+
+BlendMode blend_mode_from_string(const std::string& name) {
+  for (BlendMode m : {BlendMode::Overwrite, BlendMode::Feather, BlendMode::Nadir})
+    if (name == to_string(m)) return m;
+  throw std::invalid_argument("unknown blend mode \"" + name + "\" (overwrite, feather or nadir)");
+}
 
 void validate(const CanvasOptions& o) {
   if (o.tile_size < 16 || o.tile_size > 4096)
     throw std::invalid_argument("tile size " + std::to_string(o.tile_size) + " is outside [16, 4096]");
+  if (!(o.vignetting >= -0.9f && o.vignetting <= 2.f))
+    throw std::invalid_argument("vignetting " + std::to_string(o.vignetting) + " is outside [-0.9, 2]");
 }
 
-void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite) {
+void prepare_row(const WarpParams& p, const std::int16_t* xy, const std::uint16_t* frac, int n, int w, int h,
+                 std::uint8_t* sample, float* a) {
+  for (int i = 0; i < n; ++i) {
+    // The point map_row() mapped: its top-left tap and 1/32 px fraction.
+    const long long qx = 32LL * xy[2 * i] + (frac[i] & 31), qy = 32LL * xy[2 * i + 1] + (frac[i] >> 5);
+    prepare_sample(p, qx, qy, w, h, sample + 3 * i, a[i]);
+  }
+}
+
+void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, BlendMode mode) {
+  const bool overwrite = mode == BlendMode::Overwrite, nadir = mode == BlendMode::Nadir;
   int x = 0;
   // Where 128-bit vectors divide as IEEE does (x86-64's SSE2, AArch64's
   // NEON; 32-bit NEON only estimates a quotient).
 #if CV_SIMD128 && CV_SIMD128_64F
   using namespace cv;
   const v_float32x4 half = v_setall_f32(0.5f), zero = v_setzero_f32(), one = v_setall_f32(1.f);
-  const v_float32x4 least = v_setall_f32(1e-3f), most = v_setall_f32(1e6f);
+  const v_float32x4 least = v_setall_f32(1e-3f), most = v_setall_f32(1e6f), band = v_setall_f32(kSeamBand);
   const v_float32x4 all = v_reinterpret_as_f32(v_setall_s32(-1));
   for (; x + 16 <= n; x += 16) {
     v_uint8x16 c[3], s[3];
@@ -49,8 +73,11 @@ void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, 
       const v_float32x4 aq = v_load(a + x + 4 * q), wq = v_load(weight + x + 4 * q);
       const v_float32x4 counts = aq >= half;
       const v_float32x4 fresh = overwrite ? all : (wq <= zero);
-      share[q] = v_select(fresh, one, aq / (aq + wq));
-      v_store(weight + x + 4 * q, v_select(counts, v_select(fresh, v_max(aq, least), v_min(wq + aq, most)), wq));
+      // Nadir: the clamped share of the score's lead; feather: a / (a + w).
+      const v_float32x4 mixed = nadir ? v_min(v_max(half + (aq - wq) / band, zero), one) : aq / (aq + wq);
+      const v_float32x4 kept = nadir ? v_max(wq, aq) : v_min(wq + aq, most);
+      share[q] = v_select(fresh, one, mixed);
+      v_store(weight + x + 4 * q, v_select(counts, v_select(fresh, v_max(aq, least), kept), wq));
       use[q] = v_reinterpret_as_s32(counts);
     }
     const v_uint8x16 use8 = v_reinterpret_as_u8(v_pack(v_pack(use[0], use[1]), v_pack(use[2], use[3])));
@@ -76,7 +103,7 @@ void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, 
     v_store_interleave(colour + 3 * x, c[0], c[1], c[2]);
   }
 #endif
-  for (; x < n; ++x) blend_pixel(colour + 3 * x, weight[x], sample + 3 * x, a[x], overwrite);
+  for (; x < n; ++x) blend_pixel(colour + 3 * x, weight[x], sample + 3 * x, a[x], mode);
 }
 
 bool map_row(const double* m, int x, int y, int n, int w, int h, std::int16_t* xy, std::uint16_t* a, float* weight) {
@@ -407,26 +434,24 @@ Canvas::Tile* Canvas::tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {
 bool Canvas::takes(FrameLayout layout) const { return device_ || layout == FrameLayout::Bgr; }
 bool Canvas::takes_device_memory() const { return device_ && device_->takes_device_memory(); }
 
-WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H) {
+WarpStats Canvas::warp(const cv::Mat& bgr, const Eigen::Matrix3d& H, const float* gain) {
   CV_Assert(bgr.type() == CV_8UC3);
-  return warp(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), H);
+  return warp(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), H, gain);
 }
 
-WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
-  WarpStats stats;
+bool Canvas::placeable(const FrameView& frame, const Eigen::Matrix3d& H, double box[4]) const {
   if (!takes(frame.layout))
     throw std::invalid_argument("the CPU mosaic canvas takes BGR frames only (the CUDA one converts grey and YUV)");
   if (frame.on_device && !takes_device_memory())
     throw std::invalid_argument("this mosaic canvas reads frames in host memory only (the CUDA one reads device memory)");
-  if (frame.width <= 0 || frame.height <= 0) return stats;
-  ++clock_;
+  if (frame.width <= 0 || frame.height <= 0) return false;
   // Frame corners in world coordinates give the tiles to visit.
   double minx = 1e300, miny = 1e300, maxx = -1e300, maxy = -1e300;
   const double cx[4] = {0, double(frame.width), double(frame.width), 0};
   const double cy[4] = {0, 0, double(frame.height), double(frame.height)};
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(cx[i], cy[i], 1.0);
-    if (q.z() <= 1e-9 || !q.allFinite()) return stats;  // not a valid placement
+    if (q.z() <= 1e-9 || !q.allFinite()) return false;  // not a valid placement
     minx = std::min(minx, q.x() / q.z());
     maxx = std::max(maxx, q.x() / q.z());
     miny = std::min(miny, q.y() / q.z());
@@ -437,14 +462,30 @@ WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H) {
   const double reach = double(T) * double(std::int64_t(1) << 30);
   if (maxx - minx > 1e6 || maxy - miny > 1e6 || std::abs(minx) > reach || std::abs(maxx) > reach ||
       std::abs(miny) > reach || std::abs(maxy) > reach)
-    return stats;
+    return false;
+  box[0] = minx;
+  box[1] = miny;
+  box[2] = maxx;
+  box[3] = maxy;
+  return true;
+}
+
+WarpStats Canvas::warp(const FrameView& frame, const Eigen::Matrix3d& H, const float* gain) {
+  WarpStats stats;
+  double box[4];
+  if (!placeable(frame, H, box)) return stats;
+  ++clock_;
+  WarpParams p;
+  p.blend = options_.blend;
+  p.vignetting = options_.vignetting;
+  if (gain) std::copy(gain, gain + 3, p.gain);
   if (device_)
-    warp_on_device(frame, H, stats);
+    warp_on_device(frame, H, p, stats);
   else
-    warp_on_host(frame, H, stats);
+    warp_on_host(frame, H, p, stats);
   if (stats.tiles_touched > 0) {
-    stats.covered = WorldRect{static_cast<std::int64_t>(std::floor(minx)), static_cast<std::int64_t>(std::floor(miny)),
-                              static_cast<std::int64_t>(std::ceil(maxx)), static_cast<std::int64_t>(std::ceil(maxy))};
+    stats.covered = WorldRect{static_cast<std::int64_t>(std::floor(box[0])), static_cast<std::int64_t>(std::floor(box[1])),
+                              static_cast<std::int64_t>(std::ceil(box[2])), static_cast<std::int64_t>(std::ceil(box[3]))};
     covered_ = covered_.united(stats.covered);
   }
   return stats;
@@ -523,9 +564,9 @@ std::vector<ReachedTile> reached_tiles(const Eigen::Matrix3d& H, int width, int 
 // frame's colour remapped there (cv::remap's fixed-point bilinear
 // sampling, as cv::warpPerspective samples) and blended. Each pixel on its
 // own: the same pixels whatever the split.
-void Canvas::warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
+void Canvas::warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, const WarpParams& p, WarpStats& stats) {
   const cv::Mat bgr(frame.height, frame.width, CV_8UC3, const_cast<std::uint8_t*>(frame.plane[0]), frame.pitch[0]);
-  const bool overwrite = options_.blend == BlendMode::Overwrite;
+  const bool prepare = p.corrects() || p.blend == BlendMode::Nadir;
   constexpr int kBand = 8;
   const int T = options_.tile_size;
   // Scratch of a whole tile, made once: a part uses its top-left.
@@ -553,9 +594,13 @@ void Canvas::warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, Warp
             cv::Mat sampled = scratch_bgr_(band);
             cv::remap(bgr, sampled, scratch_xy_(band), scratch_a_(band), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
                       cv::Scalar());
-            for (int j = y; j < y + n; ++j)
+            for (int j = y; j < y + n; ++j) {
+              if (prepare)
+                prepare_row(p, scratch_xy_.ptr<std::int16_t>(j), scratch_a_.ptr<std::uint16_t>(j), width, frame.width,
+                            frame.height, scratch_bgr_.ptr<std::uint8_t>(j), scratch_w_.ptr<float>(j));
               blend_row(t->color.ptr<std::uint8_t>(r.y0 + j) + 3 * r.x0, t->weight.ptr<float>(r.y0 + j) + r.x0,
-                        scratch_bgr_.ptr<std::uint8_t>(j), scratch_w_.ptr<float>(j), width, overwrite);
+                        scratch_bgr_.ptr<std::uint8_t>(j), scratch_w_.ptr<float>(j), width, p.blend);
+            }
           }
         },
         double(rows) / kBand);
@@ -567,7 +612,7 @@ void Canvas::warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, Warp
 
 // With a tile device: the tiles the frame reaches are found on the host,
 // brought to the device, and drawn in one launch.
-void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats) {
+void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, const WarpParams& p, WarpStats& stats) {
   std::vector<TileDevice::WarpJob> jobs;
   for (const ReachedTile& r : reached_tiles(H, frame.width, frame.height, options_.tile_size)) {
     if (jobs.size() >= std::size_t(device_->capacity()))
@@ -582,7 +627,45 @@ void Canvas::warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, Wa
     std::copy(r.to_frame, r.to_frame + 9, job.to_frame);
     jobs.push_back(job);
   }
-  device_->warp(frame, jobs, options_.blend == BlendMode::Overwrite);
+  device_->warp(frame, jobs, p);
+}
+
+OverlapSums Canvas::overlap(const FrameView& frame, const Eigen::Matrix3d& H) {
+  OverlapSums sums;
+  double box[4];
+  if (!placeable(frame, H, box)) return sums;
+  const int T = options_.tile_size;
+  std::vector<TileDevice::WarpJob> jobs;
+  for (const ReachedTile& r : reached_tiles(H, frame.width, frame.height, T)) {
+    const auto it = tiles_.find(tile_key(r.tx, r.ty));
+    if (it == tiles_.end()) continue;  // nothing drawn there yet
+    const Tile& t = it->second;
+    if (t.device_slot >= 0) {
+      TileDevice::WarpJob job;
+      job.slot = t.device_slot;
+      std::copy(r.to_frame, r.to_frame + 9, job.to_frame);
+      jobs.push_back(job);
+      continue;
+    }
+    const cv::Mat* color = nullptr;
+    const cv::Mat* weight = nullptr;
+    pixels(t, color, weight);
+    // The grid of kOverlapStride from the tile's origin, inside the reach.
+    const auto first = [](int v) { return (v + kOverlapStride - 1) / kOverlapStride * kOverlapStride; };
+    for (int y = first(r.y0); y < r.y1; y += kOverlapStride)
+      for (int x = first(r.x0); x < r.x1; x += kOverlapStride) {
+        const std::uint8_t* c = color->ptr<std::uint8_t>(y) + 3 * x;
+        std::uint8_t f[3];
+        if (!overlap_pixel(frame, r.to_frame, x, y, c, weight->at<float>(y, x), options_.vignetting, f)) continue;
+        ++sums.n;
+        for (int k = 0; k < 3; ++k) {
+          sums.frame[k] += f[k];
+          sums.mosaic[k] += c[k];
+        }
+      }
+  }
+  if (!jobs.empty()) device_->overlap(frame, jobs, options_.vignetting, sums);
+  return sums;
 }
 
 Canvas::Tile* Canvas::device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats) {

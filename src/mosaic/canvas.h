@@ -14,19 +14,12 @@
 #include <opencv2/core.hpp>
 
 #include "core/backend.h"
+#include "mosaic/tile_device.h"
 
 namespace aeromosaic {
 
-class TileDevice;
-struct FrameView;
-enum class FrameLayout : std::uint8_t;
-
-enum class BlendMode {
-  Overwrite,  // the newest frame wins wherever it has pixels
-  Feather,    // running average weighted by distance to the frame's edge
-};
-
 const char* to_string(BlendMode mode);
+BlendMode blend_mode_from_string(const std::string& name);  // throws std::invalid_argument
 
 struct CanvasOptions {
   int tile_size = 512;                          // pixels per tile side, [16, 4096]
@@ -44,6 +37,11 @@ struct CanvasOptions {
   // memory_limit, to disk), and come back when a frame lands on them.
   Backend backend = Backend::Cpu;
   std::size_t device_memory_limit = std::size_t(4096) << 20;
+  // Exposure: each frame's gain per channel estimated from where it
+  // overlaps the mosaic as it arrives (Mosaic::add; exposure.h), and the
+  // frames' radial vignetting corrected (WarpParams::vignetting, [-0.9, 2]).
+  bool compensate_exposure = false;
+  float vignetting = 0.f;
 };
 
 void validate(const CanvasOptions& options);
@@ -73,7 +71,13 @@ struct WarpStats {
 // frame's. The CPU canvas blends rows with it, 16 pixels at a time where
 // the CPU has 128-bit vectors that divide exactly (x86-64, AArch64), with
 // blend_pixel's arithmetic in its order: the same bytes and weights.
-void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, bool overwrite);
+void blend_row(std::uint8_t* colour, float* weight, const std::uint8_t* sample, const float* a, int n, BlendMode mode);
+
+// prepare_sample() (tile_device.h) over a row of n samples mapped by
+// map_row() (`xy` and `frac` give each one's point) and remapped: gain and
+// vignetting on `sample`, the nadir score into `a`.
+void prepare_row(const WarpParams& p, const std::int16_t* xy, const std::uint16_t* frac, int n, int w, int h,
+                 std::uint8_t* sample, float* a);
 
 // Tile pixels (x, y) .. (x + n - 1, y) of a warp by `m` (tile px -> frame
 // px, row-major) into a frame of w x h px, as warp_pixel() (tile_device.h)
@@ -104,9 +108,17 @@ class Canvas {
   // Throws std::runtime_error when a tile cannot be spilled to disk (the
   // canvas stays as it was before that tile), std::invalid_argument for a
   // layout or memory (takes(), takes_device_memory()) the canvas does not take.
-  WarpStats warp(const FrameView& frame, const Eigen::Matrix3d& H);
+  // `gain` (B, G, R; null: 1) multiplies the frame's colour, after the
+  // options' vignetting is taken out of it.
+  WarpStats warp(const FrameView& frame, const Eigen::Matrix3d& H, const float* gain = nullptr);
   // The same for a BGR 8-bit image.
-  WarpStats warp(const cv::Mat& bgr, const Eigen::Matrix3d& H);
+  WarpStats warp(const cv::Mat& bgr, const Eigen::Matrix3d& H, const float* gain = nullptr);
+  // Where the frame placed by H would land on pixels already drawn: the
+  // overlap_pixel() sums (tile_device.h) over the tiles it reaches, every
+  // kOverlapStride-th pixel each way, as the frame's exposure is estimated
+  // from them (exposure.h). Reads the tiles where they are (device, memory
+  // or disk) and changes nothing.
+  OverlapSums overlap(const FrameView& frame, const Eigen::Matrix3d& H);
   // Whether warp() takes frames of `layout`: the CPU canvas takes BGR, a
   // tile device converts grey and YUV frames itself, sample by sample.
   bool takes(FrameLayout layout) const;
@@ -185,8 +197,11 @@ class Canvas {
   Tile* device_tile(std::int64_t tx, std::int64_t ty, WarpStats& stats);
   // Moves the least recently used device tile not drawn by this warp to host memory.
   void evict_device_tile(WarpStats& stats);
-  void warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats);
-  void warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, WarpStats& stats);
+  void warp_on_host(const FrameView& frame, const Eigen::Matrix3d& H, const WarpParams& p, WarpStats& stats);
+  void warp_on_device(const FrameView& frame, const Eigen::Matrix3d& H, const WarpParams& p, WarpStats& stats);
+  // The checks and corners a warp and an overlap share: false where the
+  // frame cannot be drawn (nothing to do); its corners' box in world px.
+  bool placeable(const FrameView& frame, const Eigen::Matrix3d& H, double box[4]) const;
   void render_on_device(const WorldRect& region, double scale, cv::Point2d at, cv::Mat& out) const;
   // One tile's part of render_region (level: mip_level(scale)).
   void render_tile(std::int64_t key, const Tile& t, const WorldRect& region, double scale, cv::Point2d at, int level,

@@ -62,12 +62,12 @@ Eigen::Vector2d Mosaic::segment_offset(int segment) const {
   return it == l.end() ? Eigen::Vector2d::Zero() : offset_of(segment, it->second);
 }
 
-WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world) {
+WarpStats Mosaic::add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world, std::int64_t frame_id) {
   CV_Assert(bgr.type() == CV_8UC3);
-  return add(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), segment, H_world);
+  return add(bgr_frame(bgr.data, bgr.step, bgr.cols, bgr.rows), segment, H_world, frame_id);
 }
 
-WarpStats Mosaic::add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world) {
+WarpStats Mosaic::add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world, std::int64_t frame_id) {
   if (segment < 0) throw std::invalid_argument("segment id must not be negative");
   const double w = frame.width, h = frame.height;
   for (const auto& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(w, h), Eigen::Vector2d(0, h)}) {
@@ -80,7 +80,15 @@ WarpStats Mosaic::add(const FrameView& frame, int segment, const Eigen::Matrix3d
   Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
   T(0, 2) = o.x();
   T(1, 2) = o.y();
-  const WarpStats s = canvas_.warp(frame, T * H_world);
+  const std::int64_t id = frame_id >= 0 ? frame_id : added_;
+  ++added_;
+  WarpStats s;
+  if (canvas_.options().compensate_exposure) {
+    const std::array<float, 3> gain = exposure_.estimate(id, canvas_.overlap(frame, T * H_world));
+    s = canvas_.warp(frame, T * H_world, gain.data());
+  } else {
+    s = canvas_.warp(frame, T * H_world);
+  }
   if (s.tiles_touched > 0) {
     ++frames_;
     Segment& seg = bounds_[segment];
@@ -162,6 +170,15 @@ std::string Mosaic::sidecar_json(const std::string& image_name, double scale, co
   j["frames_stitched"] = frames_;
   j["memory_limit_bytes"] = static_cast<std::int64_t>(canvas_.options().memory_limit);
   j["tiles_spilled_to_disk"] = static_cast<std::int64_t>(canvas_.spilled_tiles());
+  if (canvas_.options().compensate_exposure || canvas_.options().vignetting != 0.f) {
+    // Only then, so the sidecars of mosaics without them stay as they were.
+    j["vignetting"] = double(canvas_.options().vignetting);
+    Json& gains = j["gains"] = Json::array();
+    for (const auto& kv : exposure_.gains())
+      gains.push_back({{"frame", kv.first},
+                       {"gain", {double(kv.second.gain[0]), double(kv.second.gain[1]), double(kv.second.gain[2])}},
+                       {"overlap_px", static_cast<std::int64_t>(kv.second.sums.n)}});
+  }
   Json& segments = j["segments"] = Json::array();
   for (const auto& kv : layout()) {
     const Eigen::Vector2d off = offset_of(kv.first, kv.second);

@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 
 #include "mosaic/canvas.h"
+#include "mosaic/exposure.h"
 
 namespace aeromosaic {
 
@@ -26,10 +27,15 @@ class Mosaic {
 
   // Stitches a BGR frame of `segment` (>= 0) placed by H_world (frame px ->
   // the segment's first keyframe px). A placement more than 4 million px from
-  // the segment's origin is a broken transform: nothing is drawn.
-  WarpStats add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world);
+  // the segment's origin is a broken transform: nothing is drawn. With
+  // compensate_exposure the frame's gain is estimated from its overlap
+  // with the mosaic first and kept under `frame_id` (-1: the count of
+  // frames added so far).
+  WarpStats add(const cv::Mat& bgr, int segment, const Eigen::Matrix3d& H_world, std::int64_t frame_id = -1);
   // The same for a frame of any layout the canvas takes (Canvas::takes).
-  WarpStats add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world);
+  WarpStats add(const FrameView& frame, int segment, const Eigen::Matrix3d& H_world, std::int64_t frame_id = -1);
+  // The frames' gains (with compensate_exposure).
+  const ExposureModel& exposure() const { return exposure_; }
 
   const Canvas& canvas() const { return canvas_; }
   std::int64_t frames() const { return frames_; }
@@ -87,7 +93,8 @@ class Mosaic {
   };
   mutable KeptPreview kept_;
   std::map<int, Segment> bounds_;
-  std::int64_t frames_ = 0;
+  std::int64_t frames_ = 0, added_ = 0;
+  ExposureModel exposure_;
 };
 
 }  // namespace aeromosaic

@@ -23,23 +23,66 @@ AEROMOSAIC_HOST_DEVICE inline std::uint8_t saturate_u8(float v) {
   return std::uint8_t(r < 0 ? 0 : r > 255 ? 255 : r);
 }
 
+// How overlapping frames combine (mosaicstitch's `blend`).
+enum class BlendMode : std::uint8_t {
+  Overwrite,  // the newest frame wins wherever it has pixels
+  Feather,    // running average weighted by distance to the frame's edge
+  Nadir,      // each pixel from the frame that sees it most directly, seams blended narrowly
+};
+
+// Score units (about twice the pixels across a seam) over which two frames
+// whose nadir scores are close share a pixel: seams a few pixels wide.
+constexpr float kSeamBand = 32.f;
+// The nadir score's fall towards a frame's edge, per pixel of the distance
+// to it: a frame's margin yields to a neighbour that sees the place nearer
+// its centre, so its edge (and its vignetting) is no seam.
+constexpr float kSeamEdgeSlope = 4.f;
+// Overlap sums sample every kOverlapStride-th tile pixel each way.
+constexpr int kOverlapStride = 8;
+
+// What a warp does with each frame sample: the blend, the frame's gain per
+// channel (B, G, R) and the radial vignetting it corrects, the frame's
+// brightness falling to 1 + vignetting of the centre's at its corners
+// (1 + k r^2, r = 1 at the corners).
+struct WarpParams {
+  BlendMode blend = BlendMode::Feather;
+  float gain[3] = {1.f, 1.f, 1.f};
+  float vignetting = 0.f;
+  AEROMOSAIC_HOST_DEVICE bool corrects() const {
+    return gain[0] != 1.f || gain[1] != 1.f || gain[2] != 1.f || vignetting != 0.f;
+  }
+};
+
 // One step of blending a warped pixel into a tile pixel. `colour`/`weight`
-// are the tile's, `sample` the warped frame's colour and `a` its feather
-// weight (bilinear, so it fades at the frame's edge: below 0.5 the colour is
-// mixed with the black border and is not used).
+// are the tile's, `sample` the warped frame's colour and `a` its weight:
+// the feather weight (bilinear, so it fades at the frame's edge: below 0.5
+// the colour is mixed with the black border and is not used), or with
+// Nadir its nadir_score(). Nadir keeps the highest score seen in `weight`:
+// a sample scoring kSeamBand / 2 above it replaces the pixel, one as far
+// below leaves it, and in between they mix in proportion.
 AEROMOSAIC_HOST_DEVICE inline void blend_pixel(std::uint8_t* colour, float& weight, const std::uint8_t* sample, float a,
-                                               bool overwrite) {
+                                               BlendMode mode) {
   if (a < 0.5f) return;
-  if (overwrite || weight <= 0.f) {
+  if (mode == BlendMode::Overwrite || weight <= 0.f) {
     colour[0] = sample[0];
     colour[1] = sample[1];
     colour[2] = sample[2];
     weight = a > 1e-3f ? a : 1e-3f;
     return;
   }
-  const float s = a / (a + weight);
+  float s;
+  if (mode == BlendMode::Nadir) {
+    s = 0.5f + (a - weight) / kSeamBand;
+    s = s < 0.f ? 0.f : s > 1.f ? 1.f : s;
+  } else {
+    s = a / (a + weight);
+  }
   for (int c = 0; c < 3; ++c) {
     colour[c] = saturate_u8(float(colour[c]) + s * (float(sample[c]) - float(colour[c])));
+  }
+  if (mode == BlendMode::Nadir) {
+    weight = a > weight ? a : weight;
+    return;
   }
   const float w = weight + a;
   weight = w < 1e6f ? w : 1e6f;
@@ -138,13 +181,57 @@ AEROMOSAIC_HOST_DEVICE inline float feather_sample(int x0, int y0, const float w
   return a;
 }
 
-// Tile pixel (x, y) of one warp: the frame's colour and feather weight
-// sampled bilinearly at its warp_point(), then blended into
-// `colour`/`weight`.
-AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* m, int x, int y, std::uint8_t* colour,
-                                              float& weight, bool overwrite) {
-  long long qx, qy;
-  if (!warp_point(m, x, y, f.width, f.height, qx, qy)) return;
+// The frame (w x h px) point (qx, qy) in 1/32 px against its centre:
+// its offset (dx, dy) in px, and the square of the half diagonal.
+AEROMOSAIC_HOST_DEVICE inline void centre_offset(long long qx, long long qy, int w, int h, float& dx, float& dy,
+                                                 float& corner2) {
+  const float cx = 0.5f * float(w - 1), cy = 0.5f * float(h - 1);
+  dx = float(qx) * (1.f / 32.f) - cx;
+  dy = float(qy) * (1.f / 32.f) - cy;
+  corner2 = cx * cx + cy * cy;
+}
+
+// How directly the frame sees its point (qx, qy) (1/32 px) whose feather
+// weight is `feather`: 1 + the half diagonal less the distance to the
+// frame's centre (a nadir camera's view angle grows with that distance),
+// at most kSeamEdgeSlope times the feather weight near the edges; 0 where
+// the feather weight gives no sample. Higher wins (blend_pixel with Nadir).
+AEROMOSAIC_HOST_DEVICE inline float nadir_score(long long qx, long long qy, int w, int h, float feather) {
+  if (feather < 0.5f) return 0.f;
+  float dx, dy, corner2;
+  centre_offset(qx, qy, w, h, dx, dy, corner2);
+  const float centre = 1.f + (sqrtf(corner2) - sqrtf(dx * dx + dy * dy));
+  const float edge = kSeamEdgeSlope * feather;
+  return centre < edge ? centre : edge;
+}
+
+// The radial vignetting of the frame at (qx, qy): 1 + k r^2, r = 1 at the
+// corners.
+AEROMOSAIC_HOST_DEVICE inline float vignetting_at(long long qx, long long qy, int w, int h, float k) {
+  float dx, dy, corner2;
+  centre_offset(qx, qy, w, h, dx, dy, corner2);
+  return 1.f + k * ((dx * dx + dy * dy) / corner2);
+}
+
+// A sample of the frame at its point (qx, qy) made ready to blend: its
+// colour times the gain and over the vignetting, and with Nadir its weight
+// `a` (the feather weight) turned into its nadir_score().
+AEROMOSAIC_HOST_DEVICE inline void prepare_sample(const WarpParams& p, long long qx, long long qy, int w, int h,
+                                                  std::uint8_t* sample, float& a) {
+  if (a < 0.5f) return;
+  if (p.corrects()) {
+    const float shade = p.vignetting != 0.f ? vignetting_at(qx, qy, w, h, p.vignetting) : 1.f;
+    for (int c = 0; c < 3; ++c) sample[c] = saturate_u8(float(sample[c]) * (p.gain[c] / shade));
+  }
+  if (p.blend == BlendMode::Nadir) a = nadir_score(qx, qy, w, h, a);
+}
+
+// The frame's colour and feather weight at tile pixel (x, y) of a warp by
+// `m`, sampled bilinearly at its warp_point() (qx, qy); false where there
+// is no point.
+AEROMOSAIC_HOST_DEVICE inline bool sample_frame(const FrameView& f, const double* m, int x, int y, long long& qx,
+                                                long long& qy, std::uint8_t* sample, float& a) {
+  if (!warp_point(m, x, y, f.width, f.height, qx, qy)) return false;
   int x0, y0;
   float w4[4];
   bilinear_taps(qx, qy, x0, y0, w4);
@@ -158,9 +245,50 @@ AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* 
     c[1] += w4[k] * p[1];
     c[2] += w4[k] * p[2];
   }
-  std::uint8_t sample[3];
   for (int k = 0; k < 3; ++k) sample[k] = saturate_u8(c[k]);
-  blend_pixel(colour, weight, sample, feather_sample(x0, y0, w4, f.width, f.height), overwrite);
+  a = feather_sample(x0, y0, w4, f.width, f.height);
+  return true;
+}
+
+// Tile pixel (x, y) of one warp: the frame's colour and feather weight
+// sampled bilinearly at its warp_point(), prepared (prepare_sample()), then
+// blended into `colour`/`weight`.
+AEROMOSAIC_HOST_DEVICE inline void warp_pixel(const FrameView& f, const double* m, int x, int y, std::uint8_t* colour,
+                                              float& weight, const WarpParams& p) {
+  long long qx, qy;
+  std::uint8_t sample[3];
+  float a;
+  if (!sample_frame(f, m, x, y, qx, qy, sample, a)) return;
+  prepare_sample(p, qx, qy, f.width, f.height, sample, a);
+  blend_pixel(colour, weight, sample, a, p.blend);
+}
+
+// What exposure compensation measures where a frame overlaps the mosaic:
+// the number of tile pixels both cover (neither dark nor saturated in any
+// channel), and per channel the sums of the frame's colour there (over
+// its vignetting, rounded: integers, so any order of summing gives the
+// same) and of the mosaic's.
+struct OverlapSums {
+  unsigned long long n = 0;
+  unsigned long long frame[3] = {0, 0, 0}, mosaic[3] = {0, 0, 0};
+};
+
+// Tile pixel (x, y) (a multiple of kOverlapStride each way) of a warp by
+// `m` into a tile pixel `colour`/`weight`: whether it counts, and if so the
+// frame's colour over its vignetting `k` into `frame_bgr`.
+AEROMOSAIC_HOST_DEVICE inline bool overlap_pixel(const FrameView& f, const double* m, int x, int y,
+                                                 const std::uint8_t* colour, float weight, float k,
+                                                 std::uint8_t* frame_bgr) {
+  if (weight <= 0.f) return false;
+  long long qx, qy;
+  float a;
+  if (!sample_frame(f, m, x, y, qx, qy, frame_bgr, a) || a < 0.5f) return false;
+  const float shade = k != 0.f ? vignetting_at(qx, qy, f.width, f.height, k) : 1.f;
+  for (int c = 0; c < 3; ++c) {
+    if (frame_bgr[c] < 8 || frame_bgr[c] > 247 || colour[c] < 8 || colour[c] > 247) return false;
+    frame_bgr[c] = saturate_u8(float(frame_bgr[c]) / shade);
+  }
+  return true;
 }
 
 // A tile of a render: its tile_key() and its colour
@@ -278,7 +406,10 @@ class TileDevice {
   virtual bool takes_device_memory() const = 0;
   // Warps a frame of any layout (in host memory, or device memory where
   // takes_device_memory()) into every job's tile with warp_pixel.
-  virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) = 0;
+  virtual void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, const WarpParams& params) = 0;
+  // Adds the overlap_pixel() sums of the frame (vignetting k) over every
+  // job's tile, on the grid of kOverlapStride, to `sums`.
+  virtual void overlap(const FrameView& frame, const std::vector<WarpJob>& jobs, float k, OverlapSums& sums) = 0;
   // Renders with render_pixel (`placed` sorted by key) into BGRA pixels of
   // its own, out_w x out_h, rows unpadded, valid until the next render (the
   // CUDA tiles' are page-locked, so the copy back from the device runs at

@@ -12,6 +12,7 @@ engine_test_sources = files(
   'tracking/tracker_test.cpp',
   'mosaic/canvas_test.cpp',
   'mosaic/device_canvas_test.cpp',
+  'mosaic/seams_test.cpp',
   'io/json_test.cpp',
   'io/locale_test.cpp',
 )

@@ -207,7 +207,7 @@ TEST(Canvas, RowBlendIsBlendPixelToTheBit) {
   std::mt19937 rng(7);
   std::uniform_int_distribution<int> byte(0, 255), pick(0, 9);
   std::uniform_real_distribution<float> real(0.f, 400.f);
-  for (const bool overwrite : {false, true}) {
+  for (const BlendMode mode : {BlendMode::Feather, BlendMode::Overwrite, BlendMode::Nadir}) {
     for (int n = 0; n <= 70; ++n) {
       std::vector<std::uint8_t> colour(3 * n), sample(3 * n);
       std::vector<float> weight(n), a(n);
@@ -216,13 +216,15 @@ TEST(Canvas, RowBlendIsBlendPixelToTheBit) {
       for (int i = 0; i < n; ++i) {
         const int w = pick(rng), k = pick(rng);
         weight[i] = w < 3 ? 0.f : w == 3 ? 1e6f : w == 4 ? 1e-3f : real(rng);
-        a[i] = k == 0 ? 0.f : k == 1 ? 0.49999f : k == 2 ? 0.5f : k == 3 ? 1.f : real(rng);
+        // Nadir: scores close to the tile's too (inside the seam band).
+        a[i] = k == 0 ? 0.f : k == 1 ? 0.49999f : k == 2 ? 0.5f : k == 3 ? 1.f
+             : k == 4 ? weight[i] + (real(rng) - 200.f) / 8.f : real(rng);
       }
       std::vector<std::uint8_t> c_row = colour, c_px = colour;
       std::vector<float> w_row = weight, w_px = weight;
-      blend_row(c_row.data(), w_row.data(), sample.data(), a.data(), n, overwrite);
-      for (int i = 0; i < n; ++i) blend_pixel(&c_px[3 * i], w_px[i], &sample[3 * i], a[i], overwrite);
-      ASSERT_EQ(c_row, c_px) << "row of " << n << (overwrite ? ", overwrite" : ", feather");
+      blend_row(c_row.data(), w_row.data(), sample.data(), a.data(), n, mode);
+      for (int i = 0; i < n; ++i) blend_pixel(&c_px[3 * i], w_px[i], &sample[3 * i], a[i], mode);
+      ASSERT_EQ(c_row, c_px) << "row of " << n << ", " << to_string(mode);
       for (int i = 0; i < n; ++i)
         ASSERT_EQ(std::memcmp(&w_row[i], &w_px[i], sizeof(float)), 0) << "weight " << i << " of a row of " << n;
     }

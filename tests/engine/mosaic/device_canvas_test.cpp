@@ -121,14 +121,19 @@ class DeviceCanvas : public ::testing::TestWithParam<Tiles> {
 };
 
 TEST_P(DeviceCanvas, SameMosaicAsTheCpuCanvas) {
-  for (BlendMode blend : {BlendMode::Feather, BlendMode::Overwrite}) {
-    Canvas cpu(options(Backend::Cpu, 256, blend));
-    const std::unique_ptr<Canvas> dev_canvas = canvas(options(Backend::Cpu, 256, blend));
+  for (BlendMode blend : {BlendMode::Feather, BlendMode::Overwrite, BlendMode::Nadir}) {
+    CanvasOptions o = options(Backend::Cpu, 256, blend);
+    // Nadir with vignetting taken out and a gain per channel, through both.
+    const float gain[3] = {1.1f, 0.93f, 1.02f};
+    if (blend == BlendMode::Nadir) o.vignetting = -0.3f;
+    Canvas cpu(o);
+    const std::unique_ptr<Canvas> dev_canvas = canvas(o);
     Canvas& gpu = *dev_canvas;
     ASSERT_EQ(gpu.backend(), Backend::Cuda);
     for (int i = 0; i < 20; ++i) {
       const View v = view(i);
-      const WarpStats a = cpu.warp(v.bgr, v.H), b = gpu.warp(v.bgr, v.H);
+      const float* g = blend == BlendMode::Nadir ? gain : nullptr;
+      const WarpStats a = cpu.warp(v.bgr, v.H, g), b = gpu.warp(v.bgr, v.H, g);
       EXPECT_NEAR(b.tiles_touched, a.tiles_touched, 2) << "frame " << i;
       EXPECT_EQ(b.covered.x0, a.covered.x0);
       EXPECT_EQ(b.covered.y1, a.covered.y1);

@@ -41,13 +41,30 @@ class HostTiles final : public TileDevice {
     std::memcpy(t.weight, s.weight.data(), s.weight.size() * sizeof(float));
   }
   bool takes_device_memory() const override { return false; }
-  void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, bool overwrite) override {
+  void warp(const FrameView& frame, const std::vector<WarpJob>& jobs, const WarpParams& params) override {
     for (const WarpJob& j : jobs) {
       Slot& s = at(j.slot);
       for (int y = 0; y < tile_; ++y)
         for (int x = 0; x < tile_; ++x) {
           const std::size_t i = std::size_t(y) * tile_ + x;
-          warp_pixel(frame, j.to_frame, x, y, &s.colour[3 * i], s.weight[i], overwrite);
+          warp_pixel(frame, j.to_frame, x, y, &s.colour[3 * i], s.weight[i], params);
+        }
+    }
+  }
+  // As the overlap kernel: every kOverlapStride-th pixel each way.
+  void overlap(const FrameView& frame, const std::vector<WarpJob>& jobs, float k, OverlapSums& sums) override {
+    for (const WarpJob& j : jobs) {
+      Slot& s = at(j.slot);
+      for (int y = 0; y < tile_; y += kOverlapStride)
+        for (int x = 0; x < tile_; x += kOverlapStride) {
+          const std::size_t i = std::size_t(y) * tile_ + x;
+          std::uint8_t f[3];
+          if (!overlap_pixel(frame, j.to_frame, x, y, &s.colour[3 * i], s.weight[i], k, f)) continue;
+          ++sums.n;
+          for (int c = 0; c < 3; ++c) {
+            sums.frame[c] += f[c];
+            sums.mosaic[c] += s.colour[3 * i + c];
+          }
         }
     }
   }
