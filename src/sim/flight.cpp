@@ -265,10 +265,21 @@ void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames) {
     const cv::Mat k = cv::Mat::ones(d.blur_px, 1, CV_32F) / double(d.blur_px);
     cv::filter2D(bgr, bgr, -1, k, cv::Point(-1, -1), 0, cv::BORDER_REFLECT);
   }
-  const double gain = 1.0 + d.exposure_swing * std::sin(2 * kPi * index / std::max(1, frames));
-  if (d.noise_sigma > 0 || gain != 1.0) {
+  const double gain = exposure_gain(d, index, frames);
+  if (d.noise_sigma > 0 || gain != 1.0 || d.vignetting != 0.0) {
     cv::Mat f;
     bgr.convertTo(f, CV_32F, gain);
+    if (d.vignetting != 0.0) {
+      const float cx = 0.5f * float(f.cols - 1), cy = 0.5f * float(f.rows - 1), k = float(d.vignetting);
+      for (int y = 0; y < f.rows; ++y) {
+        float* row = f.ptr<float>(y);
+        for (int x = 0; x < f.cols; ++x) {
+          const float dx = float(x) - cx, dy = float(y) - cy;
+          const float shade = 1.f + k * (dx * dx + dy * dy) / (cx * cx + cy * cy);
+          for (int c = 0; c < f.channels(); ++c) row[f.channels() * x + c] *= shade;
+        }
+      }
+    }
     if (d.noise_sigma > 0) {
       cv::Mat n(f.size(), f.type());
       cv::RNG rng(d.seed * 1000003ULL + static_cast<std::uint64_t>(index));
@@ -279,12 +290,84 @@ void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames) {
   }
 }
 
-void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>& truth) {
-  // The classic locale: digits as a CSV reader expects them, whatever the
-  // application's global C++ locale (a decimal comma, thousands grouping).
-  std::ostringstream s;
+double exposure_gain(const Degradation& d, int index, int frames) {
+  double gain = 1.0 + d.exposure_swing * std::sin(2 * kPi * index / std::max(1, frames));
+  if (d.exposure_jitter > 0) {
+    // Its own generator per frame: the same gain whatever else is drawn.
+    std::mt19937_64 rng(d.seed * 7919ULL + static_cast<std::uint64_t>(index) * 104729ULL + 17ULL);
+    gain *= 1.0 + d.exposure_jitter * (2.0 * std::uniform_real_distribution<double>(0.0, 1.0)(rng) - 1.0);
+  }
+  return gain;
+}
+
+namespace {
+
+// The cells of one CSV line as finite numbers (from_chars: '.' whatever
+// the C locale; strtod reads the locale's point); `where` begins errors.
+std::vector<double> csv_numbers(const std::string& line, const std::string& where, std::size_t most) {
+  std::vector<double> v;
+  std::size_t start = 0;
+  while (start <= line.size()) {
+    const std::size_t comma = std::min(line.find(',', start), line.size());
+    const std::string cell = line.substr(start, comma - start);
+    double d = 0.0;
+    const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), d);
+    if (cell.empty() || ec != std::errc() || end != cell.data() + cell.size() || !std::isfinite(d))
+      throw std::runtime_error(where + "not a finite number: \"" + cell + "\"");
+    v.push_back(d);
+    if (v.size() > most) break;
+    start = comma + 1;
+  }
+  return v;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot open " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// A CSV writer's stream: the classic locale, digits as a CSV reader
+// expects them whatever the application's global C++ locale (a decimal
+// comma, thousands grouping).
+void classic_numbers(std::ostringstream& s) {
   s.imbue(std::locale::classic());
   s.precision(17);
+}
+
+}  // namespace
+
+void write_exposure_csv(const std::string& path, const Degradation& d, int frames) {
+  std::ostringstream s;
+  classic_numbers(s);
+  s << "frame,gain,vignetting\n";
+  for (int i = 0; i < frames; ++i) s << i << ',' << exposure_gain(d, i, frames) << ',' << d.vignetting << '\n';
+  write_text_atomic(path, s.str());
+}
+
+ExposureTruth read_exposure_csv(const std::string& path) {
+  std::istringstream in(read_text(path));
+  std::string line;
+  std::getline(in, line);  // header
+  ExposureTruth t;
+  for (int n = 2; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    const std::string where = path + ":" + std::to_string(n) + ": ";
+    const std::vector<double> v = csv_numbers(line, where, 3);
+    if (v.size() != 3) throw std::runtime_error(where + "expected frame index, gain and vignetting");
+    if (v[0] != double(t.gain.size())) throw std::runtime_error(where + "frame index is not " + std::to_string(t.gain.size()));
+    t.gain.push_back(v[1]);
+    t.vignetting = v[2];
+  }
+  return t;
+}
+
+void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>& truth) {
+  std::ostringstream s;
+  classic_numbers(s);
   s << "frame,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
   for (std::size_t i = 0; i < truth.size(); ++i) {
     s << i;
@@ -304,20 +387,7 @@ std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std:
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty()) continue;
     const std::string where = name + ":" + std::to_string(n) + ": ";
-    std::vector<double> v;
-    std::size_t start = 0;
-    while (start <= line.size()) {
-      const std::size_t comma = std::min(line.find(',', start), line.size());
-      const std::string cell = line.substr(start, comma - start);
-      // from_chars: '.' whatever the C locale (strtod reads the locale's point).
-      double d = 0.0;
-      const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), d);
-      if (cell.empty() || ec != std::errc() || end != cell.data() + cell.size() || !std::isfinite(d))
-        throw std::runtime_error(where + "not a finite number: \"" + cell + "\"");
-      v.push_back(d);
-      if (v.size() > 10) break;
-      start = comma + 1;
-    }
+    const std::vector<double> v = csv_numbers(line, where, 10);
     if (v.size() != 10) throw std::runtime_error(where + "expected frame index and 9 numbers");
     if (v[0] != double(out.size())) throw std::runtime_error(where + "frame index is not " + std::to_string(out.size()));
     Eigen::Matrix3d H;
@@ -328,12 +398,6 @@ std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std:
   return out;
 }
 
-std::vector<Eigen::Matrix3d> read_truth_csv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot open " + path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return parse_truth_csv(text.str(), path);
-}
+std::vector<Eigen::Matrix3d> read_truth_csv(const std::string& path) { return parse_truth_csv(read_text(path), path); }
 
 }  // namespace aeromosaic

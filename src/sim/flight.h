@@ -47,11 +47,26 @@ struct Degradation {
   double noise_sigma = 0.0;     // Gaussian sensor noise, grey levels
   int blur_px = 0;              // motion blur length along the flight direction, pixels
   double exposure_swing = 0.0;  // relative gain change over the flight, sinusoidal, [0, 0.9]
+  double exposure_jitter = 0.0; // relative gain change of each frame on its own, uniform in [-F, F], [0, 0.9]
+  // The lens's radial fall-off: brightness 1 + k r^2 of the centre's, r = 1
+  // at the corners (the model mosaicstitch's `vignetting` takes out), [-0.9, 2].
+  double vignetting = 0.0;
   std::uint64_t seed = 1;
 };
 
 // Applies `d` to frame `index` of `frames` in place (deterministic by seed and index).
 void degrade(cv::Mat& bgr, const Degradation& d, int index, int frames);
+// The exposure gain degrade() gives frame `index` (swing and jitter).
+double exposure_gain(const Degradation& d, int index, int frames);
+
+// Exposure truth CSV: "frame,gain,vignetting", each frame's exposure_gain()
+// and the vignetting k, so estimated gains are scored against them.
+void write_exposure_csv(const std::string& path, const Degradation& d, int frames);
+struct ExposureTruth {
+  std::vector<double> gain;
+  double vignetting = 0.0;
+};
+ExposureTruth read_exposure_csv(const std::string& path);  // throws std::runtime_error
 
 // The homography frame px -> map px of every frame, the path fitted into the map.
 std::vector<Eigen::Matrix3d> plan_flight(const FlightOptions& options, int map_width, int map_height);

@@ -5,8 +5,11 @@
 //       [--map IMAGE] [--map-size WxH] [--scale S] [--step F] [--seed N] [--format jpg|png|gray|nv12]
 //
 // Writes DIR/frame_00000.jpg ..., DIR/truth.csv (H frame px -> map px) and
-// DIR/map.jpg (the terrain, for comparison with the mosaic). Degradations:
-// camera tilt, sensor noise, motion blur, exposure drift, JPEG quality.
+// DIR/map.jpg (the terrain, for comparison with the mosaic), and
+// DIR/exposure.csv (each frame's exposure gain and the vignetting, the
+// truth exposure compensation is scored against). Degradations: camera
+// tilt, sensor noise, motion blur, exposure drift and per-frame jumps,
+// vignetting, JPEG quality.
 // --format gray or nv12 writes the frames one after another into one raw
 // file instead, DIR/frames.gray or DIR/frames.nv12 (for rawvideoparse: the
 // benchmarks' input with no decoding in its time).
@@ -35,7 +38,8 @@ void usage() {
                "usage: aeromosaic-render-flight --out DIR [--frames N] [--size WxH]\n"
                "         [--path line|lawnmower|circle] [--map IMAGE] [--map-size WxH]\n"
                "         [--scale S] [--step F] [--row-length PX] [--yaw-jitter DEG] [--altitude-swing F]\n"
-               "         [--tilt DEG] [--noise SIGMA] [--blur PX] [--exposure F]\n"
+               "         [--tilt DEG] [--noise SIGMA] [--blur PX] [--exposure F] [--exposure-jitter F]\n"
+               "         [--vignetting K]\n"
                "         [--jpeg-quality Q] [--seed N] [--format jpg|png|gray|nv12]\n");
 }
 
@@ -71,6 +75,8 @@ int main(int argc, char** argv) {
       else if (a == "--noise") deg.noise_sigma = std::atof(next());
       else if (a == "--blur") deg.blur_px = std::atoi(next());
       else if (a == "--exposure") deg.exposure_swing = std::atof(next());
+      else if (a == "--exposure-jitter") deg.exposure_jitter = std::atof(next());
+      else if (a == "--vignetting") deg.vignetting = std::atof(next());
       else if (a == "--jpeg-quality") quality = std::atoi(next());
       else if (a == "--seed") f.seed = t.seed = deg.seed = std::strtoull(next(), nullptr, 10);
       else if (a == "--format") format = next();
@@ -78,6 +84,8 @@ int main(int argc, char** argv) {
       else throw std::invalid_argument("unknown argument " + a);
     }
     if (out.empty()) throw std::invalid_argument("--out is required");
+    if (!(deg.exposure_jitter >= 0 && deg.exposure_jitter <= 0.9)) throw std::invalid_argument("--exposure-jitter must be in [0, 0.9]");
+    if (!(deg.vignetting >= -0.9 && deg.vignetting <= 2)) throw std::invalid_argument("--vignetting must be in [-0.9, 2]");
     const bool raw = format == "gray" || format == "nv12";
     if (format != "jpg" && format != "png" && !raw) throw std::invalid_argument("--format must be jpg, png, gray or nv12");
     if (format == "nv12" && (f.width % 2 || f.height % 2)) throw std::invalid_argument("--format nv12 needs an even size");
@@ -126,6 +134,7 @@ int main(int argc, char** argv) {
     if (tty) std::fprintf(stderr, "\n");
     if (raw_file && std::fclose(raw_file) != 0) throw std::runtime_error("cannot write " + raw_path);
     write_truth_csv(out + "/truth.csv", truth);
+    write_exposure_csv(out + "/exposure.csv", deg, f.frames);
     write_image_atomic(out + "/map.jpg", map);
     if (raw)
       std::printf("%s: %d frames of %dx%d, %s, path %s; truth in %s/truth.csv\n", raw_path.c_str(), f.frames, f.width,
