@@ -6,7 +6,9 @@
 // tiles and megapixels at the block's end, and the median warp and preview
 // times in the block (wall clock), so the table shows how the two grow with
 // the mosaic.
-//   aeromosaic-bench-stitch [--frames N] [--size WxH] [--blocks K]
+// --blend and --exposure stitch with that blend mode and exposure
+// compensation (mosaicstitch's blend and exposure-compensation).
+//   aeromosaic-bench-stitch [--frames N] [--size WxH] [--blocks K] [--blend MODE] [--exposure]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -26,7 +28,8 @@ using namespace aeromosaic;
 namespace {
 
 int usage(const char* argv0) {
-  std::fprintf(stderr, "usage: %s [--frames N] [--size WxH] [--blocks K]\n", argv0);
+  std::fprintf(stderr, "usage: %s [--frames N] [--size WxH] [--blocks K] [--blend overwrite|feather|nadir] [--exposure]\n",
+               argv0);
   return 2;
 }
 
@@ -34,6 +37,7 @@ int usage(const char* argv0) {
 
 int main(int argc, char** argv) {
   int frames = 2000, width = 1280, height = 720, blocks = 5;
+  CanvasOptions options;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--frames") && i + 1 < argc) {
       frames = std::atoi(argv[++i]);
@@ -41,6 +45,14 @@ int main(int argc, char** argv) {
       if (std::sscanf(argv[++i], "%dx%d", &width, &height) != 2) return usage(argv[0]);
     } else if (!std::strcmp(argv[i], "--blocks") && i + 1 < argc) {
       blocks = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--blend") && i + 1 < argc) {
+      try {
+        options.blend = blend_mode_from_string(argv[++i]);
+      } catch (const std::invalid_argument&) {
+        return usage(argv[0]);
+      }
+    } else if (!std::strcmp(argv[i], "--exposure")) {
+      options.compensate_exposure = true;
     } else {
       return usage(argv[0]);
     }
@@ -52,7 +64,7 @@ int main(int argc, char** argv) {
   // (the timing does not depend on the ground matching between frames).
   const cv::Mat map = make_terrain(TerrainOptions{std::max(4096, 2 * width), std::max(4096, 2 * height), 11});
   const int columns = std::max(1, static_cast<int>(std::lround(std::sqrt(double(frames) * height / width))));
-  Mosaic mosaic{CanvasOptions{}};
+  Mosaic mosaic{options};
   cv::Mat preview(720, 1280, CV_8UC3), bgr;
   std::printf("| frames | tiles | mosaic Mpx | warp + blend ms | preview 1280x720 ms |\n");
   std::printf("| --- | --- | --- | --- | --- |\n");

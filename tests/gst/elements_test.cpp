@@ -924,6 +924,47 @@ TEST(MosaicStitch, KeyframesModeStitchesFramesMadeKeyframesLater) {
   std::filesystem::remove_all(dir);
 }
 
+// blend=nadir with exposure-compensation: frames whose exposure jumps by up
+// to 20 % get their gains back (the first frame's exposure over theirs),
+// each under its frame id in the sidecar.
+TEST(MosaicStitch, NadirSeamsWithExposureCompensationWriteEachFramesGain) {
+  const std::string dir = temp_dir("nadir");
+  GstHarness* h = gst_harness_new_parse(("orbextract max-features=1500 ! hashmatch ! mosaicstitch stitch-mode=all "
+                                         "blend=nadir exposure-compensation=true location=" + dir + "/m.png").c_str());
+  const int w = 640, hh = 360;
+  gst_harness_set_src_caps_str(h, caps_string("BGR", w, hh).c_str());
+  gst_harness_set_sink_caps_str(h, "video/x-raw,format=BGRx,width=320,height=200");
+  FlightOptions fo;
+  fo.path = FlightPath::Line;
+  fo.frames = 12;
+  fo.width = w;
+  fo.height = hh;
+  fo.step = 0.2;
+  Degradation d;
+  d.exposure_jitter = 0.2;
+  GstVideoInfo info;
+  gst_video_info_set_format(&info, GST_VIDEO_FORMAT_BGR, w, hh);
+  cv::Mat frame;
+  int i = 0;
+  for (const Eigen::Matrix3d& H : plan_flight(fo, terrain().cols, terrain().rows)) {
+    render_frame(terrain(), H, w, hh, frame);
+    degrade(frame, d, i++, fo.frames);
+    ASSERT_EQ(gst_harness_push(h, buffer_from(frame, &info)), GST_FLOW_OK);
+    while (GstBuffer* b = gst_harness_try_pull(h)) gst_buffer_unref(b);
+  }
+  EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
+  gst_harness_teardown(h);
+  const Json side = read_json_file(dir + "/m.png.json");
+  EXPECT_EQ(side.at("blend"), "nadir");
+  ASSERT_EQ(side.at("gains").size(), side.at("frames_stitched").get<std::size_t>());
+  const double first = exposure_gain(d, side.at("gains")[0].at("frame").get<int>(), fo.frames);
+  for (const Json& g : side.at("gains")) {
+    const double expect = first / exposure_gain(d, g.at("frame").get<int>(), fo.frames);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(g.at("gain")[c].get<double>() / expect, 1.0, 0.03) << g.at("frame");
+  }
+  std::filesystem::remove_all(dir);
+}
+
 // The preview of one keyframe in each output format: the same picture, each
 // channel where the format puts it, alpha opaque everywhere.
 TEST(MosaicStitch, PreviewIsTheSamePictureInEveryOutputFormat) {
