@@ -6,7 +6,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
-"$root/pipelines/install-deps.sh"
+"$root/pipelines/install-deps.sh" --benchmarks
 if [ ! -f build/build.ninja ]; then meson setup build -Dbenchmarks=enabled; else meson configure build -Dbenchmarks=enabled; fi
 ninja -C build >/dev/null
 mkdir -p docs/img
@@ -17,6 +17,8 @@ echo "== aeromosaic-bench-matcher" >&2
 build/src/tools/aeromosaic-bench-matcher "$@" > "$tmp/matcher.md" 2>/dev/null
 echo "== aeromosaic-bench-stitch" >&2
 build/src/tools/aeromosaic-bench-stitch > "$tmp/stitch.md"
+echo "== pipelines/seams.sh (blend modes, exposure compensation, fidelity)" >&2
+"$root/pipelines/seams.sh" > "$tmp/seams.md"
 echo "== pipelines/throughput.sh (gst-launch-1.0, one thread against queues)" >&2
 "$root/pipelines/throughput.sh" > "$tmp/throughput.md"
 brighton="$root/../shared/data/brighton-2.7k"
@@ -74,6 +76,18 @@ cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
   echo "Past memory-limit (2 GiB: about 1,000 tiles of 512 px) the oldest tiles spill to disk."
   echo
   cat "$tmp/stitch.md"
+  echo
+  echo "## Seams, exposure and fidelity"
+  echo
+  echo "\`pipelines/seams.sh\`: every blend mode, with and without \`exposure-compensation\`, scored by"
+  echo "\`aeromosaic-metrics --fidelity\`: the written mosaic warped back into every frame (by the trajectory and the"
+  echo "sidecar), ZNCC in 64 px windows (median and 10th percentile over all windows), the sharpness ratio (variance of"
+  echo "the Laplacian over the variance, the mosaic's over the frame's after the same two resamplings: 1 is the frame"
+  echo "itself; median over frames), and the brightness step where frames meet (the mosaic's step across the line"
+  echo "half-way between two frames' centres less the frames' own there; median and p90 over the pairs, grey levels);"
+  echo "on rendered flights the estimated gains against the renderer's truth."
+  echo
+  cat "$tmp/seams.md"
   echo
   echo "## Through gst-launch-1.0: a thread per element"
   echo

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages gst-aeromosaic needs to build and run
-# (and, with --tests, to run its test suite). Runs apt-get only when
+# (and, with --tests, to run its test suite; with --benchmarks, to make
+# docs/benchmarks.md and its pictures). Runs apt-get only when
 # something is missing. Needs root (or sudo).
 set -euo pipefail
 
@@ -20,6 +21,11 @@ if [ "${1:-}" = "--tests" ]; then
   # the charmaps localedef compiles the locale tests' own locale with.
   packages+=(libgtest-dev valgrind clang libclang-rt-14-dev python3
     python3-gi gir1.2-gstreamer-1.0 gir1.2-gst-plugins-base-1.0 locales)
+fi
+if [ "${1:-}" = "--benchmarks" ]; then
+  # ImageMagick crops and joins the pictures of pipelines/seams.sh; python3
+  # reads the metrics' JSON into its tables.
+  packages+=(imagemagick python3)
 fi
 
 missing=()

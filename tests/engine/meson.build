@@ -13,6 +13,7 @@ engine_test_sources = files(
   'mosaic/canvas_test.cpp',
   'mosaic/device_canvas_test.cpp',
   'mosaic/seams_test.cpp',
+  'sim/fidelity_test.cpp',
   'io/json_test.cpp',
   'io/locale_test.cpp',
 )
