@@ -36,11 +36,12 @@ survey() {  # NAME PATTERN FIRST FEATURES VIGNETTING CROP [EXPOSURE_CSV]
     local args=(--fidelity "$out/$name-$tag/mosaic.png" "$out/$name-$tag/trajectory.jsonl" "$pattern" --first "$first")
     if [ -n "$truth" ]; then args+=(--exposure "$truth"); else args+=(--vignetting "$k"); fi
     "$metrics" "${args[@]}" > "$out/$name-$tag.json"
-    python3 - "$mode" "$out/$name-$tag.json" <<'PY'
+    python3 - "$mode" "$out/$name-$tag.json" "$v" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[2]))
 gain = lambda k: "%.2f %%" % (100 * d[k]) if k in d else "-"
-print("| %s | %.3f | %.3f | %.2f | %.2f | %.2f | %d | %s | %s |" % (sys.argv[1] + (" + vignetting" if "exposure" in sys.argv[1] else ""),
+label = sys.argv[1] + (" + vignetting " + sys.argv[3] if float(sys.argv[3]) != 0 else "")
+print("| %s | %.3f | %.3f | %.2f | %.2f | %.2f | %d | %s | %s |" % (label,
       d["zncc_median"], d["zncc_p10"], d["sharpness_ratio_median"], d["seam_step_median"], d["seam_step_p90"],
       d["seams"], gain("gain_error_median"), gain("gain_error_max")))
 PY

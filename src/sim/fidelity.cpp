@@ -10,19 +10,11 @@
 
 #include "geometry/estimate.h"
 #include "io/json.h"
+#include "sim/metrics.h"
 
 namespace aeromosaic {
 
 namespace {
-
-double quantile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = p * double(v.size() - 1);
-  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(v.size() - 1, lo + 1);
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
-}
 
 double zncc(const cv::Mat& a, const cv::Mat& b) {
   cv::Scalar ma, sa, mb, sb;
@@ -137,7 +129,7 @@ FidelityReport fidelity(const cv::Mat& mosaic, const std::vector<PlacedFrame>& f
         if (std::isfinite(v)) z.push_back(v);
       }
     ff.windows = int(z.size());
-    ff.zncc_median = quantile(z, 0.5);
+    ff.zncc_median = percentile(z, 0.5);
     all_zncc.insert(all_zncc.end(), z.begin(), z.end());
     // Sharpness where the Laplacian reads covered pixels only.
     cv::Mat inner;
@@ -147,9 +139,9 @@ FidelityReport fidelity(const cv::Mat& mosaic, const std::vector<PlacedFrame>& f
     sharpness.push_back(ff.sharpness);
     rep.frames.push_back(ff);
   }
-  rep.zncc_median = quantile(all_zncc, 0.5);
-  rep.zncc_p10 = quantile(all_zncc, 0.1);
-  rep.sharpness_median = quantile(sharpness, 0.5);
+  rep.zncc_median = percentile(all_zncc, 0.5);
+  rep.zncc_p10 = percentile(all_zncc, 0.1);
+  rep.sharpness_median = percentile(sharpness, 0.5);
 
   // Seams: for frames i, j, points of the line half-way between their
   // centres inside both, where no other frame covering the point has its
@@ -222,8 +214,8 @@ FidelityReport fidelity(const cv::Mat& mosaic, const std::vector<PlacedFrame>& f
       steps.push_back(std::abs(step) / (9.0 * points));
     }
   rep.seams = int(steps.size());
-  rep.seam_step_median = quantile(steps, 0.5);
-  rep.seam_step_p90 = quantile(steps, 0.9);
+  rep.seam_step_median = percentile(steps, 0.5);
+  rep.seam_step_p90 = percentile(steps, 0.9);
   return rep;
 }
 
@@ -259,15 +251,15 @@ GainReport score_gains(const std::string& sidecar, const std::vector<double>& tr
     for (int c = 0; c < 3; ++c) err.push_back(std::abs(g.at("gain")[c].get<double>() / expect - 1.0));
     ++r.frames;
   }
-  r.error_median = quantile(err, 0.5);
-  r.error_p95 = quantile(err, 0.95);
+  r.error_median = percentile(err, 0.5);
+  r.error_p95 = percentile(err, 0.95);
   r.error_max = err.empty() ? 0.0 : *std::max_element(err.begin(), err.end());
   return r;
 }
 
 std::string to_json(const GainReport& r) {
   Json j;
-  j["frames"] = r.frames;
+  j["gain_frames"] = r.frames;
   j["gain_error_median"] = r.error_median;
   j["gain_error_p95"] = r.error_p95;
   j["gain_error_max"] = r.error_max;

@@ -321,6 +321,27 @@ std::vector<double> csv_numbers(const std::string& line, const std::string& wher
   return v;
 }
 
+// The rows of a CSV of frames after its header, each `count` numbers, the
+// first the frame's index 0, 1, ..., handed to `row`; `name` and the line
+// begin errors, `shape` says what a row must hold.
+template <typename Row>
+void csv_frames(const std::string& text, const std::string& name, std::size_t count, const char* shape, Row row) {
+  std::istringstream in(text);
+  std::string line;
+  std::getline(in, line);  // header
+  std::size_t frames = 0;
+  for (int n = 2; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    const std::string where = name + ":" + std::to_string(n) + ": ";
+    const std::vector<double> v = csv_numbers(line, where, count);
+    if (v.size() != count) throw std::runtime_error(where + shape);
+    if (v[0] != double(frames)) throw std::runtime_error(where + "frame index is not " + std::to_string(frames));
+    row(v);
+    ++frames;
+  }
+}
+
 std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error("cannot open " + path);
@@ -348,20 +369,11 @@ void write_exposure_csv(const std::string& path, const Degradation& d, int frame
 }
 
 ExposureTruth read_exposure_csv(const std::string& path) {
-  std::istringstream in(read_text(path));
-  std::string line;
-  std::getline(in, line);  // header
   ExposureTruth t;
-  for (int n = 2; std::getline(in, line); ++n) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty()) continue;
-    const std::string where = path + ":" + std::to_string(n) + ": ";
-    const std::vector<double> v = csv_numbers(line, where, 3);
-    if (v.size() != 3) throw std::runtime_error(where + "expected frame index, gain and vignetting");
-    if (v[0] != double(t.gain.size())) throw std::runtime_error(where + "frame index is not " + std::to_string(t.gain.size()));
+  csv_frames(read_text(path), path, 3, "expected frame index, gain and vignetting", [&](const std::vector<double>& v) {
     t.gain.push_back(v[1]);
     t.vignetting = v[2];
-  }
+  });
   return t;
 }
 
@@ -379,22 +391,13 @@ void write_truth_csv(const std::string& path, const std::vector<Eigen::Matrix3d>
 }
 
 std::vector<Eigen::Matrix3d> parse_truth_csv(const std::string& text, const std::string& name) {
-  std::istringstream in(text);
-  std::string line;
-  std::getline(in, line);  // header
   std::vector<Eigen::Matrix3d> out;
-  for (int n = 2; std::getline(in, line); ++n) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty()) continue;
-    const std::string where = name + ":" + std::to_string(n) + ": ";
-    const std::vector<double> v = csv_numbers(line, where, 10);
-    if (v.size() != 10) throw std::runtime_error(where + "expected frame index and 9 numbers");
-    if (v[0] != double(out.size())) throw std::runtime_error(where + "frame index is not " + std::to_string(out.size()));
+  csv_frames(text, name, 10, "expected frame index and 9 numbers", [&](const std::vector<double>& v) {
     Eigen::Matrix3d H;
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) H(r, c) = v[static_cast<std::size_t>(1 + r * 3 + c)];
     out.push_back(H);
-  }
+  });
   return out;
 }
 

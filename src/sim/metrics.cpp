@@ -9,8 +9,6 @@
 
 namespace aeromosaic {
 
-namespace {
-
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
@@ -19,8 +17,6 @@ double percentile(std::vector<double> v, double p) {
   const std::size_t hi = std::min(v.size() - 1, lo + 1);
   return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
 }
-
-}  // namespace
 
 AccuracyReport evaluate(const std::vector<TrajectoryRecord>& records, const std::vector<Eigen::Matrix3d>& truth,
                         int w, int h) {

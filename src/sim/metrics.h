@@ -12,6 +12,9 @@
 
 namespace aeromosaic {
 
+// The p-quantile (0..1) of `v`, linear between neighbours; 0 when empty.
+double percentile(std::vector<double> v, double p);
+
 struct AccuracyReport {
   int frames = 0;
   int registered = 0;            // frames with status ok or new-segment

@@ -22,6 +22,14 @@ inline std::vector<std::uint64_t> random_descriptors(std::size_t n, std::uint64_
   return d;
 }
 
+// The homography of a shift by (x, y).
+inline Eigen::Matrix3d translation(double x, double y) {
+  Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
+  T(0, 2) = x;
+  T(1, 2) = y;
+  return T;
+}
+
 inline GrayView gray_view(const cv::Mat& g) { return {g.data, g.cols, g.rows, g.step[0]}; }
 
 inline cv::Mat to_gray(const cv::Mat& bgr) {

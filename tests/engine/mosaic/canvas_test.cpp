@@ -23,12 +23,7 @@
 namespace aeromosaic {
 namespace {
 
-Eigen::Matrix3d translation(double x, double y) {
-  Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
-  T(0, 2) = x;
-  T(1, 2) = y;
-  return T;
-}
+using testing::translation;
 
 CanvasOptions opts(int tile, std::size_t limit, BlendMode blend) {
   CanvasOptions o;

@@ -16,12 +16,7 @@
 namespace aeromosaic {
 namespace {
 
-Eigen::Matrix3d shift(double x, double y) {
-  Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
-  T(0, 2) = x;
-  T(1, 2) = y;
-  return T;
-}
+const auto shift = testing::translation;
 
 CanvasOptions options(BlendMode blend, int tile = 64) {
   CanvasOptions o;
