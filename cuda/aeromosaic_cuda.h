@@ -57,13 +57,11 @@ void read_without_waiting(std::uint8_t* host_dst, const std::uint8_t* device_src
 namespace aeromosaic::cuda {
 
 // A frame's planes copied once into device memory of the runtime's context
-// (each row 256-byte aligned), the copy queued on that context's default
-// stream, where the backends wait for it before they read (so it is queued,
-// not waited for). Every CUDA stage reads the one copy: the extractor its
-// luma, the device canvas all its planes. The memory goes back to a pool
-// when the last holder lets go. `host` is in host memory (from page-locked
-// memory the copy is a direct DMA, and `host` must stay until a stage has
-// read the copy). Throws std::runtime_error on a CUDA failure.
+// (each row 256-byte aligned) on that context's default stream, returning
+// once the copy has read `host` (in host memory; from page-locked memory the
+// copy is a direct DMA). Every CUDA stage reads the one copy: the extractor
+// its luma, the device canvas all its planes. The memory goes back to a pool
+// when the last holder lets go. Throws std::runtime_error on a CUDA failure.
 std::shared_ptr<const FrameView> upload_frame(const FrameView& host);
 
 // Page-locked host memory (cudaMallocHost): copies from it to the device are

@@ -267,6 +267,18 @@ std::shared_ptr<const FrameView> upload_frame(const FrameView& host) {
   }
   up->view.on_device = true;
   up->view.device_context = nullptr;  // the runtime's
+  // Returns once the copy has read `host`, so the caller may let the host
+  // frame go (back to upstream's pool) whatever reads the copy later, and
+  // when: a copy from page-locked memory would otherwise still be reading.
+  thread_local struct Event {
+    cudaEvent_t e = nullptr;
+    Event() { check(cudaEventCreateWithFlags(&e, cudaEventDisableTiming), "event"); }
+    ~Event() {
+      if (e) cudaEventDestroy(e);
+    }
+  } done;
+  check(cudaEventRecord(done.e, cudaStreamLegacy), "recording the upload");
+  check(cudaEventSynchronize(done.e), "waiting for the upload");
   return std::shared_ptr<const FrameView>(up, &up->view);
 }
 

@@ -46,7 +46,7 @@ if meta_gir_built
       'g_setenv("GST_REGISTRY_1_0", "@0@", TRUE);'.format(meson.current_build_dir() / 'gir-registry.bin') +
       'g_setenv("GST_PLUGIN_PATH_1_0", "", TRUE);g_setenv("GST_PLUGIN_SYSTEM_PATH_1_0", "", TRUE);' +
       'gst_init(NULL,NULL);'],
-    fatal_warnings: true,
+    fatal_warnings: get_option('werror'),
     install: true)
 endif
 

@@ -7,8 +7,8 @@
 #include "core/parallel.h"
 
 static gboolean plugin_init(GstPlugin* plugin) {
-  // The engine's thread budget, read now, sets OpenCV's pool before any
-  // element works.
+  // The engine's thread budget, read now: one set in the environment sets
+  // OpenCV's pool before any element works.
   aeromosaic::thread_budget();
   gboolean ok = FALSE;
   ok |= GST_ELEMENT_REGISTER(orbextract, plugin);

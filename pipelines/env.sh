@@ -44,13 +44,15 @@ pick_decoder() {
     video/x-h264) dec=nvh264dec ;;
     video/x-h265) dec=nvh265dec ;;
   esac
-  if [ -n "$dec" ] && gst-inspect-1.0 "$dec" >/dev/null 2>&1 &&
+  # cudaconvert takes a 10-bit or 4:4:4 stream's frames (P010, Y444) to the
+  # NV12 the elements read, on the device; NV12 passes through it untouched.
+  if [ -n "$dec" ] && gst-inspect-1.0 "$dec" >/dev/null 2>&1 && gst-inspect-1.0 cudaconvert >/dev/null 2>&1 &&
     gst-launch-1.0 -q videotestsrc num-buffers=1 ! video/x-raw,format=GRAY8,width=64,height=64 \
       ! orbextract backend=cuda ! fakesink >/dev/null 2>&1; then
-    decode=(filesrc location="$file" ! parsebin ! "$dec" ! "video/x-raw(memory:CUDAMemory),format=NV12")
+    decode=(filesrc location="$file" ! parsebin ! "$dec" ! cudaconvert ! "video/x-raw(memory:CUDAMemory),format=NV12")
     convert=()
     echo "decoding on the GPU ($dec into CUDA memory)" >&2
   else
-    echo "decoding on the CPU (decodebin${dec:+; $dec or a CUDA device missing})" >&2
+    echo "decoding on the CPU (decodebin${dec:+; $dec, cudaconvert or a CUDA device missing})" >&2
   fi
 }

@@ -6,7 +6,9 @@
  * does, in its allocation answer); mosaicstitch then draws from the copy and
  * uploads nothing. Plugin-internal: not in the installed meta library.
  * Tagged "memory" and "video": a transform that changes the pixels drops
- * it, as does every transform but a whole-buffer copy (which shares it). */
+ * it, as does every transform but a whole-buffer copy (which shares it). An
+ * element that draws into the frame in place between the two (an overlay)
+ * would leave the copy behind: docs/gpu.md says where such elements go. */
 #pragma once
 
 #include <memory>

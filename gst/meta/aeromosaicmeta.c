@@ -172,6 +172,8 @@ features_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
   GstAeroFeaturesMeta *dst;
   (void) buffer;
 
+  if (!gst_buffer_is_writable (dest))
+    return FALSE;
   if (GST_META_TRANSFORM_IS_COPY (type)) {
     GstMetaTransformCopy *copy = data;
     if (copy->region)
@@ -320,6 +322,8 @@ transform_transform (GstBuffer * dest, GstMeta * meta, GstBuffer * buffer,
   gdouble sx = 1.0, sy = 1.0;
   (void) buffer;
 
+  if (!gst_buffer_is_writable (dest))
+    return FALSE;
   if (GST_META_TRANSFORM_IS_COPY (type)) {
     GstMetaTransformCopy *copy = data;
     if (copy->region)

@@ -158,6 +158,11 @@ struct State {
   // stitch-mode=keyframes: the last registered frame that was not a
   // keyframe (a reference), in case a later frame names it as its reference.
   GstBuffer* held = nullptr;
+  // hashmatch's last frame number, and what its segment ids are shifted by:
+  // a mosaic kept by resume-flight whose frames start again from 0 (hashmatch
+  // started a new flight) puts the new flight's segments beside the old.
+  gint64 last_frame = -1;
+  int segment_base = 0;
 };
 
 }  // namespace
@@ -178,6 +183,8 @@ static void release_mosaic(State& st) {
   drop_held(st);
   st.mosaic.reset();
   st.dirty = false;
+  st.last_frame = -1;
+  st.segment_base = 0;
 }
 
 #define SINK_FORMATS "{ BGR, RGB, BGRx, RGBx, BGRA, RGBA, xRGB, xBGR, ARGB, ABGR, GRAY8, I420, YV12, NV12, NV21, Y42B, Y444, YUY2, UYVY }"
@@ -445,7 +452,8 @@ static GstStateChangeReturn gst_mosaic_stitch_change_state(GstElement* element, 
   GstMosaicStitch* self = GST_MOSAIC_STITCH(element);
   const GstStateChangeReturn ret =
       GST_ELEMENT_CLASS(gst_mosaic_stitch_parent_class)->change_state(element, transition);
-  if (transition == GST_STATE_CHANGE_PAUSED_TO_READY || transition == GST_STATE_CHANGE_READY_TO_NULL) {
+  if (ret != GST_STATE_CHANGE_FAILURE &&
+      (transition == GST_STATE_CHANGE_PAUSED_TO_READY || transition == GST_STATE_CHANGE_READY_TO_NULL)) {
     State& st = *self->state;
     if (transition == GST_STATE_CHANGE_PAUSED_TO_READY) gst_mosaic_stitch_write(self, false);
     GST_OBJECT_LOCK(self);
@@ -575,6 +583,11 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
   if (st.cuda_input && st.mosaic->canvas().takes_device_memory() && mem && gst_is_cuda_memory(mem)) {
     map = static_cast<GstMapFlags>(GST_MAP_READ | GST_MAP_CUDA);
     device_context = gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context);
+#if GST_CHECK_VERSION(1, 24, 0)
+    // 1.24's memory names the stream it was written on: wait for it (1.22's
+    // default stream the canvas waits for itself).
+    gst_cuda_memory_sync(GST_CUDA_MEMORY_CAST(mem));
+#endif
   }
 #endif
   // orbextract's device copy of the frame, where it made one: nothing to map
@@ -616,7 +629,7 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
       S(1, 1) = double(tm->height) / frame.height;
       H = H * S;
     }
-    stats = st.mosaic->add(frame, tm->segment_id, H, static_cast<std::int64_t>(tm->frame_id));
+    stats = st.mosaic->add(frame, tm->segment_id + st.segment_base, H, static_cast<std::int64_t>(tm->frame_id));
   } catch (const std::exception& e) {
     if (!uploaded) gst_video_frame_unmap(&in);
     GST_ELEMENT_ERROR(self, LIBRARY, FAILED, ("Stitching failed: %s", e.what()), (nullptr));
@@ -647,6 +660,7 @@ static bool stitch_frame(GstMosaicStitch* self, GstBuffer* inbuf, const GstAeroT
         gst_message_new_element(GST_OBJECT(self),
                                 gst_structure_new("aeromosaic-stitch", "frame", G_TYPE_UINT64, tm->frame_id,
                                                   "frames-stitched", G_TYPE_INT64, static_cast<gint64>(st.mosaic->frames()),
+                                                  "from-device-copy", G_TYPE_BOOLEAN, uploaded != nullptr,
                                                   "width", G_TYPE_INT64, static_cast<gint64>(st.mosaic->width()),
                                                   "height", G_TYPE_INT64, static_cast<gint64>(st.mosaic->height()),
                                                   "segments", G_TYPE_INT, st.mosaic->segments(),
@@ -675,6 +689,21 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
   const bool all = st.mode == GST_AERO_STITCH_ALL;
   const bool post = st.post_messages;
   GST_OBJECT_UNLOCK(self);
+  // Frame numbers that start again under a mosaic resume-flight kept:
+  // hashmatch began a new flight (it was not kept too, or its settings
+  // changed), whose segments go beside the earlier ones, never on top.
+  const gint64 frame_id = static_cast<gint64>(tm->frame_id);
+  if (st.last_frame >= 0 && frame_id <= st.last_frame && st.mosaic->frames() > 0) {
+    st.segment_base = st.mosaic->next_segment_id();
+    drop_held(st);
+    GST_ELEMENT_WARNING(self, STREAM, FAILED,
+                        ("hashmatch started a new flight under the mosaic resume-flight kept: its segments go beside "
+                         "the earlier ones"),
+                        ("frame %" G_GINT64_FORMAT " after frame %" G_GINT64_FORMAT
+                         "; set resume-flight on hashmatch too to continue the flight",
+                         frame_id, st.last_frame));
+  }
+  st.last_frame = frame_id;
   if (tm->status == GST_AERO_TRANSFORM_LOST) return GST_BASE_TRANSFORM_FLOW_DROPPED;
   bool drew = false;
   if (all) {
@@ -711,6 +740,9 @@ static GstFlowReturn gst_mosaic_stitch_transform(GstBaseTransform* trans, GstBuf
     GST_ELEMENT_ERROR(self, STREAM, FAILED, ("Cannot map the preview buffer"), (nullptr));
     return GST_FLOW_ERROR;
   }
+  // The preview's rate is variable (framerate=0/1): a buffer lasts until the
+  // next, which is not known yet.
+  GST_BUFFER_DURATION(outbuf) = GST_CLOCK_TIME_NONE;
   try {
     render_preview(*st.mosaic, &out);
   } catch (const std::exception& e) {

@@ -340,6 +340,13 @@ static void gst_orb_extract_set_context(GstElement* element, GstContext* context
   GST_ELEMENT_CLASS(gst_orb_extract_parent_class)->set_context(element, context);
 }
 
+// Downstream may have changed (a relink, a restarted mosaicstitch with
+// another backend): whether it draws from the device copy is asked again.
+static gboolean gst_orb_extract_src_event(GstBaseTransform* trans, GstEvent* event) {
+  if (GST_EVENT_TYPE(event) == GST_EVENT_RECONFIGURE) GST_ORB_EXTRACT(trans)->state->ask_share = true;
+  return GST_BASE_TRANSFORM_CLASS(gst_orb_extract_parent_class)->src_event(trans, event);
+}
+
 static gboolean gst_orb_extract_query(GstBaseTransform* trans, GstPadDirection direction, GstQuery* query) {
 #ifdef AEROMOSAIC_HAVE_GSTCUDA
   if (GST_QUERY_TYPE(query) == GST_QUERY_CONTEXT) {
@@ -369,6 +376,12 @@ static bool extract_on_device(GstOrbExtract* self, GstBuffer* buf) {
   const aeromosaic::GrayView luma{static_cast<const std::uint8_t*>(GST_VIDEO_FRAME_PLANE_DATA(&frame, 0)),
                                   GST_VIDEO_FRAME_WIDTH(&frame), GST_VIDEO_FRAME_HEIGHT(&frame),
                                   static_cast<std::size_t>(GST_VIDEO_FRAME_PLANE_STRIDE(&frame, 0))};
+#if GST_CHECK_VERSION(1, 24, 0)
+  // From GStreamer 1.24 the memory names the stream it was written on
+  // (1.22's writes on its context's default stream, which the extractor
+  // waits for itself): wait for that one.
+  gst_cuda_memory_sync(GST_CUDA_MEMORY_CAST(mem));
+#endif
   try {
     st.extractor->extract_device(luma, gst_cuda_context_get_handle(GST_CUDA_MEMORY_CAST(mem)->context), st.features);
   } catch (...) {
@@ -530,6 +543,7 @@ static void gst_orb_extract_class_init(GstOrbExtractClass* klass) {
   trans_class->transform_ip = GST_DEBUG_FUNCPTR(gst_orb_extract_transform_ip);
   trans_class->propose_allocation = GST_DEBUG_FUNCPTR(gst_orb_extract_propose_allocation);
   trans_class->query = GST_DEBUG_FUNCPTR(gst_orb_extract_query);
+  trans_class->src_event = GST_DEBUG_FUNCPTR(gst_orb_extract_src_event);
   element_class->set_context = GST_DEBUG_FUNCPTR(gst_orb_extract_set_context);
   GST_VIDEO_FILTER_CLASS(klass)->set_info = GST_DEBUG_FUNCPTR(gst_orb_extract_set_info);
   trans_class->passthrough_on_same_caps = FALSE;

@@ -44,8 +44,8 @@ bool cuda_is_pinned(const void* p);
 
 // A grey, NV12 or I420 frame in host memory uploaded once to the CUDA
 // backends' device memory, for all their stages to read (the extractor its
-// luma through extract_device, the device canvas its planes): the copy is
-// queued, and the stages wait for it before they read. The memory is reused
+// luma through extract_device, the device canvas its planes); it returns
+// once the copy has read `host`, which may then go. The memory is reused
 // once the last holder lets go. Throws std::runtime_error where CUDA is not
 // available, std::invalid_argument for a BGR frame or one in device memory.
 std::shared_ptr<const FrameView> cuda_upload_frame(const FrameView& host);

@@ -18,21 +18,23 @@ namespace {
 
 int clamp_threads(long n) { return static_cast<int>(std::clamp<long>(n, 1, kMaxThreads)); }
 
-// The budget as the environment gives it, else the cores.
-int initial_budget() {
+// The budget the environment gives (0 where it gives none).
+int budget_from_environment() {
   if (const char* env = std::getenv("AEROMOSAIC_THREADS")) {
     char* end = nullptr;
     const long n = std::strtol(env, &end, 10);
     if (end != env && *end == '\0' && n > 0) return clamp_threads(n);
   }
-  return clamp_threads(static_cast<long>(std::max(1u, std::thread::hardware_concurrency())));
+  return 0;
 }
 
 std::atomic<int>& budget() {
   static std::atomic<int>* const b = [] {
-    auto* a = new std::atomic<int>(initial_budget());
-    cv::setNumThreads(a->load());
-    return a;
+    const int env = budget_from_environment();
+    // A budget set in the environment is OpenCV's too; otherwise OpenCV's
+    // pool stays as the host process has it (one per core by default).
+    if (env) cv::setNumThreads(env);
+    return new std::atomic<int>(env ? env : clamp_threads(static_cast<long>(std::max(1u, std::thread::hardware_concurrency()))));
   }();
   return *b;
 }

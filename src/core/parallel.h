@@ -10,15 +10,17 @@ namespace aeromosaic {
 // Most threads a threads option may ask for.
 constexpr int kMaxThreads = 64;
 
-// The thread budget: the most threads the engine's CPU work runs on at once
-// in this process, every element's and OpenCV's own pool together. The
-// environment's AEROMOSAIC_THREADS (1 - kMaxThreads) sets it, else the
-// machine's cores (at most kMaxThreads). Read when first asked; OpenCV's
-// pool (cv::setNumThreads) is set to it then, so the canvas's warp bands
-// and cv::ORB run within it too.
+// The thread budget, which sizes the engine's pools: no run_parallel call
+// runs on more threads, the helper pool holds at most the budget less one
+// (every caller's thread works too), and the frame converter takes its
+// threads from it. The environment's AEROMOSAIC_THREADS (1 - kMaxThreads)
+// sets it, and then OpenCV's pool too (cv::setNumThreads: the canvas's warp
+// bands, cv::ORB); without it the budget is the machine's cores (at most
+// kMaxThreads) and OpenCV's pool is left as the host process has it. Read
+// when first asked.
 int thread_budget();
-// Sets the budget (clamped to [1, kMaxThreads]) and OpenCV's pool with it:
-// for applications that set it in code rather than in the environment.
+// Sets the budget (clamped to [1, kMaxThreads]) and OpenCV's pool with it,
+// for programs that link the engine (the tools, the tests).
 void set_thread_budget(int threads);
 
 // A threads option as a thread count: itself when positive, 0 the thread

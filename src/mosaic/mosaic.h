@@ -40,6 +40,8 @@ class Mosaic {
   const Canvas& canvas() const { return canvas_; }
   std::int64_t frames() const { return frames_; }
   int segments() const { return static_cast<int>(bounds_.size()); }
+  // An id past every segment's: where a new flight's segments can start.
+  int next_segment_id() const { return bounds_.empty() ? 0 : bounds_.rbegin()->first + 1; }
   // Size of the full-resolution output image (segments side by side).
   std::int64_t width() const;
   std::int64_t height() const;

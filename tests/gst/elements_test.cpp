@@ -374,12 +374,12 @@ GPU_TEST(MosaicStitch, ACudaFrameStillBeingWrittenIsDrawnOnceWritten) {
 // is never told and attaches nothing).
 GPU_TEST(MosaicStitch, DrawsFromOrbextractsUploadOfTheFrame) {
   const std::string dir = temp_dir("one-upload");
-  int with_copy[2] = {0, 0};
+  int with_copy[2] = {0, 0}, drawn_from_copy[2] = {0, 0};
   for (int shared = 0; shared < 2; ++shared) {
     const std::string launch = std::string("orbextract backend=cuda ! hashmatch backend=cuda ! ") +
                                (shared ? "" : "identity drop-allocation=true ! ") +
-                               "mosaicstitch name=ms stitch-mode=all backend=cuda location=" + dir + "/m" +
-                               std::to_string(shared) + ".png";
+                               "mosaicstitch name=ms stitch-mode=all backend=cuda post-messages=true location=" + dir +
+                               "/m" + std::to_string(shared) + ".png";
     GstHarness* h = harness_with_bus(launch.c_str());
     GstElement* ms = gst_bin_get_by_name(GST_BIN(h->element), "ms");
     ASSERT_NE(ms, nullptr);
@@ -401,10 +401,23 @@ GPU_TEST(MosaicStitch, DrawsFromOrbextractsUploadOfTheFrame) {
       ASSERT_EQ(gst_harness_push(h, buffer_from(texture(640, 480, 100 + 60 * i, 100), &info)), GST_FLOW_OK);
     EXPECT_TRUE(gst_harness_push_event(h, gst_event_new_eos()));
     EXPECT_EQ(pop_error(h->element), "");
+    // What mosaicstitch says it drew each frame from.
+    GstBus* bus = gst_element_get_bus(h->element);
+    while (GstMessage* m = gst_bus_pop_filtered(bus, GST_MESSAGE_ELEMENT)) {
+      const GstStructure* st = gst_message_get_structure(m);
+      gboolean copy = FALSE;
+      if (gst_structure_has_name(st, "aeromosaic-stitch") && gst_structure_get_boolean(st, "from-device-copy", &copy) &&
+          copy)
+        ++drawn_from_copy[shared];
+      gst_message_unref(m);
+    }
+    gst_object_unref(bus);
     gst_harness_teardown(h);
   }
   EXPECT_EQ(with_copy[1], 4) << "every frame came with orbextract's device copy";
+  EXPECT_EQ(drawn_from_copy[1], 4) << "and was drawn from it";
   EXPECT_EQ(with_copy[0], 0) << "no copy where orbextract was not asked";
+  EXPECT_EQ(drawn_from_copy[0], 0);
   const cv::Mat a = cv::imread(dir + "/m0.png", cv::IMREAD_UNCHANGED), b = cv::imread(dir + "/m1.png", cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(a.empty());
   ASSERT_EQ(a.size(), b.size());
@@ -734,7 +747,7 @@ TEST(Metas, TransformIntoUnwritableBufferFailsCleanly) {
     CriticalCounter criticals;
     EXPECT_FALSE(meta->info->transform_func(dest, meta, src, scale_quark, &scale)) << g_type_name(api);
     EXPECT_FALSE(meta->info->transform_func(dest, meta, src, copy_quark, &copy)) << g_type_name(api);
-    EXPECT_GT(criticals.count(), 0) << "adding a meta to a buffer that is not writable is refused loudly";
+    EXPECT_EQ(criticals.count(), 0) << "refused by a check of its own, not a g_return_if_fail (gone under G_DISABLE_CHECKS)";
   }
   EXPECT_EQ(gst_buffer_get_n_meta(dest, GST_AERO_FEATURES_META_API_TYPE), 0u);
   EXPECT_EQ(gst_buffer_get_n_meta(dest, GST_AERO_TRANSFORM_META_API_TYPE), 0u);
@@ -1529,9 +1542,14 @@ void set_unknown_property() {
   gst_object_unref(e);
 }
 
+void bad_video_info() { gst_video_info_from_caps(nullptr, nullptr); }
+
 TEST(Check, GLibCriticalsAndWarningsFailTheTest) {
   EXPECT_NONFATAL_FAILURE(gst_element_set_state(nullptr, GST_STATE_NULL), "GST_IS_ELEMENT");
   EXPECT_NONFATAL_FAILURE(set_unknown_property(), "no-such-property");
+  // A library's own domain (GStreamer-Video), one of gst-check's: a failed
+  // test, not the end of the binary.
+  EXPECT_NONFATAL_FAILURE(bad_video_info(), "GStreamer-Video");
 }
 
 }  // namespace

@@ -459,16 +459,24 @@ TEST(Faults, AFlushingSeekBackRelocalisesInTheSameSegment) {
 // anew. With resume-flight on both elements the flight continues instead
 // (frame numbers, keyframes, the same trajectory file, the same mosaic),
 // also with another hashmatch n-threads (a speed setting, not a matching one).
-class NullAndBack : public ::testing::TestWithParam<bool> {};
+// Which elements keep the flight across the stop: neither, both, or only
+// mosaicstitch (hashmatch then starts a new flight under the kept mosaic,
+// whose segments go beside the earlier ones, with a warning).
+enum class Kept { Nothing, Both, MosaicOnly };
+
+class NullAndBack : public ::testing::TestWithParam<Kept> {};
 
 TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
-  const bool resume = GetParam();
-  const std::string dir = temp_dir(resume ? "null-and-back-resume" : "null-and-back");
+  const Kept kept = GetParam();
+  const bool resume = kept == Kept::Both;
+  const std::string dir = temp_dir(kept == Kept::Both ? "null-and-back-resume"
+                                   : kept == Kept::MosaicOnly ? "null-and-back-mosaic" : "null-and-back");
   const std::string traj = dir + "/t.jsonl", loc = dir + "/m.png";
   const std::string keep = resume ? " resume-flight=true" : "";
+  const std::string keep_mosaic = kept == Kept::Nothing ? "" : " resume-flight=true";
   const std::string launch = "appsrc name=src format=time caps=" + caps_string("BGR", kW, kH) +
                              " ! orbextract ! hashmatch name=hm trajectory-location=" + traj + keep +
-                             " ! mosaicstitch stitch-mode=all location=" + loc + keep + " ! fakesink";
+                             " ! mosaicstitch stitch-mode=all location=" + loc + keep_mosaic + " ! fakesink";
   GError* err = nullptr;
   GstElement* p = gst_parse_launch(launch.c_str(), &err);
   ASSERT_NE(p, nullptr) << (err ? err->message : "");
@@ -529,15 +537,25 @@ TEST_P(NullAndBack, FreesTheFlightOrWithResumeFlightContinuesIt) {
       EXPECT_NE(t[i].status, FrameStatus::Lost);
     }
     EXPECT_TRUE(t[0].keyframe) << "the new flight's first keyframe: nothing of the old one was kept";
-    EXPECT_EQ(side.at("frames_stitched"), 12) << "a new mosaic of the second part";
+    if (kept == Kept::Nothing) {
+      EXPECT_EQ(side.at("frames_stitched"), 12) << "a new mosaic of the second part";
+    } else {
+      // The kept mosaic holds both flights, the second in a segment of its own.
+      EXPECT_EQ(side.at("frames_stitched"), 24);
+      ASSERT_EQ(side.at("segments").size(), 2u);
+      EXPECT_EQ(side.at("segments")[0].at("frames"), 12);
+      EXPECT_EQ(side.at("segments")[1].at("frames"), 12);
+    }
   }
   gst_object_unref(src);
   gst_object_unref(p);
   std::filesystem::remove_all(dir);
 }
 
-INSTANTIATE_TEST_SUITE_P(Faults, NullAndBack, ::testing::Bool(),
-                         [](const ::testing::TestParamInfo<bool>& i) { return i.param ? "ResumeFlight" : "Default"; });
+INSTANTIATE_TEST_SUITE_P(Faults, NullAndBack, ::testing::Values(Kept::Nothing, Kept::Both, Kept::MosaicOnly),
+                         [](const ::testing::TestParamInfo<Kept>& i) {
+                           return i.param == Kept::Both ? "ResumeFlight" : i.param == Kept::MosaicOnly ? "MosaicOnly" : "Default";
+                         });
 
 }  // namespace
 }  // namespace aeromosaic

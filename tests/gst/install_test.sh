@@ -148,8 +148,9 @@ if [ "$introspection" != true ]; then
   exit 0
 fi
 if [ -z "$python" ]; then
-  echo "install: ok ($plugins; follow-flight followed 30 frames; follow_flight.py not run: no python3 with gi, python3-gi)"
-  exit 0
+  # The C part passed; the Python one cannot run here: meson says SKIP.
+  echo "install: follow_flight.py not run: no python3 with gi (python3-gi); the rest ok ($plugins, 30 frames)"
+  exit 77
 fi
 rm -f "$d/t.jsonl"
 user env GI_TYPELIB_PATH="$typelibs" LD_LIBRARY_PATH="$d$libdir" "$python" "$here/follow_flight.py" \
